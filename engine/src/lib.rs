@@ -1,0 +1,1 @@
+//! Graph model, typed ports, validation, scheduler, content-addressed cache and plugin host.

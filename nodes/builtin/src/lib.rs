@@ -1,0 +1,1 @@
+//! Built-in node types of the pipeline, one per file.

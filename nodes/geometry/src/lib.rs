@@ -1,0 +1,1 @@
+//! Geometry algorithms of the method: Umeyama, deduplication, view selection, ICP, sampling.

@@ -1,0 +1,1 @@
+//! Headless wgpu renderer: RGB, depth, instance ids, normals, masks.

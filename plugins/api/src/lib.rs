@@ -1,0 +1,1 @@
+//! The C ABI that external node plugins build against.

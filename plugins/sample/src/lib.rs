@@ -1,0 +1,1 @@
+//! A sample external node plugin, loaded by the tests.
