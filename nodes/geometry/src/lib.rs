@@ -2,9 +2,12 @@
 //!
 //! Placeholder; expanded below as modules land.
 
+pub mod dedup;
 pub mod error;
 pub mod robust;
+pub mod spatial_index;
 pub mod umeyama;
+pub mod union_find;
 
 #[cfg(test)]
 mod test_support;

@@ -1,0 +1,411 @@
+//! Spatial-guided deduplication (paper Stage 2).
+//!
+//! Tracking per category produces *fragments*: the same chair may be tracked as several
+//! tracks (re-identification failures, occlusions). Each track's masks are lifted to 3D; two
+//! fragments of the same category are one object when one of them largely lies on the other.
+//!
+//! For fragment `P_i`:
+//! - `r_i` = mean distance from a point of `P_i` to its nearest *other* point of `P_i`
+//!   (the cloud's sampling density, so the test adapts to depth resolution and distance);
+//! - `tau_i = tau_scale · r_i`;
+//! - `ov(i→j)` = fraction of points `p ∈ P_i` with `d(p, P_j) < tau_i`.
+//!
+//! Same-category pairs with `ov(i→j) > overlap` or `ov(j→i) > overlap` are merged; union-find
+//! closes the relation transitively and yields dense global instance ids.
+//!
+//! Performance notes (200 fragments × 50k points in well under a second on 2 cores):
+//! - `r_i` is estimated on a deterministic, evenly strided subsample of at most
+//!   [`DedupParams::radius_samples`] query points (each queried against the *full* cloud, so the
+//!   estimate is unbiased; 4096 samples give a relative standard error well below 1%).
+//!   Set it to 0 to use every point.
+//! - Pairs whose bounding boxes are farther apart than `max(tau_i, tau_j)` cannot overlap and are
+//!   skipped without touching their points.
+//! - The overlap fractions themselves are **exact**. Points of `P_i` are visited in k-d tree
+//!   order (spatially coherent), and two exact shortcuts avoid most tree searches: if the
+//!   previous point's witness `q ∈ P_j` is also within `tau_i` of the current point, it counts;
+//!   if the previous point's exact nearest distance `D` satisfies `D - |p - p_prev| ≥ tau_i`, the
+//!   triangle inequality proves the current point does not count.
+//! - Trees, radii and pairs are processed in parallel with rayon.
+//!
+//! Categories are compared as exact strings: synonym folding (sofa/couch) belongs to the
+//! category registry upstream, not to geometry.
+
+use nalgebra::Point3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GeomError, Result};
+use crate::spatial_index::KdTree;
+use crate::union_find::UnionFind;
+
+/// A lifted track: its category label and its 3D points (world frame).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Fragment {
+    pub category: String,
+    pub points: Vec<Point3<f32>>,
+}
+
+/// Parameters of [`deduplicate`] (paper defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DedupParams {
+    /// `tau_i = tau_scale · r_i` (paper: 3).
+    pub tau_scale: f64,
+    /// Merge when either directed overlap exceeds this (paper: 0.5).
+    pub overlap: f64,
+    /// Maximum number of query points used to estimate `r_i`; 0 = all points.
+    pub radius_samples: usize,
+}
+
+impl Default for DedupParams {
+    fn default() -> Self {
+        DedupParams {
+            tau_scale: 3.0,
+            overlap: 0.5,
+            radius_samples: 4096,
+        }
+    }
+}
+
+/// Overlap of one examined same-category pair (`i < j`), for diagnostics.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairOverlap {
+    pub i: usize,
+    pub j: usize,
+    /// `ov(i→j)`.
+    pub ov_ij: f64,
+    /// `ov(j→i)`.
+    pub ov_ji: f64,
+    /// Whether this pair alone triggers a merge.
+    pub merged: bool,
+}
+
+/// Output of [`deduplicate`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DedupResult {
+    /// Global instance id per fragment: dense `0..num_instances`, numbered in order of each
+    /// instance's first fragment.
+    pub instance_ids: Vec<usize>,
+    pub num_instances: usize,
+    /// `r_i` per fragment (0 for fragments with fewer than 2 points).
+    pub radii: Vec<f64>,
+    /// `tau_i` per fragment.
+    pub taus: Vec<f64>,
+    /// Every same-category pair whose inflated bounding boxes intersect, sorted by `(i, j)`.
+    /// Pairs not listed have zero overlap.
+    pub overlaps: Vec<PairOverlap>,
+}
+
+/// Runs spatial-guided deduplication over `fragments`.
+///
+/// Empty fragments are allowed (they never merge); fragments with a single point have `r = 0`
+/// and so `tau = 0`, which makes their own overlap 0 (the test is strict), though others may
+/// still overlap onto them. Errors on invalid parameters or non-finite coordinates.
+pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<DedupResult> {
+    if !(params.tau_scale.is_finite() && params.tau_scale > 0.0) {
+        return Err(GeomError::InvalidParameter {
+            name: "tau_scale",
+            reason: "must be positive and finite",
+        });
+    }
+    if !(0.0..=1.0).contains(&params.overlap) {
+        return Err(GeomError::InvalidParameter {
+            name: "overlap",
+            reason: "must be in [0, 1]",
+        });
+    }
+    let trees: Vec<KdTree> = fragments
+        .par_iter()
+        .map(|f| KdTree::new(&f.points))
+        .collect::<Result<_>>()?;
+    let radii: Vec<f64> = trees
+        .par_iter()
+        .map(|t| mean_nn_distance(t, params.radius_samples))
+        .collect();
+    let taus: Vec<f64> = radii.iter().map(|r| r * params.tau_scale).collect();
+
+    let mut pairs = Vec::new();
+    for i in 0..fragments.len() {
+        let Some(bi) = trees[i].bounds() else { continue };
+        for j in i + 1..fragments.len() {
+            if fragments[i].category != fragments[j].category {
+                continue;
+            }
+            let Some(bj) = trees[j].bounds() else { continue };
+            let reach = taus[i].max(taus[j]);
+            if box_gap_sq(&bi, &bj) < reach * reach {
+                pairs.push((i, j));
+            }
+        }
+    }
+    // Directed tasks give rayon finer, better balanced work units than pairs.
+    let directed: Vec<f64> = pairs
+        .par_iter()
+        .flat_map_iter(|&(i, j)| [(i, j), (j, i)])
+        .map(|(a, b)| directed_overlap(&trees[a], &trees[b], taus[a] as f32))
+        .collect();
+
+    let mut uf = UnionFind::new(fragments.len());
+    let overlaps: Vec<PairOverlap> = pairs
+        .iter()
+        .enumerate()
+        .map(|(k, &(i, j))| {
+            let (ov_ij, ov_ji) = (directed[2 * k], directed[2 * k + 1]);
+            let merged = ov_ij > params.overlap || ov_ji > params.overlap;
+            if merged {
+                uf.union(i, j);
+            }
+            PairOverlap {
+                i,
+                j,
+                ov_ij,
+                ov_ji,
+                merged,
+            }
+        })
+        .collect();
+    let instance_ids = uf.labels();
+    let num_instances = instance_ids.iter().max().map_or(0, |m| m + 1);
+    Ok(DedupResult {
+        instance_ids,
+        num_instances,
+        radii,
+        taus,
+        overlaps,
+    })
+}
+
+/// Mean nearest-neighbour distance (excluding the point itself), on at most `samples` evenly
+/// strided query points (0 = all).
+pub fn mean_nn_distance(tree: &KdTree, samples: usize) -> f64 {
+    let n = tree.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let m = if samples == 0 { n } else { samples.min(n) };
+    let pts = tree.points();
+    let mut sum = 0.0f64;
+    for k in 0..m {
+        // Tree order is spatially sorted, so a stride over it samples the whole cloud evenly.
+        let pos = ((k as u128 * n as u128) / m as u128) as usize;
+        if let Some(nn) = tree.nearest_excluding(&pts[pos], tree.original_index(pos)) {
+            sum += f64::from(nn.distance());
+        }
+    }
+    sum / m as f64
+}
+
+/// `ov(src→dst)`: exact fraction of `src` points with a `dst` point strictly within `tau`.
+pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32) -> f64 {
+    let n = src.len();
+    let Some(bd) = dst.bounds() else { return 0.0 };
+    if n == 0 || tau.is_nan() || tau <= 0.0 {
+        return 0.0;
+    }
+    let tau2 = tau * tau;
+    // Safety margin on the lower-bound shortcut so f32 rounding never flips a decision.
+    let tau_lb = tau * (1.0 + 1e-5);
+    let mut last_hit: Option<Point3<f32>> = None;
+    let mut last_miss: Option<(Point3<f32>, f32)> = None;
+    let mut count = 0usize;
+    for p in src.points() {
+        if point_box_dist_sq(p, &bd) >= tau2 {
+            continue;
+        }
+        if let Some(h) = last_hit {
+            if (h - p).norm_squared() < tau2 {
+                count += 1;
+                continue;
+            }
+        }
+        if let Some((m, d)) = last_miss {
+            if d - (p - m).norm() >= tau_lb {
+                continue;
+            }
+        }
+        if let Some((q, d2)) = dst.nearest_until(p, tau2) {
+            if d2 < tau2 {
+                count += 1;
+                last_hit = Some(q);
+            } else {
+                last_miss = Some((*p, d2.sqrt()));
+            }
+        }
+    }
+    count as f64 / n as f64
+}
+
+fn point_box_dist_sq(p: &Point3<f32>, b: &([f32; 3], [f32; 3])) -> f32 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let v = (b.0[k] - p[k]).max(0.0).max(p[k] - b.1[k]);
+        d += v * v;
+    }
+    d
+}
+
+fn box_gap_sq(a: &([f32; 3], [f32; 3]), b: &([f32; 3], [f32; 3])) -> f64 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let v = f64::from((a.0[k] - b.1[k]).max(b.0[k] - a.1[k]).max(0.0));
+        d += v * v;
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Regular grid on z = 0 over `[x0, x1) × [0, 0.5)` with spacing 1 cm (so r = 1 cm exactly).
+    fn strip(cat: &str, x0: f32, x1: f32) -> Fragment {
+        let h = 0.01;
+        let nx = ((x1 - x0) / h).round() as usize;
+        let mut points = Vec::new();
+        for ix in 0..nx {
+            for iy in 0..50 {
+                points.push(Point3::new(x0 + ix as f32 * h, iy as f32 * h, 0.0));
+            }
+        }
+        Fragment {
+            category: cat.into(),
+            points,
+        }
+    }
+
+    /// Points on a unit sphere with azimuth in `[a0, a1)` degrees (fragment of one object).
+    fn sphere_arc(seed: u64, cat: &str, centre: [f32; 3], a0: f32, a1: f32, n: usize) -> Fragment {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut points = Vec::with_capacity(n);
+        while points.len() < n {
+            let z: f32 = rng.random_range(-1.0..1.0);
+            let az: f32 = rng.random_range(a0..a1);
+            let s = (1.0 - z * z).sqrt();
+            let (sa, ca) = az.to_radians().sin_cos();
+            points.push(Point3::new(
+                centre[0] + s * ca,
+                centre[1] + s * sa,
+                centre[2] + z,
+            ));
+        }
+        Fragment {
+            category: cat.into(),
+            points,
+        }
+    }
+
+    #[test]
+    fn radius_of_regular_grid_is_its_spacing() {
+        let f = strip("a", 0.0, 0.5);
+        let t = KdTree::new(&f.points).unwrap();
+        assert!((mean_nn_distance(&t, 0) - 0.01).abs() < 1e-6);
+        assert!((mean_nn_distance(&t, 100) - 0.01).abs() < 1e-6);
+    }
+
+    #[test]
+    fn directed_overlap_matches_brute_force() {
+        let a = sphere_arc(1, "x", [0.0; 3], 0.0, 200.0, 1500);
+        let b = sphere_arc(2, "x", [0.3, 0.0, 0.0], 90.0, 300.0, 1200);
+        let (ta, tb) = (KdTree::new(&a.points).unwrap(), KdTree::new(&b.points).unwrap());
+        for tau in [0.01f32, 0.05, 0.2] {
+            let brute = a
+                .points
+                .iter()
+                .filter(|p| b.points.iter().any(|q| (*p - q).norm_squared() < tau * tau))
+                .count() as f64
+                / a.points.len() as f64;
+            assert_eq!(directed_overlap(&ta, &tb, tau), brute, "tau {tau}");
+        }
+    }
+
+    #[test]
+    fn fragments_of_one_object_merge() {
+        let frags = vec![
+            sphere_arc(1, "chair", [0.0; 3], 0.0, 180.0, 4000),
+            sphere_arc(2, "chair", [0.0; 3], 72.0, 252.0, 4000),
+            sphere_arc(3, "chair", [0.0; 3], 144.0, 324.0, 4000),
+        ];
+        let res = deduplicate(&frags, &DedupParams::default()).unwrap();
+        assert_eq!(res.instance_ids, vec![0, 0, 0]);
+        assert_eq!(res.num_instances, 1);
+        let p01 = res.overlaps.iter().find(|p| (p.i, p.j) == (0, 1)).unwrap();
+        // 108° of a 180° arc is shared: overlap ≈ 0.6 plus a thin tau-wide margin.
+        assert!(p01.ov_ij > 0.55 && p01.ov_ij < 0.75, "{p01:?}");
+    }
+
+    #[test]
+    fn nearby_same_category_objects_stay_apart() {
+        // 2 cm gap: closer than tau = 3 cm, so the pair is examined, yet only a sliver overlaps.
+        let frags = vec![strip("box", 0.0, 0.6), strip("box", 0.61, 1.2)];
+        let res = deduplicate(&frags, &DedupParams::default()).unwrap();
+        assert_eq!(res.instance_ids, vec![0, 1]);
+        assert_eq!(res.overlaps.len(), 1);
+        let p = res.overlaps[0];
+        assert!(p.ov_ij > 0.0 && p.ov_ij < 0.1, "{p:?}");
+        assert!(!p.merged);
+        // Far apart: the bounding-box test prunes the pair entirely.
+        let far = vec![strip("box", 0.0, 0.6), strip("box", 2.0, 2.6)];
+        let res = deduplicate(&far, &DedupParams::default()).unwrap();
+        assert!(res.overlaps.is_empty());
+        assert_eq!(res.num_instances, 2);
+    }
+
+    #[test]
+    fn different_categories_never_merge() {
+        let a = strip("table", 0.0, 0.6);
+        let mut b = a.clone();
+        b.category = "chair".into();
+        let res = deduplicate(&[a.clone(), b, a], &DedupParams::default()).unwrap();
+        assert_eq!(res.instance_ids, vec![0, 1, 0]);
+        assert!(res.overlaps.iter().all(|p| (p.i, p.j) == (0, 2)));
+    }
+
+    #[test]
+    fn transitivity_through_union_find() {
+        // A–B and B–C overlap by ~70%, A–C by ~40%: A and C join only through B.
+        let frags = vec![
+            strip("sofa", 0.0, 1.0),
+            strip("lamp", 5.0, 5.5),
+            strip("sofa", 0.3, 1.3),
+            strip("sofa", 0.6, 1.6),
+        ];
+        let res = deduplicate(&frags, &DedupParams::default()).unwrap();
+        assert_eq!(res.instance_ids, vec![0, 1, 0, 0]);
+        let ac = res.overlaps.iter().find(|p| (p.i, p.j) == (0, 3)).unwrap();
+        assert!(!ac.merged && ac.ov_ij < 0.5 && ac.ov_ji < 0.5, "{ac:?}");
+    }
+
+    #[test]
+    fn edge_cases() {
+        let empty = Fragment {
+            category: "a".into(),
+            points: vec![],
+        };
+        let single = Fragment {
+            category: "a".into(),
+            points: vec![Point3::new(0.0, 0.0, 0.0)],
+        };
+        let res = deduplicate(&[empty, single, strip("a", 0.0, 0.2)], &DedupParams::default())
+            .unwrap();
+        assert_eq!(res.radii[0], 0.0);
+        assert_eq!(res.radii[1], 0.0);
+        // The grid strip contains the single point, so ov(strip→single) is tiny but the single
+        // point's own overlap is 0 (tau = 0): no merge.
+        assert_eq!(res.num_instances, 3);
+        assert!(deduplicate(&[], &DedupParams::default()).unwrap().instance_ids.is_empty());
+        let bad = DedupParams {
+            overlap: 1.5,
+            ..Default::default()
+        };
+        assert!(deduplicate(&[], &bad).is_err());
+        let nan = Fragment {
+            category: "a".into(),
+            points: vec![Point3::new(f32::NAN, 0.0, 0.0)],
+        };
+        assert!(matches!(
+            deduplicate(&[nan], &DedupParams::default()),
+            Err(GeomError::NonFinite(_))
+        ));
+    }
+}

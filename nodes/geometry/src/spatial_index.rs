@@ -1,0 +1,463 @@
+//! A static k-d tree over `Point3<f32>` for nearest-neighbour and radius queries.
+//!
+//! Deduplication, metrics and ICP all ask "how far is the closest point of another cloud?" for
+//! millions of points; all-pairs search is quadratic, so every such query goes through this tree.
+//!
+//! Design choices, and why:
+//! - Nodes store their *tight* bounding box, so pruning uses the exact box-to-query distance
+//!   rather than the distance to one split plane; this prunes much better on surface-like clouds
+//!   (depth maps lifted to 3D are 2-manifolds, with empty space on both sides).
+//! - Splits are at the midpoint of the widest box extent (one linear partition pass per level,
+//!   cheaper than a median selection); a median split is used as a fallback when the midpoint
+//!   would leave one side empty or the tree gets deep, so depth stays bounded.
+//! - Points are stored permuted into tree order, so a leaf is one contiguous slice; iterating the
+//!   cloud in that order visits spatial neighbours consecutively ([`KdTree::points`]).
+
+use nalgebra::Point3;
+
+use crate::error::{GeomError, Result};
+
+const LEAF_SIZE: usize = 16;
+const NO_CHILD: u32 = u32::MAX;
+/// Beyond this depth, splits switch to the median so depth is at most ~MAX_MIDPOINT_DEPTH + log2 n.
+const MAX_MIDPOINT_DEPTH: usize = 48;
+const STACK: usize = 128;
+
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    start: u32,
+    end: u32,
+    left: u32,
+    right: u32,
+}
+
+/// A neighbour returned by a query: index into the slice given to [`KdTree::new`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbor {
+    pub index: usize,
+    pub distance_sq: f32,
+}
+
+impl Neighbor {
+    pub fn distance(&self) -> f32 {
+        self.distance_sq.sqrt()
+    }
+}
+
+/// Static 3D k-d tree. Build once, query from many threads (`&self` queries, `Sync`).
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    points: Vec<Point3<f32>>,
+    original: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+impl KdTree {
+    /// Builds the tree. Errors on non-finite coordinates (they would break the ordering) or more
+    /// than `u32::MAX` points.
+    pub fn new(points: &[Point3<f32>]) -> Result<Self> {
+        if points.len() >= u32::MAX as usize {
+            return Err(GeomError::InvalidParameter {
+                name: "points",
+                reason: "more than u32::MAX points",
+            });
+        }
+        if points
+            .iter()
+            .any(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+        {
+            return Err(GeomError::NonFinite("k-d tree points"));
+        }
+        let mut tree = KdTree {
+            points: points.to_vec(),
+            original: (0..points.len() as u32).collect(),
+            nodes: Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1),
+        };
+        if !points.is_empty() {
+            tree.build(0, points.len(), 0);
+        }
+        Ok(tree)
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The points in tree order (spatially coherent); see [`KdTree::original_index`].
+    pub fn points(&self) -> &[Point3<f32>] {
+        &self.points
+    }
+
+    /// Index in the input slice of the point at tree position `pos`.
+    pub fn original_index(&self, pos: usize) -> usize {
+        self.original[pos] as usize
+    }
+
+    /// Tight axis-aligned bounds `(min, max)`; `None` when empty.
+    pub fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
+        self.nodes.first().map(|n| (n.lo, n.hi))
+    }
+
+    fn build(&mut self, start: usize, end: usize, depth: usize) -> u32 {
+        let (lo, hi) = bbox(&self.points[start..end]);
+        let id = self.nodes.len() as u32;
+        self.nodes.push(Node {
+            lo,
+            hi,
+            start: start as u32,
+            end: end as u32,
+            left: NO_CHILD,
+            right: NO_CHILD,
+        });
+        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+            0
+        } else if ext[1] >= ext[2] {
+            1
+        } else {
+            2
+        };
+        if end - start <= LEAF_SIZE || ext[axis] <= 0.0 {
+            return id;
+        }
+        let mut mid = if depth < MAX_MIDPOINT_DEPTH {
+            let split = lo[axis] + 0.5 * ext[axis];
+            self.partition(start, end, axis, split)
+        } else {
+            start
+        };
+        if mid == start || mid == end {
+            mid = start + (end - start) / 2;
+            self.median_split(start, end, axis, mid);
+        }
+        let left = self.build(start, mid, depth + 1);
+        let right = self.build(mid, end, depth + 1);
+        self.nodes[id as usize].left = left;
+        self.nodes[id as usize].right = right;
+        id
+    }
+
+    /// Hoare-style partition of `[start, end)`: coordinates `< split` first; returns the boundary.
+    fn partition(&mut self, start: usize, end: usize, axis: usize, split: f32) -> usize {
+        let mut i = start;
+        let mut j = end;
+        while i < j {
+            if self.points[i][axis] < split {
+                i += 1;
+            } else {
+                j -= 1;
+                self.points.swap(i, j);
+                self.original.swap(i, j);
+            }
+        }
+        i
+    }
+
+    fn median_split(&mut self, start: usize, end: usize, axis: usize, mid: usize) {
+        let mut pairs: Vec<(Point3<f32>, u32)> = self.points[start..end]
+            .iter()
+            .copied()
+            .zip(self.original[start..end].iter().copied())
+            .collect();
+        pairs.select_nth_unstable_by(mid - start, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+        for (k, (p, o)) in pairs.into_iter().enumerate() {
+            self.points[start + k] = p;
+            self.original[start + k] = o;
+        }
+    }
+
+    /// The closest point to `q`; `None` on an empty tree.
+    pub fn nearest(&self, q: &Point3<f32>) -> Option<Neighbor> {
+        self.search_nearest(q, NO_CHILD, f32::NEG_INFINITY, f32::INFINITY)
+            .map(|(pos, d)| self.neighbor(pos, d))
+    }
+
+    /// The closest point to `q` other than input index `exclude` (used for "nearest neighbour
+    /// inside the same cloud"; a duplicate of `q` at another index still counts, at distance 0).
+    pub fn nearest_excluding(&self, q: &Point3<f32>, exclude: usize) -> Option<Neighbor> {
+        let ex = u32::try_from(exclude).unwrap_or(NO_CHILD);
+        self.search_nearest(q, ex, f32::NEG_INFINITY, f32::INFINITY)
+            .map(|(pos, d)| self.neighbor(pos, d))
+    }
+
+    /// The closest point within `radius` (strictly closer), if any.
+    pub fn nearest_within(&self, q: &Point3<f32>, radius: f32) -> Option<Neighbor> {
+        let r2 = radius * radius;
+        self.search_nearest(q, NO_CHILD, f32::NEG_INFINITY, r2)
+            .map(|(pos, d)| self.neighbor(pos, d))
+    }
+
+    /// Whether any point lies strictly within `radius` of `q` (stops at the first one found).
+    pub fn any_within(&self, q: &Point3<f32>, radius: f32) -> bool {
+        let r2 = radius * radius;
+        self.search_nearest(q, NO_CHILD, r2, r2).is_some()
+    }
+
+    /// Search with early exit: returns as soon as a point with `d² < stop_sq` is found (that
+    /// point, not necessarily the nearest), else the exact nearest point with `d² < limit_sq`.
+    ///
+    /// Why: deduplication only needs "is there a point within tau", but when there is none the
+    /// exact nearest distance is a useful lower bound for the next query.
+    pub(crate) fn nearest_until(
+        &self,
+        q: &Point3<f32>,
+        stop_sq: f32,
+    ) -> Option<(Point3<f32>, f32)> {
+        self.search_nearest(q, NO_CHILD, stop_sq, f32::INFINITY)
+            .map(|(pos, d)| (self.points[pos], d))
+    }
+
+    fn neighbor(&self, pos: usize, d: f32) -> Neighbor {
+        Neighbor {
+            index: self.original[pos] as usize,
+            distance_sq: d,
+        }
+    }
+
+    fn search_nearest(
+        &self,
+        q: &Point3<f32>,
+        exclude: u32,
+        stop_sq: f32,
+        limit_sq: f32,
+    ) -> Option<(usize, f32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let qa = [q.x, q.y, q.z];
+        let mut best_d = limit_sq;
+        let mut best: Option<usize> = None;
+        let mut stack = [(0u32, 0f32); STACK];
+        let mut sp = 0;
+        let root_d = box_dist_sq(&self.nodes[0], &qa);
+        if root_d >= best_d {
+            return None;
+        }
+        stack[0] = (0, root_d);
+        sp += 1;
+        while sp > 0 {
+            sp -= 1;
+            let (id, d) = stack[sp];
+            if d >= best_d {
+                continue;
+            }
+            let node = &self.nodes[id as usize];
+            if node.left == NO_CHILD {
+                for pos in node.start as usize..node.end as usize {
+                    let p = &self.points[pos];
+                    let dx = p.x - qa[0];
+                    let dy = p.y - qa[1];
+                    let dz = p.z - qa[2];
+                    let dd = dx * dx + dy * dy + dz * dz;
+                    if dd < best_d && self.original[pos] != exclude {
+                        best_d = dd;
+                        best = Some(pos);
+                        if dd < stop_sq {
+                            return Some((pos, dd));
+                        }
+                    }
+                }
+                continue;
+            }
+            let dl = box_dist_sq(&self.nodes[node.left as usize], &qa);
+            let dr = box_dist_sq(&self.nodes[node.right as usize], &qa);
+            // Push the farther child first so the nearer one is popped next.
+            let (near, dn, far, df) = if dl <= dr {
+                (node.left, dl, node.right, dr)
+            } else {
+                (node.right, dr, node.left, dl)
+            };
+            if df < best_d && sp < STACK {
+                stack[sp] = (far, df);
+                sp += 1;
+            }
+            if dn < best_d && sp < STACK {
+                stack[sp] = (near, dn);
+                sp += 1;
+            }
+        }
+        best.map(|pos| (pos, best_d))
+    }
+
+    /// All points strictly within `radius` of `q`, unordered.
+    pub fn within_radius(&self, q: &Point3<f32>, radius: f32) -> Vec<Neighbor> {
+        let mut out = Vec::new();
+        if self.nodes.is_empty() || radius.is_nan() || radius <= 0.0 {
+            return out;
+        }
+        let qa = [q.x, q.y, q.z];
+        let r2 = radius * radius;
+        let mut stack = vec![0u32];
+        while let Some(id) = stack.pop() {
+            let node = &self.nodes[id as usize];
+            if box_dist_sq(node, &qa) >= r2 {
+                continue;
+            }
+            if node.left == NO_CHILD {
+                for pos in node.start as usize..node.end as usize {
+                    let d = (self.points[pos] - q).norm_squared();
+                    if d < r2 {
+                        out.push(self.neighbor(pos, d));
+                    }
+                }
+            } else {
+                stack.push(node.left);
+                stack.push(node.right);
+            }
+        }
+        out
+    }
+
+    /// The `k` nearest points, closest first.
+    pub fn k_nearest(&self, q: &Point3<f32>, k: usize) -> Vec<Neighbor> {
+        let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
+        if self.nodes.is_empty() || k == 0 {
+            return Vec::new();
+        }
+        let qa = [q.x, q.y, q.z];
+        let mut stack = vec![(0u32, box_dist_sq(&self.nodes[0], &qa))];
+        while let Some((id, d)) = stack.pop() {
+            let bound = if best.len() == k { best[k - 1].0 } else { f32::INFINITY };
+            if d >= bound {
+                continue;
+            }
+            let node = &self.nodes[id as usize];
+            if node.left == NO_CHILD {
+                for pos in node.start as usize..node.end as usize {
+                    let dd = (self.points[pos] - q).norm_squared();
+                    let bound = if best.len() == k { best[k - 1].0 } else { f32::INFINITY };
+                    if dd < bound {
+                        let at = best.partition_point(|e| e.0 <= dd);
+                        best.insert(at, (dd, pos));
+                        best.truncate(k);
+                    }
+                }
+            } else {
+                let dl = box_dist_sq(&self.nodes[node.left as usize], &qa);
+                let dr = box_dist_sq(&self.nodes[node.right as usize], &qa);
+                if dl <= dr {
+                    stack.push((node.right, dr));
+                    stack.push((node.left, dl));
+                } else {
+                    stack.push((node.left, dl));
+                    stack.push((node.right, dr));
+                }
+            }
+        }
+        best.into_iter().map(|(d, pos)| self.neighbor(pos, d)).collect()
+    }
+}
+
+fn bbox(points: &[Point3<f32>]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
+#[inline]
+fn box_dist_sq(n: &Node, q: &[f32; 3]) -> f32 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let v = (n.lo[k] - q[k]).max(0.0).max(q[k] - n.hi[k]);
+        d += v * v;
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn cloud(seed: u64, n: usize) -> Vec<Point3<f32>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.1..0.1),
+                )
+            })
+            .collect()
+    }
+
+    fn brute_nearest(pts: &[Point3<f32>], q: &Point3<f32>, skip: usize) -> (usize, f32) {
+        pts.iter()
+            .enumerate()
+            .filter(|(i, _)| *i != skip)
+            .map(|(i, p)| (i, (p - q).norm_squared()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap()
+    }
+
+    #[test]
+    fn nearest_matches_brute_force() {
+        let pts = cloud(1, 3000);
+        let tree = KdTree::new(&pts).unwrap();
+        let queries = cloud(2, 300);
+        for q in &queries {
+            let nn = tree.nearest(q).unwrap();
+            let (_, d) = brute_nearest(&pts, q, usize::MAX);
+            assert_eq!(nn.distance_sq, d);
+            assert_eq!((pts[nn.index] - q).norm_squared(), d);
+        }
+        for i in (0..pts.len()).step_by(97) {
+            let nn = tree.nearest_excluding(&pts[i], i).unwrap();
+            assert_ne!(nn.index, i);
+            assert_eq!(nn.distance_sq, brute_nearest(&pts, &pts[i], i).1);
+        }
+    }
+
+    #[test]
+    fn radius_and_knn_match_brute_force() {
+        let pts = cloud(3, 2000);
+        let tree = KdTree::new(&pts).unwrap();
+        for q in cloud(4, 50).iter() {
+            let mut got: Vec<usize> = tree.within_radius(q, 0.1).iter().map(|n| n.index).collect();
+            got.sort_unstable();
+            let want: Vec<usize> = (0..pts.len())
+                .filter(|&i| (pts[i] - q).norm_squared() < 0.01)
+                .collect();
+            assert_eq!(got, want);
+            assert_eq!(tree.any_within(q, 0.1), !want.is_empty());
+            assert_eq!(tree.nearest_within(q, 0.1).is_some(), !want.is_empty());
+
+            let knn = tree.k_nearest(q, 7);
+            let mut all: Vec<f32> = pts.iter().map(|p| (p - q).norm_squared()).collect();
+            all.sort_by(f32::total_cmp);
+            let d: Vec<f32> = knn.iter().map(|n| n.distance_sq).collect();
+            assert_eq!(d, all[..7].to_vec());
+        }
+    }
+
+    #[test]
+    fn degenerate_clouds() {
+        let empty = KdTree::new(&[]).unwrap();
+        assert!(empty.nearest(&Point3::origin()).is_none());
+        assert!(empty.within_radius(&Point3::origin(), 1.0).is_empty());
+        // Many identical points must not recurse forever.
+        let same = vec![Point3::new(1.0f32, 2.0, 3.0); 1000];
+        let t = KdTree::new(&same).unwrap();
+        assert_eq!(t.nearest(&Point3::origin()).unwrap().distance_sq, 14.0);
+        assert_eq!(t.within_radius(&same[0], 0.5).len(), 1000);
+        // Exponentially spaced points exercise the median fallback.
+        let expo: Vec<_> = (0..200).map(|i| Point3::new(2f32.powi(-i / 2), 0.0, 0.0)).collect();
+        let t = KdTree::new(&expo).unwrap();
+        assert_eq!(t.nearest(&Point3::new(1.0, 0.0, 0.0)).unwrap().distance_sq, 0.0);
+        assert!(KdTree::new(&[Point3::new(f32::NAN, 0.0, 0.0)]).is_err());
+    }
+}
