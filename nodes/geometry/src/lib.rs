@@ -8,6 +8,7 @@ pub mod robust;
 pub mod spatial_index;
 pub mod umeyama;
 pub mod union_find;
+pub mod view_select;
 
 #[cfg(test)]
 mod test_support;
