@@ -1,0 +1,68 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Subcommand;
+use ras_engine::graph::{load_graph, Overrides};
+
+use crate::{common, PluginArgs};
+
+#[derive(Subcommand)]
+pub enum GraphCmd {
+    /// Validate graphs against the registered node types; prints every error with file:line,
+    /// node and port. Exit code 1 if any graph is invalid.
+    Check {
+        #[arg(required = true)]
+        graphs: Vec<PathBuf>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        #[command(flatten)]
+        plugins: PluginArgs,
+    },
+    /// Print a graph's validated plan: as text (default) or Graphviz DOT (`--dot`).
+    Show {
+        graph: PathBuf,
+        #[arg(long)]
+        dot: bool,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        #[command(flatten)]
+        plugins: PluginArgs,
+    },
+}
+
+pub fn run(cmd: GraphCmd) -> Result<ExitCode> {
+    match cmd {
+        GraphCmd::Check { graphs, config, sets, plugins } => {
+            let cfg = common::config(config.as_deref())?;
+            let reg = common::registry(&plugins, &cfg)?;
+            let ov = common::overrides(&cfg, &sets)?;
+            let mut bad = 0;
+            for g in &graphs {
+                match load_graph(g, &reg, &ov) {
+                    Ok(plan) => println!("ok   {} ({} nodes, hash {})", g.display(), plan.task_count(), plan.graph_hash.short()),
+                    Err(errs) => {
+                        bad += 1;
+                        println!("FAIL {}", g.display());
+                        for e in &errs.0 {
+                            println!("  {e}");
+                        }
+                    }
+                }
+            }
+            Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        }
+        GraphCmd::Show { graph, dot, config, sets, plugins } => {
+            let cfg = common::config(config.as_deref())?;
+            let reg = common::registry(&plugins, &cfg)?;
+            let ov: Overrides = common::overrides(&cfg, &sets)?;
+            let plan = common::graph(&graph, &reg, &ov)?;
+            print!("{}", if dot { plan.to_dot() } else { plan.to_text() });
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,185 @@
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Component, Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use ras_engine::cache::Cache;
+use ras_engine::exec::{path_input, Executor, RunOptions};
+use ras_engine::report::RunStatus;
+use ras_engine::{PortType, Value};
+
+use crate::{common, PluginArgs};
+
+pub const LONG_ABOUT: &str = "\
+Run a pipeline graph.
+
+Graph inputs are bound with --input NAME=PATH (or just PATH when the graph has one input).
+Params are overridden with --set: `--set k=30` sets graph param k, `--set keyframes.k=30` sets
+param k of node keyframes, `--set objects.pose.iterations=3` reaches into a map.
+A --config file chooses model backends, resource limits and plugins.
+
+Outputs land in --out: each graph output of type Files is written as the files it holds,
+JSON-like outputs as NAME.json, anything else as NAME.rasv (the engine's wire format).
+OUT/run.json records every node run (computed, cached, failed or skipped, with seconds).
+
+The cache lives in --cache-dir, else RAS_CACHE_DIR, else the user's cache folder; --no-cache
+computes everything and stores nothing. Ctrl-C stops scheduling new nodes and keeps everything
+finished so far: rerun the same command to resume. A second Ctrl-C exits at once.
+
+Exit codes: 0 ok, 1 error before running (bad graph, bad input), 2 some node failed, 130 interrupted.";
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// The graph to run (YAML).
+    pub graph: PathBuf,
+    /// Bind a graph input: NAME=PATH, or PATH for a graph with a single input. Repeatable.
+    #[arg(long = "input", short = 'i', value_name = "[NAME=]PATH")]
+    pub inputs: Vec<String>,
+    /// Output folder.
+    #[arg(long, short = 'o')]
+    pub out: PathBuf,
+    /// Config file: model backends, resources, plugins, param overrides.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a param (see above). Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// Compute everything; read and write no cache.
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Worker threads for CPU nodes (default: the config's resources.cpu, else all cores).
+    #[arg(long, short = 'j')]
+    pub jobs: Option<usize>,
+    /// No progress bar and no summary table.
+    #[arg(long, short = 'q')]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub plugins: PluginArgs,
+}
+
+pub fn run(a: RunArgs) -> Result<ExitCode> {
+    let mut cfg = common::config(a.config.as_deref())?;
+    if let Some(j) = a.jobs {
+        cfg.resources.cpu = j.max(1);
+    }
+    let reg = common::registry(&a.plugins, &cfg)?;
+    let ov = common::overrides(&cfg, &a.sets)?;
+    let plan = common::graph(&a.graph, &reg, &ov)?;
+    let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;
+    let cache = if a.no_cache { None } else { Some(Arc::new(Cache::open(&Cache::default_dir(a.cache_dir.as_deref()))?)) };
+    let scratch = a.out.join(".scratch");
+    let exec = Executor::new(RunOptions { config: cfg, cache, progress: !a.quiet && std::io::stderr().is_terminal(), scratch: scratch.clone() })?;
+    let cancel = exec.cancel_flag();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().worker_threads(2).build()?;
+    let result = rt.block_on(async {
+        tokio::spawn(async move {
+            if tokio::signal::ctrl_c().await.is_ok() {
+                eprintln!("\ninterrupted: finishing running nodes; everything finished is cached (Ctrl-C again to exit now)");
+                cancel.store(true, Ordering::Relaxed);
+                if tokio::signal::ctrl_c().await.is_ok() {
+                    std::process::exit(130);
+                }
+            }
+        });
+        exec.run(&plan, inputs).await
+    })?;
+    let _ = std::fs::remove_dir_all(&scratch);
+    for (name, v) in &result.outputs {
+        write_output(&a.out, name, v).with_context(|| format!("writing graph output `{name}`"))?;
+    }
+    result.report.write(&a.out.join("run.json")).context("writing run.json")?;
+    if !a.quiet {
+        eprint!("{}", result.report.summary_table());
+    }
+    for n in result.report.nodes.iter().filter(|n| n.error.is_some() && n.status == ras_engine::report::NodeStatus::Failed) {
+        eprintln!(
+            "failed: node `{}`{} ({}): {}",
+            n.id,
+            n.object.as_ref().map(|o| format!(" object {o}")).unwrap_or_default(),
+            plan.file.display(),
+            n.error.as_deref().unwrap_or("")
+        );
+    }
+    Ok(match result.report.status {
+        RunStatus::Ok => ExitCode::SUCCESS,
+        RunStatus::Failed => ExitCode::from(2),
+        RunStatus::Interrupted => ExitCode::from(130),
+    })
+}
+
+/// Binds `--input` arguments to the graph's declared inputs.
+pub fn bind_inputs(declared: &[(String, PortType)], args: &[String]) -> Result<BTreeMap<String, Value>> {
+    let mut out = BTreeMap::new();
+    for arg in args {
+        let (name, raw) = match arg.split_once('=') {
+            Some((n, v)) if declared.iter().any(|(d, _)| d == n) => (n.to_string(), v.to_string()),
+            _ if declared.len() == 1 => (declared[0].0.clone(), arg.clone()),
+            _ => bail!(
+                "--input `{arg}`: say which graph input it binds, as NAME=VALUE (graph inputs: {})",
+                declared.iter().map(|(n, t)| format!("{n}: {t}")).collect::<Vec<_>>().join(", ")
+            ),
+        };
+        let ty = &declared.iter().find(|(d, _)| *d == name).expect("matched above").1;
+        let v = match ty {
+            PortType::Path => path_input(Path::new(&raw)).with_context(|| format!("--input {name}: cannot read {raw}"))?,
+            PortType::Text => Value::text(raw),
+            PortType::Scalar => Value::scalar(raw.parse().with_context(|| format!("--input {name}: `{raw}` is not a number"))?),
+            PortType::Json => Value::json(PortType::Json, serde_json::from_str(&raw).with_context(|| format!("--input {name}: not JSON"))?),
+            other => bail!("graph input `{name}` has type {other}, which cannot be given on the command line (use Path and a loader node)"),
+        };
+        out.insert(name, v);
+    }
+    for (name, ty) in declared {
+        if !out.contains_key(name) {
+            bail!("graph input `{name}` ({ty}) was not given: pass --input {name}=...");
+        }
+    }
+    Ok(out)
+}
+
+/// A relative path that stays inside the output folder.
+fn safe_relative(p: &str) -> Option<PathBuf> {
+    let path = Path::new(p);
+    if path.components().all(|c| matches!(c, Component::Normal(_))) && !p.is_empty() {
+        Some(path.to_path_buf())
+    } else {
+        None
+    }
+}
+
+fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(parent) = dest.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    let tmp = dest.with_file_name(format!(".{}.tmp", dest.file_name().and_then(|n| n.to_str()).unwrap_or("out")));
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, dest)
+}
+
+pub fn write_output(out: &Path, name: &str, v: &Value) -> Result<()> {
+    match &v.ty {
+        PortType::Files => {
+            let files = v.meta.get("files").and_then(|f| f.as_array()).context("Files value without a file list")?;
+            for f in files {
+                let rel = f.get("path").and_then(|p| p.as_str()).context("file entry without path")?;
+                let idx = f.get("blob").and_then(|b| b.as_u64()).context("file entry without blob")? as usize;
+                let Some(rel_path) = safe_relative(rel) else { bail!("refusing to write `{rel}`: not a plain relative path") };
+                let bytes = v.blobs.get(idx).context("file entry names a missing blob")?;
+                write_atomic(&out.join(rel_path), bytes)?;
+            }
+        }
+        _ if v.blobs.is_empty() && v.items.iter().all(|i| i.blobs.is_empty() && i.items.is_empty()) => {
+            let json = if v.items.is_empty() { v.meta.clone() } else { serde_json::Value::Array(v.items.iter().map(|i| i.meta.clone()).collect()) };
+            write_atomic(&out.join(format!("{name}.json")), &serde_json::to_vec_pretty(&json)?)?;
+        }
+        _ => write_atomic(&out.join(format!("{name}.rasv")), &v.encode())?,
+    }
+    Ok(())
+}

@@ -1,0 +1,634 @@
+//! The scheduler.
+//!
+//! Every node of a scope becomes a tokio task that awaits the tasks it reads from; the actual
+//! work runs off the async threads — CPU nodes on a bounded rayon pool, GPU and network nodes on
+//! blocking threads — each class gated by a semaphore sized from the config. Independent branches
+//! therefore run concurrently without any explicit wave planning, and a `map` fans out by
+//! instantiating its body once per element, a bounded number of elements at a time.
+//!
+//! Failure semantics: a failed node marks everything downstream `skipped`. Inside a `map`, one
+//! element's failure drops that element from the gathered lists (`objects.on_failure: continue`,
+//! the default) or fails the map (`abort`). Nothing that completed is lost: each node's outputs
+//! are in the cache before its dependants start, so a rerun after any failure or kill resumes.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use futures::future::{BoxFuture, FutureExt, Shared};
+use indicatif::{ProgressBar, ProgressStyle};
+use ras_plugin_api::abi::ResourceClass;
+use ras_plugin_api::{PortType, Value};
+use tokio::sync::Semaphore;
+
+use crate::cache::{ActionEntry, Cache};
+use crate::config::{Config, OnFailure};
+use crate::graph::{Plan, PlanKind, Ref, Scope};
+use crate::hash::{hash_bytes, hash_path, hash_value, Digest, KeyBuilder};
+use crate::node::{NodeContext, NodeInputs, NodeOutputs};
+use crate::params::Params;
+use crate::registry::Registered;
+use crate::report::{NodeRecord, NodeStatus, RunReport, RunStatus};
+use crate::CACHE_SCHEMA_VERSION;
+
+/// A value together with its content hash (computed once, reused by every consumer's key).
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub value: Arc<Value>,
+    pub hash: Digest,
+}
+
+impl Resolved {
+    pub fn new(value: Value) -> Resolved {
+        let hash = hash_value(&value);
+        Resolved { value: Arc::new(value), hash }
+    }
+}
+
+/// Why a node produced nothing.
+#[derive(Clone, Debug)]
+pub struct Failure {
+    pub node: String,
+    pub object: Option<String>,
+    pub message: String,
+}
+
+type Outputs = Arc<BTreeMap<String, Resolved>>;
+type NodeResult = Result<Outputs, Arc<Failure>>;
+type SharedNode = Shared<BoxFuture<'static, NodeResult>>;
+
+/// The futures of one scope instance (the root, or one element of a map).
+struct Env {
+    parent: Option<Arc<Env>>,
+    nodes: HashMap<String, SharedNode>,
+    element: Option<Resolved>,
+    object: Option<String>,
+}
+
+impl Env {
+    fn up(self: &Arc<Env>, n: usize) -> Arc<Env> {
+        let mut e = self.clone();
+        for _ in 0..n {
+            e = e.parent.clone().expect("validated references stay inside the scope chain");
+        }
+        e
+    }
+}
+
+/// Where an input comes from at run time.
+#[derive(Clone)]
+enum Source {
+    Ready(Resolved),
+    Node(SharedNode, String),
+}
+
+impl Source {
+    async fn get(self) -> Result<Resolved, Arc<Failure>> {
+        match self {
+            Source::Ready(r) => Ok(r),
+            Source::Node(f, port) => {
+                let outs = f.await?;
+                Ok(outs.get(&port).cloned().expect("validated ports exist"))
+            }
+        }
+    }
+}
+
+/// Options of one run.
+pub struct RunOptions {
+    pub config: Config,
+    /// `None` disables the cache (`--no-cache`): everything computes, nothing is stored.
+    pub cache: Option<Arc<Cache>>,
+    pub progress: bool,
+    /// Parent of per-node scratch folders.
+    pub scratch: PathBuf,
+}
+
+/// Runs plans. One executor can run many plans (a batch) and share its pools.
+pub struct Executor {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    config: Config,
+    cache: Option<Arc<Cache>>,
+    scratch: PathBuf,
+    cpu_pool: rayon::ThreadPool,
+    cpu: Arc<Semaphore>,
+    gpu: Arc<Semaphore>,
+    net: Arc<Semaphore>,
+    cancel: Arc<AtomicBool>,
+    records: Mutex<Vec<NodeRecord>>,
+    model_digests: Mutex<HashMap<PathBuf, Digest>>,
+    bar: ProgressBar,
+}
+
+/// The outcome of a run: graph outputs that were produced, and the report.
+pub struct RunResult {
+    pub outputs: BTreeMap<String, Arc<Value>>,
+    pub report: RunReport,
+}
+
+impl Executor {
+    pub fn new(opts: RunOptions) -> Result<Executor, std::io::Error> {
+        let r = &opts.config.resources;
+        let cpu_pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(r.cpu.max(1))
+            .thread_name(|i| format!("ras-cpu-{i}"))
+            .build()
+            .map_err(std::io::Error::other)?;
+        let bar = if opts.progress { ProgressBar::new(0) } else { ProgressBar::hidden() };
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {wide_msg}")
+                .expect("static template")
+                .progress_chars("=> "),
+        );
+        Ok(Executor {
+            inner: Arc::new(Inner {
+                cpu: Arc::new(Semaphore::new(r.cpu.max(1))),
+                gpu: Arc::new(Semaphore::new(r.gpu.max(1))),
+                net: Arc::new(Semaphore::new(r.net.max(1))),
+                config: opts.config,
+                cache: opts.cache,
+                scratch: opts.scratch,
+                cpu_pool,
+                cancel: Arc::new(AtomicBool::new(false)),
+                records: Mutex::new(Vec::new()),
+                model_digests: Mutex::new(HashMap::new()),
+                bar,
+            }),
+        })
+    }
+
+    /// A flag that stops the run: no new node starts, and nodes that poll
+    /// [`NodeContext::check_cancelled`] stop early. Completed work stays cached.
+    pub fn cancel_flag(&self) -> Arc<AtomicBool> {
+        self.inner.cancel.clone()
+    }
+
+    /// Records so far (for writing a partial report after an interrupt).
+    pub fn records(&self) -> Vec<NodeRecord> {
+        self.inner.records.lock().expect("records lock").clone()
+    }
+
+    pub async fn run(&self, plan: &Plan, inputs: BTreeMap<String, Value>) -> Result<RunResult, RunError> {
+        let start = Instant::now();
+        self.inner.records.lock().expect("records lock").clear();
+        for (name, ty) in &plan.inputs {
+            let Some(v) = inputs.get(name) else {
+                return Err(RunError::MissingInput { name: name.clone(), ty: ty.clone() });
+            };
+            if &v.ty != ty {
+                return Err(RunError::InputType { name: name.clone(), expected: ty.clone(), found: v.ty.clone() });
+            }
+        }
+        let graph_inputs: Arc<HashMap<String, Resolved>> = Arc::new(inputs.into_iter().map(|(k, v)| (k, Resolved::new(v))).collect());
+        let env = instantiate(&self.inner, &plan.root, None, None, None, &graph_inputs);
+        let results = futures::future::join_all(env.nodes.values().cloned()).await;
+        let mut outputs = BTreeMap::new();
+        for o in &plan.outputs {
+            let src = source_of(&o.source, &env, &graph_inputs);
+            if let Ok(r) = src.get().await {
+                outputs.insert(o.name.clone(), r.value);
+            }
+        }
+        self.inner.bar.finish_and_clear();
+        let interrupted = self.inner.cancel.load(Ordering::Relaxed);
+        let records = self.records();
+        let failed = results.iter().any(|r| r.is_err()) || records.iter().any(|r| r.status == NodeStatus::Failed);
+        let status = if interrupted {
+            RunStatus::Interrupted
+        } else if failed {
+            RunStatus::Failed
+        } else {
+            RunStatus::Ok
+        };
+        let report = RunReport {
+            schema: "ras.run/1".into(),
+            graph: plan.file.display().to_string(),
+            graph_hash: plan.graph_hash.to_hex(),
+            status,
+            seconds: start.elapsed().as_secs_f64(),
+            nodes: records,
+        };
+        Ok(RunResult { outputs, report })
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("graph input `{name}` ({ty}) was not given (pass --input {name}=PATH)")]
+    MissingInput { name: String, ty: PortType },
+    #[error("graph input `{name}` expects {expected}, got {found}")]
+    InputType { name: String, expected: PortType, found: PortType },
+}
+
+fn source_of(r: &Ref, env: &Arc<Env>, inputs: &HashMap<String, Resolved>) -> Source {
+    match r {
+        Ref::GraphInput(n) => Source::Ready(inputs.get(n).cloned().expect("inputs checked before the run")),
+        Ref::Element { up, .. } => Source::Ready(env.up(*up).element.clone().expect("element exists inside maps")),
+        Ref::Node { up, node, port } => {
+            let e = env.up(*up);
+            Source::Node(e.nodes.get(node).cloned().expect("validated node exists"), port.clone())
+        }
+    }
+}
+
+/// Creates (and spawns) the tasks of one scope instance.
+fn instantiate(
+    inner: &Arc<Inner>,
+    scope: &Scope,
+    parent: Option<Arc<Env>>,
+    element: Option<Resolved>,
+    object: Option<String>,
+    inputs: &Arc<HashMap<String, Resolved>>,
+) -> Arc<Env> {
+    // Nodes are in topological order, so every same-scope dependency already has a task when a
+    // node's task is created; `partial` is a snapshot of this scope at that moment.
+    let mut partial = Arc::new(Env { parent, nodes: HashMap::new(), element, object: object.clone() });
+    for node in &scope.nodes {
+        let sources: Vec<(String, Source)> = node.inputs.iter().map(|(p, r)| (p.clone(), source_of(r, &partial, inputs))).collect();
+        let fut: BoxFuture<'static, NodeResult> = match &node.kind {
+            PlanKind::Task { reg, params, cache, type_name } => {
+                inner.bar.inc_length(1);
+                let task = TaskSpec {
+                    path: node.path.clone(),
+                    type_name: type_name.clone(),
+                    reg: reg.clone(),
+                    params: params.clone(),
+                    cache: *cache,
+                    object: object.clone(),
+                    outputs: node.outputs.clone(),
+                };
+                let inner = inner.clone();
+                tokio::spawn(run_task(inner, task, sources)).map(flatten_join).boxed()
+            }
+            PlanKind::Map { scope: body, gather, concurrency, .. } => {
+                let spec = MapSpec {
+                    path: node.path.clone(),
+                    body: body.clone(),
+                    gather: gather.clone(),
+                    concurrency: concurrency.unwrap_or(inner.config.objects.concurrency).max(1),
+                    outputs: node.outputs.clone(),
+                    object: object.clone(),
+                };
+                let inner = inner.clone();
+                let env = partial.clone();
+                let inputs = inputs.clone();
+                tokio::spawn(run_map(inner, spec, sources, env, inputs)).map(flatten_join).boxed()
+            }
+        };
+        let shared = fut.shared();
+        let mut next = Env {
+            parent: partial.parent.clone(),
+            nodes: partial.nodes.clone(),
+            element: partial.element.clone(),
+            object: partial.object.clone(),
+        };
+        next.nodes.insert(node.id.clone(), shared);
+        partial = Arc::new(next);
+    }
+    partial
+}
+
+fn flatten_join(r: Result<NodeResult, tokio::task::JoinError>) -> NodeResult {
+    r.unwrap_or_else(|e| Err(Arc::new(Failure { node: "?".into(), object: None, message: format!("task panicked: {e}") })))
+}
+
+struct TaskSpec {
+    path: String,
+    type_name: String,
+    reg: Registered,
+    params: Params,
+    cache: bool,
+    object: Option<String>,
+    outputs: BTreeMap<String, PortType>,
+}
+
+impl Inner {
+    fn record(&self, rec: NodeRecord) {
+        self.bar.inc(1);
+        self.records.lock().expect("records lock").push(rec);
+    }
+
+    fn model_digest(&self, p: &Path) -> Digest {
+        if let Some(d) = self.model_digests.lock().expect("digest lock").get(p) {
+            return *d;
+        }
+        let d = hash_path(p).unwrap_or_else(|_| hash_bytes(format!("missing:{}", p.display()).as_bytes()));
+        self.model_digests.lock().expect("digest lock").insert(p.to_path_buf(), d);
+        d
+    }
+
+    fn semaphore(&self, class: ResourceClass) -> Arc<Semaphore> {
+        match class {
+            ResourceClass::Cpu => self.cpu.clone(),
+            ResourceClass::Gpu => self.gpu.clone(),
+            ResourceClass::Net => self.net.clone(),
+        }
+    }
+}
+
+async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Source)>) -> NodeResult {
+    let fail = |message: String| Arc::new(Failure { node: task.path.clone(), object: task.object.clone(), message });
+    let mut values: BTreeMap<String, Resolved> = BTreeMap::new();
+    for (port, src) in sources {
+        match src.get().await {
+            Ok(r) => {
+                values.insert(port, r);
+            }
+            Err(upstream) => {
+                inner.record(NodeRecord {
+                    id: task.path.clone(),
+                    object: task.object.clone(),
+                    type_name: task.type_name.clone(),
+                    status: NodeStatus::Skipped,
+                    seconds: 0.0,
+                    saved_seconds: None,
+                    error: Some(format!("upstream `{}` failed", upstream.node)),
+                });
+                return Err(upstream);
+            }
+        }
+    }
+    let start = Instant::now();
+    let manifest = task.reg.manifest().clone();
+    let backend = manifest.backend.as_ref().and_then(|b| inner.config.backend(b)).cloned();
+    // The cache key: everything that determines the outputs, nothing that does not.
+    let mut key = KeyBuilder::new();
+    key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes())
+        .field("type", task.type_name.as_bytes())
+        .field("version", manifest.version.as_bytes())
+        .field("build", task.reg.build_id.as_bytes())
+        .field("params", task.params.canonical_json().as_bytes())
+        .field("backend", serde_json::to_string(&backend).unwrap_or_default().as_bytes());
+    for f in task.reg.node.model_files(backend.as_ref(), &inner.config.base_dir) {
+        key.field("model", inner.model_digest(&f).to_hex().as_bytes());
+    }
+    for (port, r) in &values {
+        key.field("input", port.as_bytes()).field("hash", &r.hash.0);
+    }
+    let key = key.finish();
+    let span = tracing::info_span!("node", node = %task.path, object = task.object.as_deref().unwrap_or("-"), ty = %task.type_name);
+    let cache = if task.cache { inner.cache.clone() } else { None };
+    if let Some(c) = &cache {
+        if let Some(hit) = load_hit(c, &key, &task) {
+            let _e = span.enter();
+            tracing::debug!("cache hit {}", key.short());
+            inner.record(NodeRecord {
+                id: task.path.clone(),
+                object: task.object.clone(),
+                type_name: task.type_name.clone(),
+                status: NodeStatus::Cached,
+                seconds: start.elapsed().as_secs_f64(),
+                saved_seconds: Some(hit.1),
+                error: None,
+            });
+            return Ok(Arc::new(hit.0));
+        }
+    }
+    if inner.cancel.load(Ordering::Relaxed) {
+        return Err(fail("cancelled before start".into()));
+    }
+    let sem = inner.semaphore(manifest.resource);
+    let _permit = sem.acquire_owned().await.expect("semaphores are never closed");
+    inner.bar.set_message(format!("{}{}", task.path, task.object.as_ref().map(|o| format!(" [{o}]")).unwrap_or_default()));
+    let compute_start = Instant::now();
+    let inputs = NodeInputs { values: values.iter().map(|(k, v)| (k.clone(), v.value.clone())).collect() };
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    {
+        let inner2 = inner.clone();
+        let node = task.reg.node.clone();
+        let params = task.params.clone();
+        let path = task.path.clone();
+        let object = task.object.clone();
+        let span = span.clone();
+        let work = move || {
+            let _e = span.enter();
+            let scratch = inner2.scratch.join(path.replace('/', "_"));
+            let base_dir = inner2.config.base_dir.clone();
+            let ctx = NodeContext {
+                node_id: &path,
+                object: object.as_deref(),
+                params: &params,
+                backend: backend.as_ref(),
+                base_dir: &base_dir,
+                scratch: &scratch,
+                cancel: &inner2.cancel,
+                progress: None,
+            };
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| node.run(&ctx, &inputs)));
+            let _ = tx.send(r.map_err(|p| {
+                p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "panic".into())
+            }));
+        };
+        match manifest.resource {
+            ResourceClass::Cpu => inner.cpu_pool.spawn(work),
+            ResourceClass::Gpu | ResourceClass::Net => {
+                tokio::task::spawn_blocking(work);
+            }
+        }
+    }
+    let outcome = rx.await.unwrap_or_else(|_| Err("worker vanished".into()));
+    let seconds = compute_start.elapsed().as_secs_f64();
+    let result: Result<NodeOutputs, String> = match outcome {
+        Ok(Ok(out)) => check_outputs(&task.outputs, out),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(panic) => Err(format!("panicked: {panic}")),
+    };
+    let out = match result {
+        Ok(o) => o,
+        Err(message) => {
+            let _e = span.enter();
+            tracing::error!("failed: {message}");
+            inner.record(NodeRecord {
+                id: task.path.clone(),
+                object: task.object.clone(),
+                type_name: task.type_name.clone(),
+                status: NodeStatus::Failed,
+                seconds,
+                saved_seconds: None,
+                error: Some(message.clone()),
+            });
+            return Err(fail(message));
+        }
+    };
+    let mut resolved = BTreeMap::new();
+    let mut entry = ActionEntry {
+        node_type: task.type_name.clone(),
+        node_path: task.path.clone(),
+        outputs: BTreeMap::new(),
+        seconds,
+        created_unix: Cache::now_unix(),
+    };
+    for (port, v) in out.values {
+        let bytes = v.encode();
+        let hash = hash_bytes(&bytes);
+        if let Some(c) = &cache {
+            if let Err(e) = c.put_encoded(&hash, &bytes) {
+                tracing::warn!("could not store output `{port}` of `{}` in the cache: {e}", task.path);
+            }
+        }
+        entry.outputs.insert(port.clone(), hash.to_hex());
+        resolved.insert(port, Resolved { value: Arc::new(v), hash });
+    }
+    // The action goes in last: an entry exists only once every object it names does.
+    if let Some(c) = &cache {
+        if let Err(e) = c.put_action(&key, &entry) {
+            tracing::warn!("could not record `{}` in the cache: {e}", task.path);
+        }
+    }
+    inner.record(NodeRecord {
+        id: task.path.clone(),
+        object: task.object.clone(),
+        type_name: task.type_name.clone(),
+        status: NodeStatus::Computed,
+        seconds,
+        saved_seconds: None,
+        error: None,
+    });
+    Ok(Arc::new(resolved))
+}
+
+/// A complete, verified cache hit, or `None` (a corrupt or missing object is a miss).
+fn load_hit(cache: &Cache, key: &Digest, task: &TaskSpec) -> Option<(BTreeMap<String, Resolved>, f64)> {
+    let entry = cache.get_action(key)?;
+    let mut out = BTreeMap::new();
+    for (port, ty) in &task.outputs {
+        let hash = Digest::from_hex(entry.outputs.get(port)?)?;
+        match cache.get_value(&hash) {
+            Ok(Some(v)) if &v.ty == ty => {
+                out.insert(port.clone(), Resolved { value: Arc::new(v), hash });
+            }
+            Ok(_) => return None,
+            Err(e) => {
+                tracing::warn!("{e}; recomputing `{}`", task.path);
+                return None;
+            }
+        }
+    }
+    Some((out, entry.seconds))
+}
+
+/// Every declared output present, with its declared type, and nothing else.
+fn check_outputs(declared: &BTreeMap<String, PortType>, out: NodeOutputs) -> Result<NodeOutputs, String> {
+    for (port, ty) in declared {
+        match out.values.get(port) {
+            None => return Err(format!("output port `{port}` was not produced")),
+            Some(v) if &v.ty != ty => return Err(format!("output port `{port}` is declared {ty} but the node produced {}", v.ty)),
+            _ => {}
+        }
+    }
+    if let Some(extra) = out.values.keys().find(|k| !declared.contains_key(*k)) {
+        return Err(format!("produced undeclared output port `{extra}`"));
+    }
+    Ok(out)
+}
+
+struct MapSpec {
+    path: String,
+    body: Scope,
+    gather: Vec<(String, Ref)>,
+    concurrency: usize,
+    outputs: BTreeMap<String, PortType>,
+    object: Option<String>,
+}
+
+/// The object id of an element: its `id` field if it has one, else its index.
+fn object_id(v: &Value, index: usize, parent: Option<&str>) -> String {
+    let own = match v.meta.get("id") {
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(serde_json::Value::Number(n)) => n.to_string(),
+        _ => index.to_string(),
+    };
+    match parent {
+        Some(p) => format!("{p}/{own}"),
+        None => own,
+    }
+}
+
+async fn run_map(
+    inner: Arc<Inner>,
+    spec: MapSpec,
+    sources: Vec<(String, Source)>,
+    env: Arc<Env>,
+    inputs: Arc<HashMap<String, Resolved>>,
+) -> NodeResult {
+    let (_, src) = sources.into_iter().next().expect("a map reads its list");
+    let list = src.get().await?;
+    let items: Vec<Value> = list.value.items.clone();
+    let spec = Arc::new(spec);
+    use futures::stream::StreamExt;
+    let results: Vec<(usize, Result<BTreeMap<String, Resolved>, Arc<Failure>>)> = futures::stream::iter(items.into_iter().enumerate())
+        .map(|(i, item)| {
+            let inner = inner.clone();
+            let spec = spec.clone();
+            let env = env.clone();
+            let inputs = inputs.clone();
+            async move {
+                let object = object_id(&item, i, spec.object.as_deref());
+                let child = instantiate(&inner, &spec.body, Some(env), Some(Resolved::new(item)), Some(object), &inputs);
+                // Wait for the whole body, not just the gathered nodes, so concurrency bounds
+                // real work and a side branch's failure is reported.
+                let all = futures::future::join_all(child.nodes.values().cloned()).await;
+                if let Some(Err(f)) = all.into_iter().find(|r| r.is_err()) {
+                    return (i, Err(f));
+                }
+                let mut out = BTreeMap::new();
+                for (port, r) in &spec.gather {
+                    match source_of(r, &child, &inputs).get().await {
+                        Ok(v) => {
+                            out.insert(port.clone(), v);
+                        }
+                        Err(f) => return (i, Err(f)),
+                    }
+                }
+                (i, Ok(out))
+            }
+        })
+        .buffered(spec.concurrency)
+        .collect()
+        .await;
+    let mut gathered: BTreeMap<String, Vec<Value>> = spec.outputs.keys().map(|k| (k.clone(), Vec::new())).collect();
+    for (i, r) in results {
+        match r {
+            Ok(out) => {
+                for (port, v) in out {
+                    gathered.get_mut(&port).expect("gather ports declared").push((*v.value).clone());
+                }
+            }
+            Err(f) => {
+                tracing::warn!("{} element {i} failed at `{}`: {}", spec.path, f.node, f.message);
+                if inner.config.objects.on_failure == OnFailure::Abort {
+                    return Err(Arc::new(Failure { node: spec.path.clone(), object: f.object.clone(), message: format!("element {i} failed: {}", f.message) }));
+                }
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    for (port, ty) in &spec.outputs {
+        let elem = ty.element().cloned().expect("map outputs are lists");
+        let items = gathered.remove(port).unwrap_or_default();
+        out.insert(port.clone(), Resolved::new(Value::list(elem, items)));
+    }
+    Ok(Arc::new(out))
+}
+
+/// Binds a `Path` graph input: the value carries a digest of the file or folder contents (so
+/// editing the input in place invalidates everything computed from it) and its absolute path
+/// (which nodes read; moving the input is therefore also a change).
+pub fn path_input(path: &Path) -> Result<Value, std::io::Error> {
+    let digest = hash_path(path)?;
+    let abs = std::fs::canonicalize(path)?;
+    Ok(Value::json(
+        PortType::Path,
+        serde_json::json!({ "path": abs.display().to_string(), "digest": digest.to_hex() }),
+    ))
+}
+
+/// The content-independent part of a `Path` value is its location; nodes read it here.
+pub fn path_of(v: &Value) -> Option<PathBuf> {
+    v.meta.get("path").and_then(|p| p.as_str()).map(PathBuf::from)
+}

@@ -1,0 +1,186 @@
+//! A validated graph, ready to run.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use ras_plugin_api::PortType;
+
+use crate::hash::Digest;
+use crate::params::Params;
+use crate::registry::Registered;
+
+/// Where a node input comes from. `up` counts enclosing scopes: 0 is the scope of the node that
+/// holds the reference, 1 its parent, and so on, so the executor resolves references by walking
+/// up its environment chain without name lookups across scopes.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum Ref {
+    GraphInput(String),
+    Element { up: usize, name: String },
+    Node { up: usize, node: String, port: String },
+}
+
+#[derive(Clone)]
+pub struct Plan {
+    pub file: PathBuf,
+    pub description: String,
+    pub inputs: Vec<(String, PortType)>,
+    pub root: Scope,
+    pub outputs: Vec<PlanOutput>,
+    /// Hash of the validated graph (types, params after overrides, wiring), for provenance.
+    pub graph_hash: Digest,
+}
+
+#[derive(Clone, Debug)]
+pub struct PlanOutput {
+    pub name: String,
+    pub source: Ref,
+    pub ty: PortType,
+}
+
+/// The nodes of one scope in a topological order.
+#[derive(Clone, Default)]
+pub struct Scope {
+    pub nodes: Vec<PlanNode>,
+}
+
+#[derive(Clone)]
+pub struct PlanNode {
+    pub id: String,
+    /// Slash-separated path from the root (`objects/pose`), unique in the plan.
+    pub path: String,
+    pub line: Option<usize>,
+    pub kind: PlanKind,
+    pub inputs: Vec<(String, Ref)>,
+    pub outputs: BTreeMap<String, PortType>,
+}
+
+#[derive(Clone)]
+pub enum PlanKind {
+    Task { type_name: String, reg: Registered, params: Params, cache: bool },
+    Map { over: Ref, as_name: String, scope: Scope, gather: Vec<(String, Ref)>, concurrency: Option<usize> },
+}
+
+impl Plan {
+    /// Number of task nodes, counting each map body once.
+    pub fn task_count(&self) -> usize {
+        fn count(s: &Scope) -> usize {
+            s.nodes
+                .iter()
+                .map(|n| match &n.kind {
+                    PlanKind::Task { .. } => 1,
+                    PlanKind::Map { scope, .. } => count(scope),
+                })
+                .sum()
+        }
+        count(&self.root)
+    }
+
+    /// Graphviz DOT of the plan: maps become clusters, edges carry port names and types.
+    pub fn to_dot(&self) -> String {
+        let mut out = String::from("digraph pipeline {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n");
+        for (name, ty) in &self.inputs {
+            out.push_str(&format!("  \"in:{name}\" [shape=ellipse, label=\"{name}\\n{ty}\"];\n"));
+        }
+        let mut scopes: Vec<String> = Vec::new();
+        dot_scope(&self.root, &mut scopes, &mut out, 1);
+        for o in &self.outputs {
+            out.push_str(&format!("  \"out:{}\" [shape=ellipse, label=\"{}\\n{}\"];\n", o.name, o.name, o.ty));
+            out.push_str(&format!("  {} -> \"out:{}\";\n", dot_source(&o.source, &scopes), o.name));
+        }
+        out.push_str("}\n");
+        out
+    }
+
+    /// A plain-text outline of the plan for terminals.
+    pub fn to_text(&self) -> String {
+        let mut out = format!("graph {}\n", self.file.display());
+        if !self.description.is_empty() {
+            out.push_str(&format!("  {}\n", self.description));
+        }
+        for (n, t) in &self.inputs {
+            out.push_str(&format!("  input  ${n}: {t}\n"));
+        }
+        text_scope(&self.root, 1, &mut out);
+        for o in &self.outputs {
+            out.push_str(&format!("  output {}: {} <- {}\n", o.name, o.ty, ref_text(&o.source)));
+        }
+        out
+    }
+}
+
+fn ref_text(r: &Ref) -> String {
+    match r {
+        Ref::GraphInput(n) => format!("${n}"),
+        Ref::Element { name, .. } => format!("${name}"),
+        Ref::Node { node, port, .. } => format!("{node}.{port}"),
+    }
+}
+
+fn text_scope(s: &Scope, depth: usize, out: &mut String) {
+    let pad = "  ".repeat(depth);
+    for n in &s.nodes {
+        match &n.kind {
+            PlanKind::Task { type_name, params, .. } => {
+                out.push_str(&format!("{pad}{} [{}] {}\n", n.id, type_name, params.canonical_json()));
+            }
+            PlanKind::Map { over, as_name, scope, .. } => {
+                out.push_str(&format!("{pad}{} [map over {} as ${}]\n", n.id, ref_text(over), as_name));
+                text_scope(scope, depth + 1, out);
+            }
+        }
+        for (port, r) in &n.inputs {
+            out.push_str(&format!("{pad}    <- {port}: {}\n", ref_text(r)));
+        }
+        for (port, ty) in &n.outputs {
+            out.push_str(&format!("{pad}    -> {port}: {ty}\n"));
+        }
+    }
+}
+
+fn dot_source(r: &Ref, scopes: &[String]) -> String {
+    match r {
+        Ref::GraphInput(n) => format!("\"in:{n}\""),
+        Ref::Element { up, .. } => {
+            let s = scopes.len().checked_sub(*up).map(|i| scopes[..i].join("/")).unwrap_or_default();
+            format!("\"{s}/$element\"")
+        }
+        Ref::Node { up, node, .. } => {
+            let prefix = scopes.len().checked_sub(*up).map(|i| scopes[..i].join("/")).unwrap_or_default();
+            if prefix.is_empty() {
+                format!("\"{node}\"")
+            } else {
+                format!("\"{prefix}/{node}\"")
+            }
+        }
+    }
+}
+
+fn dot_scope(s: &Scope, scopes: &mut Vec<String>, out: &mut String, depth: usize) {
+    let pad = "  ".repeat(depth);
+    for n in &s.nodes {
+        let me = format!("\"{}\"", n.path);
+        match &n.kind {
+            PlanKind::Task { type_name, .. } => {
+                out.push_str(&format!("{pad}{me} [label=\"{}\\n{}\"];\n", n.id, type_name));
+            }
+            PlanKind::Map { over, as_name, scope, gather, .. } => {
+                out.push_str(&format!("{pad}subgraph \"cluster_{}\" {{\n{pad}  label=\"map {} as ${}\";\n", n.path, n.id, as_name));
+                out.push_str(&format!("{pad}  \"{}/$element\" [shape=ellipse, label=\"${}\"];\n", n.path, as_name));
+                out.push_str(&format!("{pad}  {me} [shape=folder, label=\"{} (gather)\"];\n", n.id));
+                scopes.push(n.id.clone());
+                dot_scope(scope, scopes, out, depth + 1);
+                for (port, r) in gather {
+                    out.push_str(&format!("{pad}  {} -> {me} [label=\"{port}\"];\n", dot_source(r, scopes)));
+                }
+                scopes.pop();
+                out.push_str(&format!("{pad}}}\n"));
+                out.push_str(&format!("{pad}{} -> \"{}/$element\";\n", dot_source(over, scopes), n.path));
+            }
+        }
+        if let PlanKind::Task { .. } = n.kind {
+            for (port, r) in &n.inputs {
+                out.push_str(&format!("{pad}{} -> {me} [label=\"{port}\"];\n", dot_source(r, scopes)));
+            }
+        }
+    }
+}

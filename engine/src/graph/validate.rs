@@ -1,0 +1,593 @@
+//! Graph validation: from YAML text to a [`Plan`], or a list of errors that each name the file,
+//! line, node and port.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use indexmap::IndexMap;
+use petgraph::graph::DiGraph;
+use ras_plugin_api::PortType;
+use serde_json::Value as Json;
+
+use super::locate::SourceMap;
+use super::model::{GraphFile, NodeDecl};
+use super::plan::{Plan, PlanKind, PlanNode, PlanOutput, Ref, Scope};
+use crate::hash::KeyBuilder;
+use crate::params::{self, ParamError};
+use crate::registry::Registry;
+
+/// What went wrong, without the location (see [`ValidationError`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ErrorKind {
+    Read(String),
+    Syntax(String),
+    UnsupportedVersion(u32),
+    UnknownNodeType { type_name: String, suggestions: Vec<String> },
+    UnknownPort { port: String, known: Vec<String> },
+    MissingInput { port: String, ty: PortType },
+    TypeMismatch { expected: PortType, found: PortType, source: String },
+    Cycle { nodes: Vec<String> },
+    DuplicateNode,
+    Param(ParamError),
+    UnknownGraphParam { name: String },
+    BadReference { reference: String, reason: String },
+    BadType(String),
+    BadMap(String),
+    BadNodeId,
+    BadOverride { key: String, reason: String },
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ErrorKind::Read(e) => write!(f, "cannot read graph: {e}"),
+            ErrorKind::Syntax(e) => write!(f, "invalid graph YAML: {e}"),
+            ErrorKind::UnsupportedVersion(v) => write!(f, "graph format version {v} is not supported (this build reads version 1)"),
+            ErrorKind::UnknownNodeType { type_name, suggestions } => {
+                write!(f, "unknown node type `{type_name}`")?;
+                if !suggestions.is_empty() {
+                    write!(f, " (did you mean {}?)", suggestions.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "))?;
+                }
+                write!(f, "; `ras plugins list` shows every registered type")
+            }
+            ErrorKind::UnknownPort { port, known } => {
+                write!(f, "unknown port `{port}` (this node has: {})", if known.is_empty() { "none".into() } else { known.join(", ") })
+            }
+            ErrorKind::MissingInput { port, ty } => write!(f, "required input `{port}` ({ty}) is not connected"),
+            ErrorKind::TypeMismatch { expected, found, source } => {
+                write!(f, "type mismatch: expects {expected}, but `{source}` is {found}")
+            }
+            ErrorKind::Cycle { nodes } => write!(f, "cycle: {}", nodes.join(" -> ")),
+            ErrorKind::DuplicateNode => write!(f, "duplicate node id"),
+            ErrorKind::Param(e) => write!(f, "{e}"),
+            ErrorKind::UnknownGraphParam { name } => write!(f, "`${name}` names no graph param (declare it under `params:`)"),
+            ErrorKind::BadReference { reference, reason } => write!(f, "bad reference `{reference}`: {reason}"),
+            ErrorKind::BadType(e) => write!(f, "{e}"),
+            ErrorKind::BadMap(e) => write!(f, "bad map: {e}"),
+            ErrorKind::BadNodeId => write!(f, "node ids are letters, digits, `_` and `-`, starting with a letter or `_`"),
+            ErrorKind::BadOverride { key, reason } => write!(f, "override `{key}`: {reason}"),
+        }
+    }
+}
+
+/// One validation error with everything a user needs to find it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ValidationError {
+    pub file: PathBuf,
+    pub line: Option<usize>,
+    /// Node path (`objects/pose`).
+    pub node: Option<String>,
+    pub port: Option<String>,
+    pub kind: ErrorKind,
+}
+
+impl fmt::Display for ValidationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        write!(f, ":")?;
+        if let Some(n) = &self.node {
+            write!(f, " node `{n}`")?;
+            if let Some(p) = &self.port {
+                write!(f, ", port `{p}`")?;
+            }
+            write!(f, ":")?;
+        } else if let Some(p) = &self.port {
+            write!(f, " `{p}`:")?;
+        }
+        write!(f, " {}", self.kind)
+    }
+}
+
+/// Every error found in one graph (validation continues past the first one).
+#[derive(Clone, Debug)]
+pub struct ValidationErrors(pub Vec<ValidationError>);
+
+impl fmt::Display for ValidationErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, e) in self.0.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{e}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ValidationErrors {}
+
+impl ValidationErrors {
+    pub fn kinds(&self) -> Vec<&ErrorKind> {
+        self.0.iter().map(|e| &e.kind).collect()
+    }
+}
+
+/// Param overrides from `--set` and config `set:`: `name` sets a graph param, `node.param`
+/// (or `map.node.param` inside maps) sets a node param.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides(pub BTreeMap<String, Json>);
+
+pub fn load_graph(path: &Path, registry: &Registry, overrides: &Overrides) -> Result<Plan, ValidationErrors> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        ValidationErrors(vec![ValidationError { file: path.into(), line: None, node: None, port: None, kind: ErrorKind::Read(e.to_string()) }])
+    })?;
+    load_graph_str(&text, path, registry, overrides)
+}
+
+pub fn load_graph_str(text: &str, file: &Path, registry: &Registry, overrides: &Overrides) -> Result<Plan, ValidationErrors> {
+    let mut v = Validator { file: file.to_path_buf(), src: SourceMap::scan(text), registry, errors: Vec::new() };
+    let gf: GraphFile = match serde_yaml_ng::from_str(text) {
+        Ok(g) => g,
+        Err(e) => {
+            let line = e.location().map(|l| l.line());
+            return Err(ValidationErrors(vec![ValidationError { file: file.into(), line, node: None, port: None, kind: ErrorKind::Syntax(e.to_string()) }]));
+        }
+    };
+    let plan = v.graph(&gf, overrides);
+    if v.errors.is_empty() {
+        Ok(plan)
+    } else {
+        Err(ValidationErrors(v.errors))
+    }
+}
+
+struct Validator<'a> {
+    file: PathBuf,
+    src: SourceMap,
+    registry: &'a Registry,
+    errors: Vec<ValidationError>,
+}
+
+/// What validation knows of a scope while checking references into it.
+struct ScopeInfo {
+    /// Node id -> output port -> type.
+    outputs: HashMap<String, BTreeMap<String, PortType>>,
+    /// The element name and type, for map scopes.
+    element: Option<(String, PortType)>,
+}
+
+fn valid_id(id: &str) -> bool {
+    let mut chars = id.chars();
+    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+impl Validator<'_> {
+    fn err(&mut self, yaml_path: &[&str], node: Option<&str>, port: Option<&str>, kind: ErrorKind) {
+        let line = self.src.line_of(yaml_path);
+        self.errors.push(ValidationError { file: self.file.clone(), line, node: node.map(String::from), port: port.map(String::from), kind });
+    }
+
+    fn graph(&mut self, gf: &GraphFile, overrides: &Overrides) -> Plan {
+        if gf.version != 1 {
+            self.err(&["version"], None, None, ErrorKind::UnsupportedVersion(gf.version));
+        }
+        let mut inputs = Vec::new();
+        for (name, ty) in &gf.inputs {
+            match ty.parse::<PortType>() {
+                Ok(t) => inputs.push((name.clone(), t)),
+                Err(e) => self.err(&["inputs", name], None, Some(name), ErrorKind::BadType(e.to_string())),
+            }
+        }
+        // Graph params: defaults, then overrides without a dot.
+        let mut gparams: BTreeMap<String, Json> = gf.params.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut node_overrides: BTreeMap<Vec<String>, BTreeMap<String, Json>> = BTreeMap::new();
+        for (key, value) in &overrides.0 {
+            let parts: Vec<String> = key.split('.').map(String::from).collect();
+            if parts.len() == 1 {
+                if !gparams.contains_key(key) {
+                    self.err(&["params"], None, None, ErrorKind::BadOverride { key: key.clone(), reason: "no such graph param".into() });
+                }
+                gparams.insert(key.clone(), value.clone());
+            } else {
+                let (param, node_path) = parts.split_last().expect("at least two parts");
+                if !node_exists(&gf.nodes, node_path) {
+                    self.err(&["nodes"], None, None, ErrorKind::BadOverride { key: key.clone(), reason: format!("no node `{}`", node_path.join(".")) });
+                }
+                node_overrides.entry(node_path.to_vec()).or_default().insert(param.clone(), value.clone());
+            }
+        }
+        let input_types: HashMap<String, PortType> = inputs.iter().cloned().collect();
+        let mut stack: Vec<ScopeInfo> = Vec::new();
+        let ctx = Ctx { gparams: &gparams, node_overrides: &node_overrides, input_types: &input_types };
+        let root = self.scope(&gf.nodes, &[], &mut stack, None, &ctx);
+        // Graph outputs resolve in the root scope, which the stack no longer holds.
+        stack.push(self.scope_info(&gf.nodes, None, &[]));
+        let mut outputs = Vec::new();
+        for (name, r) in &gf.outputs {
+            if let Some((source, ty)) = self.resolve(r, &stack, &input_types, &["outputs", name], None, Some(name)) {
+                outputs.push(PlanOutput { name: name.clone(), source, ty });
+            }
+        }
+        let mut key = KeyBuilder::new();
+        key.field("graph-version", &gf.version.to_le_bytes());
+        for (n, t) in &inputs {
+            key.field("input", format!("{n}:{t}").as_bytes());
+        }
+        hash_scope(&root, &mut key);
+        for o in &outputs {
+            key.field("output", format!("{}:{:?}", o.name, o.source).as_bytes());
+        }
+        Plan { file: self.file.clone(), description: gf.description.clone(), inputs, root, outputs, graph_hash: key.finish() }
+    }
+
+    /// Output types of the nodes of one scope (structural: a map's outputs depend only on its
+    /// own body, so no ordering is needed).
+    fn scope_info(&self, nodes: &IndexMap<String, NodeDecl>, element: Option<(String, PortType)>, yaml_prefix: &[String]) -> ScopeInfo {
+        let mut outputs = HashMap::new();
+        for (id, decl) in nodes {
+            outputs.insert(id.clone(), self.decl_outputs(decl, yaml_prefix, id));
+        }
+        ScopeInfo { outputs, element }
+    }
+
+    fn decl_outputs(&self, decl: &NodeDecl, yaml_prefix: &[String], id: &str) -> BTreeMap<String, PortType> {
+        if let Some(inner) = &decl.nodes {
+            let mut prefix = yaml_prefix.to_vec();
+            prefix.extend(["nodes".to_string(), id.to_string()]);
+            let mut out = BTreeMap::new();
+            for (port, r) in &decl.outputs {
+                if let Some((node, p)) = r.split_once('.') {
+                    if let Some(d) = inner.get(node) {
+                        if let Some(t) = self.decl_outputs(d, &prefix, node).get(p) {
+                            out.insert(port.clone(), PortType::list_of(t.clone()));
+                        }
+                    }
+                }
+            }
+            out
+        } else if let Some(reg) = decl.ty.as_ref().and_then(|t| self.registry.get(t)) {
+            reg.manifest().outputs.iter().map(|p| (p.name.clone(), p.ty.clone())).collect()
+        } else {
+            BTreeMap::new()
+        }
+    }
+
+    fn resolve(
+        &mut self,
+        r: &str,
+        stack: &[ScopeInfo],
+        inputs: &HashMap<String, PortType>,
+        yaml: &[&str],
+        node: Option<&str>,
+        port: Option<&str>,
+    ) -> Option<(Ref, PortType)> {
+        let bad = |reason: &str| ErrorKind::BadReference { reference: r.to_string(), reason: reason.to_string() };
+        if let Some(name) = r.strip_prefix('$') {
+            for (up, info) in stack.iter().rev().enumerate() {
+                if let Some((n, t)) = &info.element {
+                    if n == name {
+                        return Some((Ref::Element { up, name: name.to_string() }, t.clone()));
+                    }
+                }
+            }
+            if let Some(t) = inputs.get(name) {
+                return Some((Ref::GraphInput(name.to_string()), t.clone()));
+            }
+            let known: Vec<String> = inputs.keys().map(|k| format!("${k}")).collect();
+            self.err(yaml, node, port, bad(&format!("no graph input or map element named `{name}` (graph inputs: {})", if known.is_empty() { "none".into() } else { known.join(", ") })));
+            return None;
+        }
+        let Some((target, out_port)) = r.split_once('.') else {
+            self.err(yaml, node, port, bad("expected `node.port` or `$input`"));
+            return None;
+        };
+        for (up, info) in stack.iter().rev().enumerate() {
+            if let Some(outs) = info.outputs.get(target) {
+                return match outs.get(out_port) {
+                    Some(t) => Some((Ref::Node { up, node: target.to_string(), port: out_port.to_string() }, t.clone())),
+                    None => {
+                        let known: Vec<String> = outs.keys().cloned().collect();
+                        self.err(yaml, node, port, bad(&format!("node `{target}` has no output `{out_port}` (outputs: {})", if known.is_empty() { "none".into() } else { known.join(", ") })));
+                        None
+                    }
+                };
+            }
+        }
+        self.err(yaml, node, port, bad(&format!("no node `{target}` in scope")));
+        None
+    }
+
+    fn scope(
+        &mut self,
+        nodes: &IndexMap<String, NodeDecl>,
+        yaml_prefix: &[String],
+        stack: &mut Vec<ScopeInfo>,
+        element: Option<(String, PortType)>,
+        ctx: &Ctx<'_>,
+    ) -> Scope {
+        let prefix_refs: Vec<&str> = yaml_prefix.iter().map(String::as_str).collect();
+        let mut nodes_path = prefix_refs.clone();
+        nodes_path.push("nodes");
+        for (dup, line) in self.src.duplicates_under(&nodes_path) {
+            self.errors.push(ValidationError { file: self.file.clone(), line: Some(line), node: Some(node_path(yaml_prefix, &dup)), port: None, kind: ErrorKind::DuplicateNode });
+        }
+        stack.push(self.scope_info(nodes, element, yaml_prefix));
+        let mut planned: Vec<PlanNode> = Vec::new();
+        for (id, decl) in nodes {
+            let mut yaml: Vec<String> = yaml_prefix.to_vec();
+            yaml.extend(["nodes".to_string(), id.clone()]);
+            let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+            let path = node_path(yaml_prefix, id);
+            if !valid_id(id) {
+                self.err(&yref, Some(&path), None, ErrorKind::BadNodeId);
+            }
+            if let Some(n) = self.node(id, decl, &yaml, &path, stack, ctx) {
+                planned.push(n);
+            }
+        }
+        stack.pop();
+        let depth = stack.len();
+        self.toposort(planned, yaml_prefix, depth)
+    }
+
+    fn node(&mut self, id: &str, decl: &NodeDecl, yaml: &[String], path: &str, stack: &mut Vec<ScopeInfo>, ctx: &Ctx<'_>) -> Option<PlanNode> {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        let line = self.src.line_of(&yref);
+        match (&decl.ty, &decl.map) {
+            (Some(_), Some(_)) => {
+                self.err(&yref, Some(path), None, ErrorKind::BadMap("a node has either `type` or `map`, not both".into()));
+                None
+            }
+            (None, None) => {
+                self.err(&yref, Some(path), None, ErrorKind::BadMap("a node needs `type` (or `map` with `nodes`)".into()));
+                None
+            }
+            (Some(type_name), None) => {
+                if decl.nodes.is_some() || decl.as_name.is_some() || !decl.outputs.is_empty() || decl.concurrency.is_some() {
+                    self.err(&yref, Some(path), None, ErrorKind::BadMap("`nodes`, `as`, `outputs` and `concurrency` belong to `map` scopes".into()));
+                }
+                let Some(reg) = self.registry.get(type_name).cloned() else {
+                    let mut y = yref.clone();
+                    y.push("type");
+                    self.err(&y, Some(path), None, ErrorKind::UnknownNodeType { type_name: type_name.clone(), suggestions: self.registry.suggest(type_name) });
+                    return None;
+                };
+                let manifest = reg.manifest().clone();
+                // Inputs: unknown ports, references, types, then missing required ports.
+                let mut inputs = Vec::new();
+                for (port, r) in &decl.inputs {
+                    let mut y = yref.clone();
+                    y.extend(["inputs", port.as_str()]);
+                    let Some(spec) = manifest.inputs.iter().find(|p| &p.name == port) else {
+                        self.err(&y, Some(path), Some(port), ErrorKind::UnknownPort { port: port.clone(), known: manifest.inputs.iter().map(|p| format!("{}: {}", p.name, p.ty)).collect() });
+                        continue;
+                    };
+                    if let Some((src, ty)) = self.resolve(r, stack, ctx.input_types, &y, Some(path), Some(port)) {
+                        if ty != spec.ty {
+                            self.err(&y, Some(path), Some(port), ErrorKind::TypeMismatch { expected: spec.ty.clone(), found: ty, source: r.clone() });
+                        }
+                        inputs.push((port.clone(), src));
+                    }
+                }
+                for spec in &manifest.inputs {
+                    if spec.required && !decl.inputs.contains_key(&spec.name) {
+                        let mut y = yref.clone();
+                        y.push("inputs");
+                        self.err(&y, Some(path), Some(&spec.name), ErrorKind::MissingInput { port: spec.name.clone(), ty: spec.ty.clone() });
+                    }
+                }
+                // Params: substitute `$graph_param`, apply overrides, validate.
+                let mut given = serde_json::Map::new();
+                for (k, v) in &decl.params {
+                    let v = match v.as_str().and_then(|s| s.strip_prefix('$')) {
+                        Some(name) => match ctx.gparams.get(name) {
+                            Some(g) => g.clone(),
+                            None => {
+                                let mut y = yref.clone();
+                                y.extend(["params", k.as_str()]);
+                                self.err(&y, Some(path), None, ErrorKind::UnknownGraphParam { name: name.to_string() });
+                                continue;
+                            }
+                        },
+                        None => v.clone(),
+                    };
+                    given.insert(k.clone(), v);
+                }
+                let key: Vec<String> = path.split('/').map(String::from).collect();
+                if let Some(ov) = ctx.node_overrides.get(&key) {
+                    for (k, v) in ov {
+                        given.insert(k.clone(), v.clone());
+                    }
+                }
+                let params = match params::validate(&manifest.params, &given) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        let mut y: Vec<String> = yaml.to_vec();
+                        y.push("params".into());
+                        if let ParamError::Unknown { name, .. } | ParamError::Invalid { name, .. } = &e {
+                            y.push(name.clone());
+                        }
+                        let y: Vec<&str> = y.iter().map(String::as_str).collect();
+                        self.err(&y, Some(path), None, ErrorKind::Param(e));
+                        return None;
+                    }
+                };
+                let cache = decl.cache.unwrap_or(true) && manifest.cacheable;
+                let outputs = manifest.outputs.iter().map(|p| (p.name.clone(), p.ty.clone())).collect();
+                Some(PlanNode { id: id.to_string(), path: path.to_string(), line, kind: PlanKind::Task { type_name: type_name.clone(), reg, params, cache }, inputs, outputs })
+            }
+            (None, Some(over)) => {
+                let mut y = yref.clone();
+                y.push("map");
+                let (over_ref, over_ty) = self.resolve(over, stack, ctx.input_types, &y, Some(path), Some("map"))?;
+                let Some(elem) = over_ty.element().cloned() else {
+                    self.err(&y, Some(path), Some("map"), ErrorKind::BadMap(format!("`{over}` is {over_ty}, not a List")));
+                    return None;
+                };
+                let Some(as_name) = decl.as_name.clone() else {
+                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `as: name` for its element".into()));
+                    return None;
+                };
+                let Some(inner) = &decl.nodes else {
+                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `nodes`".into()));
+                    return None;
+                };
+                if !decl.inputs.is_empty() || !decl.params.is_empty() {
+                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map takes no `inputs` or `params`; its nodes do".into()));
+                }
+                let scope = self.scope(inner, yaml, stack, Some((as_name.clone(), elem)), ctx);
+                // Gathered outputs refer to nodes of the map's own body.
+                stack.push(self.scope_info(inner, None, yaml));
+                let mut gather = Vec::new();
+                let mut outputs = BTreeMap::new();
+                for (port, r) in &decl.outputs {
+                    let mut y = yref.clone();
+                    y.extend(["outputs", port.as_str()]);
+                    let own = r.split_once('.').is_some_and(|(n, _)| inner.contains_key(n));
+                    if !own {
+                        self.err(&y, Some(path), Some(port), ErrorKind::BadMap(format!("map output `{r}` must name a node inside the map")));
+                        continue;
+                    }
+                    if let Some((src, ty)) = self.resolve(r, &stack[stack.len() - 1..], ctx.input_types, &y, Some(path), Some(port)) {
+                        gather.push((port.clone(), src));
+                        outputs.insert(port.clone(), PortType::list_of(ty));
+                    }
+                }
+                stack.pop();
+                if outputs.is_empty() {
+                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `outputs` to gather".into()));
+                }
+                Some(PlanNode {
+                    id: id.to_string(),
+                    path: path.to_string(),
+                    line,
+                    kind: PlanKind::Map { over: over_ref.clone(), as_name, scope, gather, concurrency: decl.concurrency },
+                    inputs: vec![("map".to_string(), over_ref)],
+                    outputs,
+                })
+            }
+        }
+    }
+
+    /// Orders a scope's nodes so every node follows what it reads; reports cycles by name.
+    /// `depth` is the number of scopes enclosing this one.
+    fn toposort(&mut self, nodes: Vec<PlanNode>, yaml_prefix: &[String], depth: usize) -> Scope {
+        let mut g = DiGraph::<usize, ()>::new();
+        let idx: Vec<_> = (0..nodes.len()).map(|i| g.add_node(i)).collect();
+        let by_id: HashMap<&str, usize> = nodes.iter().enumerate().map(|(i, n)| (n.id.as_str(), i)).collect();
+        for (i, n) in nodes.iter().enumerate() {
+            let mut deps = BTreeSet::new();
+            collect_deps(n, 0, &mut deps);
+            for d in deps {
+                if let Some(&j) = by_id.get(d.as_str()) {
+                    g.add_edge(idx[j], idx[i], ());
+                }
+            }
+        }
+        let _ = depth;
+        match petgraph::algo::toposort(&g, None) {
+            Ok(order) => {
+                let mut slots: Vec<Option<PlanNode>> = nodes.into_iter().map(Some).collect();
+                Scope { nodes: order.into_iter().map(|ix| slots[g[ix]].take().expect("each node once")).collect() }
+            }
+            Err(_) => {
+                // Name every node on a cycle (strongly connected components of size > 1, or self loops).
+                for scc in petgraph::algo::tarjan_scc(&g) {
+                    let self_loop = scc.len() == 1 && g.contains_edge(scc[0], scc[0]);
+                    if scc.len() > 1 || self_loop {
+                        let mut names: Vec<String> = scc.iter().map(|ix| nodes[g[*ix]].path.clone()).collect();
+                        names.sort();
+                        names.push(names[0].clone());
+                        let first = names[0].rsplit('/').next().unwrap_or_default().to_string();
+                        let mut y: Vec<&str> = yaml_prefix.iter().map(String::as_str).collect();
+                        y.extend(["nodes", first.as_str()]);
+                        let node = names[0].clone();
+                        self.err(&y, Some(&node), None, ErrorKind::Cycle { nodes: names });
+                    }
+                }
+                Scope { nodes }
+            }
+        }
+    }
+}
+
+struct Ctx<'a> {
+    gparams: &'a BTreeMap<String, Json>,
+    node_overrides: &'a BTreeMap<Vec<String>, BTreeMap<String, Json>>,
+    input_types: &'a HashMap<String, PortType>,
+}
+
+fn node_path(yaml_prefix: &[String], id: &str) -> String {
+    // yaml_prefix is [nodes, a, nodes, b, ...]: the node ids are every second element.
+    let mut parts: Vec<&str> = yaml_prefix.iter().skip(1).step_by(2).map(String::as_str).collect();
+    parts.push(id);
+    parts.join("/")
+}
+
+fn node_exists(nodes: &IndexMap<String, NodeDecl>, path: &[String]) -> bool {
+    match path.split_first() {
+        None => false,
+        Some((first, rest)) => match nodes.get(first) {
+            None => false,
+            Some(d) if rest.is_empty() => d.ty.is_some(),
+            Some(d) => d.nodes.as_ref().is_some_and(|inner| node_exists(inner, rest)),
+        },
+    }
+}
+
+/// Names of same-scope nodes that `n` (or anything nested in it) reads, where `level` is how
+/// deep below that scope the reference sits.
+fn collect_deps(n: &PlanNode, level: usize, out: &mut BTreeSet<String>) {
+    for (_, r) in &n.inputs {
+        if let Ref::Node { up, node, .. } = r {
+            if *up == level {
+                out.insert(node.clone());
+            }
+        }
+    }
+    if let PlanKind::Map { scope, .. } = &n.kind {
+        for inner in &scope.nodes {
+            collect_deps(inner, level + 1, out);
+        }
+    }
+}
+
+fn hash_scope(s: &Scope, key: &mut KeyBuilder) {
+    for n in &s.nodes {
+        key.field("node", n.path.as_bytes());
+        for (p, r) in &n.inputs {
+            key.field("in", format!("{p}={r:?}").as_bytes());
+        }
+        match &n.kind {
+            PlanKind::Task { type_name, params, cache, reg } => {
+                key.field("type", type_name.as_bytes());
+                key.field("version", reg.manifest().version.as_bytes());
+                key.field("params", params.canonical_json().as_bytes());
+                key.field("cache", &[*cache as u8]);
+            }
+            PlanKind::Map { as_name, scope, gather, concurrency, .. } => {
+                key.field("map", as_name.as_bytes());
+                key.field("concurrency", format!("{concurrency:?}").as_bytes());
+                for (p, r) in gather {
+                    key.field("gather", format!("{p}={r:?}").as_bytes());
+                }
+                hash_scope(scope, key);
+            }
+        }
+    }
+}

@@ -1,0 +1,103 @@
+//! The set of node types a graph may use.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use ras_plugin_api::abi::NodeManifest;
+
+use crate::node::Node;
+
+/// Where a node type came from (shown by `ras plugins list`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Origin {
+    Builtin,
+    Plugin { path: PathBuf, plugin: String },
+}
+
+/// A registered node type with its implementation identity.
+#[derive(Clone)]
+pub struct Registered {
+    pub node: Arc<dyn Node>,
+    /// Part of every cache key: changes whenever the implementation's code could have changed
+    /// (a hash of the sources for built-ins, of the library file for plugins).
+    pub build_id: String,
+    pub origin: Origin,
+}
+
+impl Registered {
+    pub fn manifest(&self) -> &NodeManifest {
+        self.node.manifest()
+    }
+}
+
+#[derive(Clone, Default)]
+pub struct Registry {
+    nodes: BTreeMap<String, Registered>,
+}
+
+/// Two registrations claimed the same type name.
+#[derive(Debug, thiserror::Error)]
+#[error("node type `{type_name}` is registered twice ({first:?} and {second:?})")]
+pub struct DuplicateType {
+    pub type_name: String,
+    pub first: Origin,
+    pub second: Origin,
+}
+
+impl Registry {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn register(&mut self, node: Arc<dyn Node>, build_id: &str, origin: Origin) -> Result<(), DuplicateType> {
+        let name = node.manifest().type_name.clone();
+        if let Some(existing) = self.nodes.get(&name) {
+            return Err(DuplicateType { type_name: name, first: existing.origin.clone(), second: origin });
+        }
+        self.nodes.insert(name, Registered { node, build_id: build_id.to_string(), origin });
+        Ok(())
+    }
+
+    /// Registers a built-in node; a duplicate built-in is a programming error.
+    pub fn builtin(&mut self, node: impl Node, build_id: &str) {
+        self.register(Arc::new(node), build_id, Origin::Builtin).expect("built-in node types are unique");
+    }
+
+    pub fn get(&self, type_name: &str) -> Option<&Registered> {
+        self.nodes.get(type_name)
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (&String, &Registered)> {
+        self.nodes.iter()
+    }
+
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Up to three registered names closest to `name`, for "did you mean" hints.
+    pub fn suggest(&self, name: &str) -> Vec<String> {
+        let mut scored: Vec<(usize, &String)> = self.nodes.keys().map(|k| (edit_distance(k, name), k)).collect();
+        scored.sort();
+        scored.into_iter().filter(|(d, _)| *d <= 4).take(3).map(|(_, k)| k.clone()).collect()
+    }
+}
+
+/// Levenshtein distance, for suggestions only.
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb)).min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}

@@ -1,0 +1,119 @@
+//! What a run did: one record per node run, written as `run.json` and printed as a table.
+//!
+//! `run.json` schema (version 1):
+//!
+//! ```json
+//! { "schema": "ras.run/1", "graph": "graphs/replicate.yaml", "graph_hash": "…",
+//!   "status": "ok" | "failed" | "interrupted", "seconds": 12.3,
+//!   "nodes": [ { "id": "objects/pose", "object": "3", "type": "align.render_match_optimize",
+//!                "status": "computed" | "cached" | "failed" | "skipped",
+//!                "seconds": 0.42, "error": null } ] }
+//! ```
+//!
+//! `skipped` marks a node that did not run because something it reads failed. For a `cached`
+//! node, `seconds` is the lookup time and `saved_seconds` the original compute time.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeStatus {
+    Computed,
+    Cached,
+    Failed,
+    Skipped,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct NodeRecord {
+    pub id: String,
+    pub object: Option<String>,
+    #[serde(rename = "type")]
+    pub type_name: String,
+    pub status: NodeStatus,
+    pub seconds: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saved_seconds: Option<f64>,
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    Ok,
+    Failed,
+    Interrupted,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunReport {
+    pub schema: String,
+    pub graph: String,
+    pub graph_hash: String,
+    pub status: RunStatus,
+    pub seconds: f64,
+    pub nodes: Vec<NodeRecord>,
+}
+
+impl RunReport {
+    pub fn count(&self, status: NodeStatus) -> usize {
+        self.nodes.iter().filter(|n| n.status == status).count()
+    }
+
+    /// Writes `run.json` atomically.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?)?;
+        std::fs::rename(&tmp, path)
+    }
+
+    /// The end-of-run table: one row per node type and status (objects aggregated), sorted by
+    /// time, then totals. Rows for single nodes name them; fanned-out rows give counts.
+    pub fn summary_table(&self) -> String {
+        use std::collections::BTreeMap;
+        #[derive(Default)]
+        struct Row {
+            runs: usize,
+            computed: usize,
+            cached: usize,
+            failed: usize,
+            skipped: usize,
+            seconds: f64,
+            saved: f64,
+        }
+        let mut rows: BTreeMap<String, Row> = BTreeMap::new();
+        for n in &self.nodes {
+            let r = rows.entry(n.id.clone()).or_default();
+            r.runs += 1;
+            r.seconds += n.seconds;
+            r.saved += n.saved_seconds.unwrap_or(0.0);
+            match n.status {
+                NodeStatus::Computed => r.computed += 1,
+                NodeStatus::Cached => r.cached += 1,
+                NodeStatus::Failed => r.failed += 1,
+                NodeStatus::Skipped => r.skipped += 1,
+            }
+        }
+        let width = rows.keys().map(|k| k.len()).max().unwrap_or(4).max(4);
+        let mut out = format!("{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9}  {:>9}\n", "node", "runs", "computed", "cached", "failed", "time (s)", "saved (s)");
+        let mut sorted: Vec<_> = rows.into_iter().collect();
+        sorted.sort_by(|a, b| b.1.seconds.total_cmp(&a.1.seconds));
+        for (id, r) in &sorted {
+            let failed = if r.skipped > 0 { format!("{}+{}s", r.failed, r.skipped) } else { r.failed.to_string() };
+            out.push_str(&format!("{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9.3}  {:>9.3}\n", id, r.runs, r.computed, r.cached, failed, r.seconds, r.saved));
+        }
+        out.push_str(&format!(
+            "{} node runs: {} computed, {} cached, {} failed, {} skipped; {:.2} s wall\n",
+            self.nodes.len(),
+            self.count(NodeStatus::Computed),
+            self.count(NodeStatus::Cached),
+            self.count(NodeStatus::Failed),
+            self.count(NodeStatus::Skipped),
+            self.seconds
+        ));
+        out
+    }
+}

@@ -1,1 +1,0 @@
-//! End-to-end tests of the ras binary and engine live in tests/tests/.
