@@ -16,7 +16,7 @@
 //! Performance notes (200 fragments × 50k points in well under a second on 2 cores):
 //! - `r_i` is estimated on a deterministic, evenly strided subsample of at most
 //!   [`DedupParams::radius_samples`] query points (each queried against the *full* cloud, so the
-//!   estimate is unbiased; 4096 samples give a relative standard error well below 1%).
+//!   estimate is unbiased; the default 2048 samples give a relative standard error of about 1%).
 //!   Set it to 0 to use every point.
 //! - Pairs whose bounding boxes are farther apart than `max(tau_i, tau_j)` cannot overlap and are
 //!   skipped without touching their points.
@@ -35,8 +35,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GeomError, Result};
-use crate::spatial_index::KdTree;
+use crate::spatial_index::{KdTree, Probe};
 use crate::union_find::UnionFind;
+
+/// Radius (in units of tau) of the bounded search used for points that miss: large enough
+/// that the resulting lower bound lets several following points skip their search.
+const PROBE_REACH: f32 = 4.0;
 
 /// A lifted track: its category label and its 3D points (world frame).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -54,6 +58,12 @@ pub struct DedupParams {
     pub overlap: f64,
     /// Maximum number of query points used to estimate `r_i`; 0 = all points.
     pub radius_samples: usize,
+    /// Maximum number of points of `P_i` used to estimate `ov(i→j)`; 0 = all points (exact, the
+    /// default). A positive value trades exactness for speed on huge clouds: the sample is an
+    /// even stride over the k-d tree order, i.e. spatially stratified, so 8192 samples estimate
+    /// a fraction to within about ±0.5% (one standard error), which only matters for pairs
+    /// within a hair of the threshold.
+    pub overlap_samples: usize,
 }
 
 impl Default for DedupParams {
@@ -61,7 +71,8 @@ impl Default for DedupParams {
         DedupParams {
             tau_scale: 3.0,
             overlap: 0.5,
-            radius_samples: 4096,
+            radius_samples: 2048,
+            overlap_samples: 0,
         }
     }
 }
@@ -141,7 +152,7 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
     let directed: Vec<f64> = pairs
         .par_iter()
         .flat_map_iter(|&(i, j)| [(i, j), (j, i)])
-        .map(|(a, b)| directed_overlap(&trees[a], &trees[b], taus[a] as f32))
+        .map(|(a, b)| directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples))
         .collect();
 
     let mut uf = UnionFind::new(fragments.len());
@@ -194,8 +205,9 @@ pub fn mean_nn_distance(tree: &KdTree, samples: usize) -> f64 {
     sum / m as f64
 }
 
-/// `ov(src→dst)`: exact fraction of `src` points with a `dst` point strictly within `tau`.
-pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32) -> f64 {
+/// `ov(src→dst)`: fraction of `src` points with a `dst` point strictly within `tau`; exact when
+/// `samples == 0` or `samples >= src.len()`, else estimated on `samples` strided points.
+pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32, samples: usize) -> f64 {
     let n = src.len();
     let Some(bd) = dst.bounds() else { return 0.0 };
     if n == 0 || tau.is_nan() || tau <= 0.0 {
@@ -204,10 +216,20 @@ pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32) -> f64 {
     let tau2 = tau * tau;
     // Safety margin on the lower-bound shortcut so f32 rounding never flips a decision.
     let tau_lb = tau * (1.0 + 1e-5);
+    let witness2 = 0.16 * tau2;
+    let reach = PROBE_REACH * tau;
+    let reach2 = reach * reach;
     let mut last_hit: Option<Point3<f32>> = None;
     let mut last_miss: Option<(Point3<f32>, f32)> = None;
     let mut count = 0usize;
-    for p in src.points() {
+    let all = src.points();
+    let m = if samples == 0 { n } else { samples.min(n) };
+    for k in 0..m {
+        let p = if m == n {
+            &all[k]
+        } else {
+            &all[((k as u128 * n as u128) / m as u128) as usize]
+        };
         if point_box_dist_sq(p, &bd) >= tau2 {
             continue;
         }
@@ -222,16 +244,23 @@ pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32) -> f64 {
                 continue;
             }
         }
-        if let Some((q, d2)) = dst.nearest_until(p, tau2) {
-            if d2 < tau2 {
+        // Stop the search only at a witness well inside tau: a witness close to p is likely to
+        // serve the next (nearby) point too, which keeps the shortcut above effective. The
+        // search radius is bounded at PROBE_REACH·tau: beyond it only a lower bound is needed.
+        match dst.probe(p, witness2, reach2) {
+            Probe::Hit(q, _) => {
                 count += 1;
                 last_hit = Some(q);
-            } else {
-                last_miss = Some((*p, d2.sqrt()));
             }
+            Probe::Nearest(q, d2) if d2 < tau2 => {
+                count += 1;
+                last_hit = Some(q);
+            }
+            Probe::Nearest(_, d2) => last_miss = Some((*p, d2.sqrt())),
+            Probe::Beyond => last_miss = Some((*p, reach)),
         }
     }
-    count as f64 / n as f64
+    count as f64 / m as f64
 }
 
 fn point_box_dist_sq(p: &Point3<f32>, b: &([f32; 3], [f32; 3])) -> f32 {
@@ -315,7 +344,8 @@ mod tests {
                 .filter(|p| b.points.iter().any(|q| (*p - q).norm_squared() < tau * tau))
                 .count() as f64
                 / a.points.len() as f64;
-            assert_eq!(directed_overlap(&ta, &tb, tau), brute, "tau {tau}");
+            assert_eq!(directed_overlap(&ta, &tb, tau, 0), brute, "tau {tau}");
+            assert!((directed_overlap(&ta, &tb, tau, 500) - brute).abs() < 0.05);
         }
     }
 

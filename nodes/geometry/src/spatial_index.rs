@@ -46,6 +46,14 @@ impl Neighbor {
     }
 }
 
+/// Outcome of [`KdTree::probe`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Probe {
+    Hit(Point3<f32>, f32),
+    Nearest(Point3<f32>, f32),
+    Beyond,
+}
+
 /// Static 3D k-d tree. Build once, query from many threads (`&self` queries, `Sync`).
 #[derive(Clone, Debug)]
 pub struct KdTree {
@@ -70,15 +78,28 @@ impl KdTree {
         {
             return Err(GeomError::NonFinite("k-d tree points"));
         }
-        let mut tree = KdTree {
-            points: points.to_vec(),
-            original: (0..points.len() as u32).collect(),
-            nodes: Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1),
-        };
-        if !points.is_empty() {
-            tree.build(0, points.len(), 0);
+        // Build on interleaved (point, index) entries so each swap moves one 16-byte value.
+        let mut entries: Vec<Entry> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Entry {
+                p: [p.x, p.y, p.z],
+                idx: i as u32,
+            })
+            .collect();
+        let mut nodes = Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1);
+        if !entries.is_empty() {
+            let n = entries.len();
+            build(&mut entries, &mut nodes, 0, n, 0);
         }
-        Ok(tree)
+        Ok(KdTree {
+            points: entries
+                .iter()
+                .map(|e| Point3::new(e.p[0], e.p[1], e.p[2]))
+                .collect(),
+            original: entries.iter().map(|e| e.idx).collect(),
+            nodes,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -102,74 +123,6 @@ impl KdTree {
     /// Tight axis-aligned bounds `(min, max)`; `None` when empty.
     pub fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
         self.nodes.first().map(|n| (n.lo, n.hi))
-    }
-
-    fn build(&mut self, start: usize, end: usize, depth: usize) -> u32 {
-        let (lo, hi) = bbox(&self.points[start..end]);
-        let id = self.nodes.len() as u32;
-        self.nodes.push(Node {
-            lo,
-            hi,
-            start: start as u32,
-            end: end as u32,
-            left: NO_CHILD,
-            right: NO_CHILD,
-        });
-        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-        let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
-            0
-        } else if ext[1] >= ext[2] {
-            1
-        } else {
-            2
-        };
-        if end - start <= LEAF_SIZE || ext[axis] <= 0.0 {
-            return id;
-        }
-        let mut mid = if depth < MAX_MIDPOINT_DEPTH {
-            let split = lo[axis] + 0.5 * ext[axis];
-            self.partition(start, end, axis, split)
-        } else {
-            start
-        };
-        if mid == start || mid == end {
-            mid = start + (end - start) / 2;
-            self.median_split(start, end, axis, mid);
-        }
-        let left = self.build(start, mid, depth + 1);
-        let right = self.build(mid, end, depth + 1);
-        self.nodes[id as usize].left = left;
-        self.nodes[id as usize].right = right;
-        id
-    }
-
-    /// Hoare-style partition of `[start, end)`: coordinates `< split` first; returns the boundary.
-    fn partition(&mut self, start: usize, end: usize, axis: usize, split: f32) -> usize {
-        let mut i = start;
-        let mut j = end;
-        while i < j {
-            if self.points[i][axis] < split {
-                i += 1;
-            } else {
-                j -= 1;
-                self.points.swap(i, j);
-                self.original.swap(i, j);
-            }
-        }
-        i
-    }
-
-    fn median_split(&mut self, start: usize, end: usize, axis: usize, mid: usize) {
-        let mut pairs: Vec<(Point3<f32>, u32)> = self.points[start..end]
-            .iter()
-            .copied()
-            .zip(self.original[start..end].iter().copied())
-            .collect();
-        pairs.select_nth_unstable_by(mid - start, |a, b| a.0[axis].total_cmp(&b.0[axis]));
-        for (k, (p, o)) in pairs.into_iter().enumerate() {
-            self.points[start + k] = p;
-            self.original[start + k] = o;
-        }
     }
 
     /// The closest point to `q`; `None` on an empty tree.
@@ -199,18 +152,21 @@ impl KdTree {
         self.search_nearest(q, NO_CHILD, r2, r2).is_some()
     }
 
-    /// Search with early exit: returns as soon as a point with `d² < stop_sq` is found (that
-    /// point, not necessarily the nearest), else the exact nearest point with `d² < limit_sq`.
+    /// Bounded search with early exit, for "is there a point within tau?" loops.
     ///
-    /// Why: deduplication only needs "is there a point within tau", but when there is none the
-    /// exact nearest distance is a useful lower bound for the next query.
-    pub(crate) fn nearest_until(
-        &self,
-        q: &Point3<f32>,
-        stop_sq: f32,
-    ) -> Option<(Point3<f32>, f32)> {
-        self.search_nearest(q, NO_CHILD, stop_sq, f32::INFINITY)
-            .map(|(pos, d)| (self.points[pos], d))
+    /// Returns `Hit(q, d²)` as soon as a point with `d² < stop_sq` is found (not necessarily
+    /// the nearest), else `Nearest(q, d²)` with the exact nearest point if it is closer than
+    /// `sqrt(limit_sq)`, else `Beyond` (no point within `sqrt(limit_sq)`).
+    ///
+    /// Why: deduplication only needs "is there a point within tau", and when there is none a
+    /// lower bound on the distance lets it skip the following nearby queries; bounding the search
+    /// keeps far-away queries cheap.
+    pub(crate) fn probe(&self, q: &Point3<f32>, stop_sq: f32, limit_sq: f32) -> Probe {
+        match self.search_nearest(q, NO_CHILD, stop_sq, limit_sq) {
+            Some((pos, d)) if d < stop_sq => Probe::Hit(self.points[pos], d),
+            Some((pos, d)) => Probe::Nearest(self.points[pos], d),
+            None => Probe::Beyond,
+        }
     }
 
     fn neighbor(&self, pos: usize, d: f32) -> Neighbor {
@@ -354,13 +310,72 @@ impl KdTree {
     }
 }
 
-fn bbox(points: &[Point3<f32>]) -> ([f32; 3], [f32; 3]) {
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    p: [f32; 3],
+    idx: u32,
+}
+
+fn build(entries: &mut [Entry], nodes: &mut Vec<Node>, start: usize, end: usize, depth: usize) -> u32 {
+    let (lo, hi) = bbox(&entries[start..end]);
+    let id = nodes.len() as u32;
+    nodes.push(Node {
+        lo,
+        hi,
+        start: start as u32,
+        end: end as u32,
+        left: NO_CHILD,
+        right: NO_CHILD,
+    });
+    let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+    let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+        0
+    } else if ext[1] >= ext[2] {
+        1
+    } else {
+        2
+    };
+    if end - start <= LEAF_SIZE || ext[axis] <= 0.0 {
+        return id;
+    }
+    let mut mid = if depth < MAX_MIDPOINT_DEPTH {
+        partition(&mut entries[start..end], axis, lo[axis] + 0.5 * ext[axis]) + start
+    } else {
+        start
+    };
+    if mid == start || mid == end {
+        mid = start + (end - start) / 2;
+        entries[start..end]
+            .select_nth_unstable_by(mid - start, |a, b| a.p[axis].total_cmp(&b.p[axis]));
+    }
+    let left = build(entries, nodes, start, mid, depth + 1);
+    let right = build(entries, nodes, mid, end, depth + 1);
+    nodes[id as usize].left = left;
+    nodes[id as usize].right = right;
+    id
+}
+
+/// Branch-free Lomuto partition: entries with coordinate `< split` first; returns their count.
+///
+/// Why branch-free: on point clouds the comparison outcome is unpredictable, and mispredicted
+/// branches dominated the build time.
+fn partition(e: &mut [Entry], axis: usize, split: f32) -> usize {
+    let mut store = 0;
+    for i in 0..e.len() {
+        let less = e[i].p[axis] < split;
+        e.swap(i, store);
+        store += less as usize;
+    }
+    store
+}
+
+fn bbox(entries: &[Entry]) -> ([f32; 3], [f32; 3]) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
+    for e in entries {
         for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
+            lo[k] = lo[k].min(e.p[k]);
+            hi[k] = hi[k].max(e.p[k]);
         }
     }
     (lo, hi)
