@@ -42,20 +42,36 @@ pub fn run(cmd: CacheCmd) -> Result<ExitCode> {
             let s = c.stats();
             println!("cache    {}", s.root.display());
             println!("entries  {}", s.actions);
-            println!("objects  {} ({:.1} MiB)", s.objects, s.object_bytes as f64 / (1024.0 * 1024.0));
+            println!(
+                "objects  {} ({:.1} MiB)",
+                s.objects,
+                s.object_bytes as f64 / (1024.0 * 1024.0)
+            );
             println!("tmp      {}", s.tmp_files);
             Ok(ExitCode::SUCCESS)
         }
         CacheCmd::Verify { cache_dir } => {
             let c = open(&cache_dir)?;
             let r = c.verify();
-            println!("checked {} objects: {} corrupt (removed), {} entries refer to missing objects", r.checked, r.corrupt.len(), r.dangling_actions.len());
+            println!(
+                "checked {} objects: {} corrupt (removed), {} entries refer to missing objects",
+                r.checked,
+                r.corrupt.len(),
+                r.dangling_actions.len()
+            );
             for p in &r.corrupt {
                 println!("  corrupt {}", p.display());
             }
-            Ok(if r.corrupt.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if r.corrupt.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
-        CacheCmd::Gc { cache_dir, older_than_days } => {
+        CacheCmd::Gc {
+            cache_dir,
+            older_than_days,
+        } => {
             let c = open(&cache_dir)?;
             let r = c.gc(older_than_days);
             println!(

@@ -37,14 +37,24 @@ pub enum GraphCmd {
 
 pub fn run(cmd: GraphCmd) -> Result<ExitCode> {
     match cmd {
-        GraphCmd::Check { graphs, config, sets, plugins } => {
+        GraphCmd::Check {
+            graphs,
+            config,
+            sets,
+            plugins,
+        } => {
             let cfg = common::config(config.as_deref())?;
             let reg = common::registry(&plugins, &cfg)?;
             let ov = common::overrides(&cfg, &sets)?;
             let mut bad = 0;
             for g in &graphs {
                 match load_graph(g, &reg, &ov) {
-                    Ok(plan) => println!("ok   {} ({} nodes, hash {})", g.display(), plan.task_count(), plan.graph_hash.short()),
+                    Ok(plan) => println!(
+                        "ok   {} ({} nodes, hash {})",
+                        g.display(),
+                        plan.task_count(),
+                        plan.graph_hash.short()
+                    ),
                     Err(errs) => {
                         bad += 1;
                         println!("FAIL {}", g.display());
@@ -54,9 +64,19 @@ pub fn run(cmd: GraphCmd) -> Result<ExitCode> {
                     }
                 }
             }
-            Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if bad == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
-        GraphCmd::Show { graph, dot, config, sets, plugins } => {
+        GraphCmd::Show {
+            graph,
+            dot,
+            config,
+            sets,
+            plugins,
+        } => {
             let cfg = common::config(config.as_deref())?;
             let reg = common::registry(&plugins, &cfg)?;
             let ov: Overrides = common::overrides(&cfg, &sets)?;

@@ -22,7 +22,11 @@ pub enum PluginsCmd {
 }
 
 pub fn run(cmd: PluginsCmd) -> Result<ExitCode> {
-    let PluginsCmd::List { config, json, plugins } = cmd;
+    let PluginsCmd::List {
+        config,
+        json,
+        plugins,
+    } = cmd;
     let cfg = common::config(config.as_deref())?;
     let reg = common::registry(&plugins, &cfg)?;
     if json {
@@ -36,7 +40,12 @@ pub fn run(cmd: PluginsCmd) -> Result<ExitCode> {
             Origin::Builtin => "built-in".to_string(),
             Origin::Plugin { path, plugin } => format!("plugin {plugin} ({})", path.display()),
         };
-        println!("{name}  v{}  [{origin}]  resource={:?}{}", m.version, m.resource, if m.cacheable { "" } else { "  uncached" });
+        println!(
+            "{name}  v{}  [{origin}]  resource={:?}{}",
+            m.version,
+            m.resource,
+            if m.cacheable { "" } else { "  uncached" }
+        );
         if !m.doc.is_empty() {
             println!("    {}", m.doc);
         }
@@ -44,14 +53,26 @@ pub fn run(cmd: PluginsCmd) -> Result<ExitCode> {
             println!("    backend: backends.{b}");
         }
         for p in &m.inputs {
-            println!("    in   {}: {}{}", p.name, p.ty, if p.required { "" } else { " (optional)" });
+            println!(
+                "    in   {}: {}{}",
+                p.name,
+                p.ty,
+                if p.required { "" } else { " (optional)" }
+            );
         }
         for p in &m.outputs {
             println!("    out  {}: {}", p.name, p.ty);
         }
         for p in &m.params {
-            let kind = serde_json::to_value(&p.kind).ok().and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(String::from)).unwrap_or_default();
-            let default = p.default.as_ref().map(|d| format!(" = {d}")).unwrap_or_else(|| " (required)".into());
+            let kind = serde_json::to_value(&p.kind)
+                .ok()
+                .and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(String::from))
+                .unwrap_or_default();
+            let default = p
+                .default
+                .as_ref()
+                .map(|d| format!(" = {d}"))
+                .unwrap_or_else(|| " (required)".into());
             println!("    param {}: {kind}{default}  {}", p.name, p.doc);
         }
     }

@@ -72,12 +72,27 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let ov = common::overrides(&cfg, &a.sets)?;
     let plan = common::graph(&a.graph, &reg, &ov)?;
     let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output folder {}", a.out.display()))?;
-    let cache = if a.no_cache { None } else { Some(Arc::new(Cache::open(&Cache::default_dir(a.cache_dir.as_deref()))?)) };
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
+    let cache = if a.no_cache {
+        None
+    } else {
+        Some(Arc::new(Cache::open(&Cache::default_dir(
+            a.cache_dir.as_deref(),
+        ))?))
+    };
     let scratch = a.out.join(".scratch");
-    let exec = Executor::new(RunOptions { config: cfg, cache, progress: !a.quiet && std::io::stderr().is_terminal(), scratch: scratch.clone() })?;
+    let exec = Executor::new(RunOptions {
+        config: cfg,
+        cache,
+        progress: !a.quiet && std::io::stderr().is_terminal(),
+        scratch: scratch.clone(),
+    })?;
     let cancel = exec.cancel_flag();
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().worker_threads(2).build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .worker_threads(2)
+        .build()?;
     let result = rt.block_on(async {
         tokio::spawn(async move {
             if tokio::signal::ctrl_c().await.is_ok() {
@@ -94,15 +109,26 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     for (name, v) in &result.outputs {
         write_output(&a.out, name, v).with_context(|| format!("writing graph output `{name}`"))?;
     }
-    result.report.write(&a.out.join("run.json")).context("writing run.json")?;
+    result
+        .report
+        .write(&a.out.join("run.json"))
+        .context("writing run.json")?;
     if !a.quiet {
         eprint!("{}", result.report.summary_table());
     }
-    for n in result.report.nodes.iter().filter(|n| n.error.is_some() && n.status == ras_engine::report::NodeStatus::Failed) {
+    for n in result
+        .report
+        .nodes
+        .iter()
+        .filter(|n| n.error.is_some() && n.status == ras_engine::report::NodeStatus::Failed)
+    {
         eprintln!(
             "failed: node `{}`{} ({}): {}",
             n.id,
-            n.object.as_ref().map(|o| format!(" object {o}")).unwrap_or_default(),
+            n.object
+                .as_ref()
+                .map(|o| format!(" object {o}"))
+                .unwrap_or_default(),
             plan.file.display(),
             n.error.as_deref().unwrap_or("")
         );
@@ -115,18 +141,27 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
 }
 
 /// Binds `--input` arguments to the graph's declared inputs.
-pub fn bind_inputs(declared: &[(String, PortType)], args: &[String]) -> Result<BTreeMap<String, Value>> {
+pub fn bind_inputs(
+    declared: &[(String, PortType)],
+    args: &[String],
+) -> Result<BTreeMap<String, Value>> {
     let mut out = BTreeMap::new();
     for arg in args {
         let (name, raw) = match arg.split_once('=') {
             Some((n, v)) if declared.iter().any(|(d, _)| d == n) => (n.to_string(), v.to_string()),
             _ if declared.len() == 1 => (declared[0].0.clone(), arg.clone()),
-            _ => bail!(
+            _ => {
+                bail!(
                 "--input `{arg}`: say which graph input it binds, as NAME=VALUE (graph inputs: {})",
                 declared.iter().map(|(n, t)| format!("{n}: {t}")).collect::<Vec<_>>().join(", ")
-            ),
+            )
+            }
         };
-        let ty = &declared.iter().find(|(d, _)| *d == name).expect("matched above").1;
+        let ty = &declared
+            .iter()
+            .find(|(d, _)| *d == name)
+            .expect("matched above")
+            .1;
         let v = match ty {
             PortType::Path => path_input(Path::new(&raw)).with_context(|| format!("--input {name}: cannot read {raw}"))?,
             PortType::Text => Value::text(raw),
@@ -158,7 +193,10 @@ fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(parent) = dest.parent() {
         std::fs::create_dir_all(parent)?;
     }
-    let tmp = dest.with_file_name(format!(".{}.tmp", dest.file_name().and_then(|n| n.to_str()).unwrap_or("out")));
+    let tmp = dest.with_file_name(format!(
+        ".{}.tmp",
+        dest.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+    ));
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, dest)
 }
@@ -166,18 +204,44 @@ fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
 pub fn write_output(out: &Path, name: &str, v: &Value) -> Result<()> {
     match &v.ty {
         PortType::Files => {
-            let files = v.meta.get("files").and_then(|f| f.as_array()).context("Files value without a file list")?;
+            let files = v
+                .meta
+                .get("files")
+                .and_then(|f| f.as_array())
+                .context("Files value without a file list")?;
             for f in files {
-                let rel = f.get("path").and_then(|p| p.as_str()).context("file entry without path")?;
-                let idx = f.get("blob").and_then(|b| b.as_u64()).context("file entry without blob")? as usize;
-                let Some(rel_path) = safe_relative(rel) else { bail!("refusing to write `{rel}`: not a plain relative path") };
-                let bytes = v.blobs.get(idx).context("file entry names a missing blob")?;
+                let rel = f
+                    .get("path")
+                    .and_then(|p| p.as_str())
+                    .context("file entry without path")?;
+                let idx = f
+                    .get("blob")
+                    .and_then(|b| b.as_u64())
+                    .context("file entry without blob")? as usize;
+                let Some(rel_path) = safe_relative(rel) else {
+                    bail!("refusing to write `{rel}`: not a plain relative path")
+                };
+                let bytes = v
+                    .blobs
+                    .get(idx)
+                    .context("file entry names a missing blob")?;
                 write_atomic(&out.join(rel_path), bytes)?;
             }
         }
-        _ if v.blobs.is_empty() && v.items.iter().all(|i| i.blobs.is_empty() && i.items.is_empty()) => {
-            let json = if v.items.is_empty() { v.meta.clone() } else { serde_json::Value::Array(v.items.iter().map(|i| i.meta.clone()).collect()) };
-            write_atomic(&out.join(format!("{name}.json")), &serde_json::to_vec_pretty(&json)?)?;
+        _ if v.blobs.is_empty()
+            && v.items
+                .iter()
+                .all(|i| i.blobs.is_empty() && i.items.is_empty()) =>
+        {
+            let json = if v.items.is_empty() {
+                v.meta.clone()
+            } else {
+                serde_json::Value::Array(v.items.iter().map(|i| i.meta.clone()).collect())
+            };
+            write_atomic(
+                &out.join(format!("{name}.json")),
+                &serde_json::to_vec_pretty(&json)?,
+            )?;
         }
         _ => write_atomic(&out.join(format!("{name}.rasv")), &v.encode())?,
     }

@@ -16,7 +16,13 @@ use crate::PluginArgs;
 pub fn registry(plugins: &PluginArgs, config: &Config) -> Result<Registry> {
     let mut reg = ras_nodes::builtin_registry();
     let mut libs: Vec<PathBuf> = plugins.plugins.clone();
-    libs.extend(config.plugins.iter().map(|p| if p.is_absolute() { p.clone() } else { config.base_dir.join(p) }));
+    libs.extend(config.plugins.iter().map(|p| {
+        if p.is_absolute() {
+            p.clone()
+        } else {
+            config.base_dir.join(p)
+        }
+    }));
     libs.extend(plugins_from_env());
     for lib in libs {
         load_plugin(&lib, &mut reg)?;
@@ -35,7 +41,9 @@ pub fn config(path: Option<&Path>) -> Result<Config> {
 pub fn overrides(config: &Config, sets: &[String]) -> Result<Overrides> {
     let mut map: BTreeMap<String, serde_json::Value> = config.set.clone();
     for s in sets {
-        let (k, v) = s.split_once('=').with_context(|| format!("--set `{s}`: expected KEY=VALUE (for example keyframes.k=30)"))?;
+        let (k, v) = s.split_once('=').with_context(|| {
+            format!("--set `{s}`: expected KEY=VALUE (for example keyframes.k=30)")
+        })?;
         map.insert(k.trim().to_string(), parse_cli_value(v.trim()));
     }
     Ok(Overrides(map))

@@ -10,7 +10,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-const ABOUT: &str = "ReplicateAnyScene: turn a casual RGB video of a room into a compositional 3D scene.";
+const ABOUT: &str =
+    "ReplicateAnyScene: turn a casual RGB video of a room into a compositional 3D scene.";
 
 const LONG_ABOUT: &str = "\
 ReplicateAnyScene: turn a casual RGB video of a room into a compositional 3D scene — one
@@ -79,7 +80,11 @@ fn init_tracing(verbose: u8) {
         _ => "trace",
     };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
 }
 
 fn main() -> std::process::ExitCode {

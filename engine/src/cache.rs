@@ -77,7 +77,10 @@ pub struct Cache {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> CacheError + '_ {
-    move |source| CacheError::Io { path: path.to_path_buf(), source }
+    move |source| CacheError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 impl Cache {
@@ -105,7 +108,10 @@ impl Cache {
             let p = root.join(sub);
             std::fs::create_dir_all(&p).map_err(io_err(&p))?;
         }
-        Ok(Cache { root, counter: AtomicU64::new(0) })
+        Ok(Cache {
+            root,
+            counter: AtomicU64::new(0),
+        })
     }
 
     pub fn root(&self) -> &Path {
@@ -119,13 +125,23 @@ impl Cache {
 
     fn action_path(&self, key: &Digest) -> PathBuf {
         let hex = key.to_hex();
-        self.root.join("actions").join(&hex[..2]).join(format!("{hex}.json"))
+        self.root
+            .join("actions")
+            .join(&hex[..2])
+            .join(format!("{hex}.json"))
     }
 
     /// Writes `bytes` to `dest` atomically (temporary name in the same filesystem, then rename).
     fn write_atomic(&self, dest: &Path, bytes: &[u8]) -> Result<(), CacheError> {
         let n = self.counter.fetch_add(1, Ordering::Relaxed);
-        let tmp = self.root.join("tmp").join(format!("{}-{n}-{:?}.tmp", std::process::id(), std::thread::current().id()).replace(['(', ')'], ""));
+        let tmp = self.root.join("tmp").join(
+            format!(
+                "{}-{n}-{:?}.tmp",
+                std::process::id(),
+                std::thread::current().id()
+            )
+            .replace(['(', ')'], ""),
+        );
         std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
         if let Some(parent) = dest.parent() {
             std::fs::create_dir_all(parent).map_err(io_err(parent))?;
@@ -160,13 +176,19 @@ impl Cache {
         let actual = hash_bytes(&bytes);
         if &actual != hash {
             let _ = std::fs::remove_file(&p);
-            return Err(CacheError::Corrupt { path: p, reason: format!("content hashes to {}", actual.short()) });
+            return Err(CacheError::Corrupt {
+                path: p,
+                reason: format!("content hashes to {}", actual.short()),
+            });
         }
         match Value::decode(&bytes) {
             Ok(v) => Ok(Some(v)),
             Err(e) => {
                 let _ = std::fs::remove_file(&p);
-                Err(CacheError::Corrupt { path: p, reason: e.to_string() })
+                Err(CacheError::Corrupt {
+                    path: p,
+                    reason: e.to_string(),
+                })
             }
         }
     }
@@ -191,13 +213,18 @@ impl Cache {
     }
 
     pub fn now_unix() -> u64 {
-        SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+        SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0)
     }
 
     fn files(&self, sub: &str) -> Vec<PathBuf> {
         let mut out = Vec::new();
         let base = self.root.join(sub);
-        let Ok(dirs) = std::fs::read_dir(&base) else { return out };
+        let Ok(dirs) = std::fs::read_dir(&base) else {
+            return out;
+        };
         for d in dirs.flatten() {
             let p = d.path();
             if p.is_dir() {
@@ -217,7 +244,11 @@ impl Cache {
         CacheStats {
             root: self.root.clone(),
             actions: self.files("actions").len(),
-            object_bytes: objects.iter().filter_map(|p| p.metadata().ok()).map(|m| m.len()).sum(),
+            object_bytes: objects
+                .iter()
+                .filter_map(|p| p.metadata().ok())
+                .map(|m| m.len())
+                .sum(),
             objects: objects.len(),
             tmp_files: self.files("tmp").len(),
         }
@@ -229,7 +260,10 @@ impl Cache {
         let mut r = VerifyReport::default();
         for p in self.files("objects") {
             r.checked += 1;
-            let name = p.file_name().and_then(|n| n.to_str()).and_then(Digest::from_hex);
+            let name = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(Digest::from_hex);
             let ok = match (name, std::fs::read(&p)) {
                 (Some(d), Ok(bytes)) => hash_bytes(&bytes) == d,
                 _ => false,
@@ -240,9 +274,13 @@ impl Cache {
             }
         }
         for p in self.files("actions") {
-            let entry: Option<ActionEntry> = std::fs::read(&p).ok().and_then(|b| serde_json::from_slice(&b).ok());
+            let entry: Option<ActionEntry> = std::fs::read(&p)
+                .ok()
+                .and_then(|b| serde_json::from_slice(&b).ok());
             let complete = entry.is_some_and(|e| {
-                e.outputs.values().all(|h| Digest::from_hex(h).is_some_and(|d| self.object_path(&d).exists()))
+                e.outputs
+                    .values()
+                    .all(|h| Digest::from_hex(h).is_some_and(|d| self.object_path(&d).exists()))
             });
             if !complete {
                 r.dangling_actions.push(p);
@@ -263,10 +301,16 @@ impl Cache {
         let now = Self::now_unix();
         let mut live: BTreeSet<String> = BTreeSet::new();
         for p in self.files("actions") {
-            let entry: Option<ActionEntry> = std::fs::read(&p).ok().and_then(|b| serde_json::from_slice(&b).ok());
+            let entry: Option<ActionEntry> = std::fs::read(&p)
+                .ok()
+                .and_then(|b| serde_json::from_slice(&b).ok());
             let keep = entry.as_ref().is_some_and(|e| {
-                let fresh = max_age_days.is_none_or(|d| now.saturating_sub(e.created_unix) <= d * 86_400);
-                let complete = e.outputs.values().all(|h| Digest::from_hex(h).is_some_and(|d| self.object_path(&d).exists()));
+                let fresh =
+                    max_age_days.is_none_or(|d| now.saturating_sub(e.created_unix) <= d * 86_400);
+                let complete = e
+                    .outputs
+                    .values()
+                    .all(|h| Digest::from_hex(h).is_some_and(|d| self.object_path(&d).exists()));
                 fresh && complete
             });
             if keep {
@@ -276,7 +320,11 @@ impl Cache {
             }
         }
         for p in self.files("objects") {
-            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+            let name = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
             if !live.contains(&name) {
                 let len = p.metadata().map(|m| m.len()).unwrap_or(0);
                 if std::fs::remove_file(&p).is_ok() {
@@ -326,7 +374,11 @@ mod tests {
         bytes[last] ^= 0xff;
         std::fs::write(&p, bytes).unwrap();
         assert!(matches!(c.get_value(&h), Err(CacheError::Corrupt { .. })));
-        assert_eq!(c.get_value(&h).unwrap(), None, "corrupt objects are removed");
+        assert_eq!(
+            c.get_value(&h).unwrap(),
+            None,
+            "corrupt objects are removed"
+        );
     }
 
     #[test]

@@ -66,12 +66,18 @@ pub struct Resources {
 
 impl Default for Resources {
     fn default() -> Self {
-        Resources { cpu: cores(), gpu: 1, net: 4 }
+        Resources {
+            cpu: cores(),
+            gpu: 1,
+            net: 4,
+        }
     }
 }
 
 fn cores() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(2)
 }
 fn one() -> usize {
     1
@@ -93,7 +99,10 @@ pub struct ObjectPolicy {
 
 impl Default for ObjectPolicy {
     fn default() -> Self {
-        ObjectPolicy { concurrency: 4, on_failure: OnFailure::Continue }
+        ObjectPolicy {
+            concurrency: 4,
+            on_failure: OnFailure::Continue,
+        }
     }
 }
 
@@ -111,17 +120,28 @@ pub enum OnFailure {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read config {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("config {path}: {message}")]
     Parse { path: PathBuf, message: String },
 }
 
 impl Config {
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
-        let mut c: Config = serde_yaml_ng::from_str(&text)
-            .map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
-        c.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.into(),
+            source,
+        })?;
+        let mut c: Config = serde_yaml_ng::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        c.base_dir = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
         if c.base_dir.as_os_str().is_empty() {
             c.base_dir = PathBuf::from(".");
         }

@@ -43,7 +43,10 @@ pub struct Resolved {
 impl Resolved {
     pub fn new(value: Value) -> Resolved {
         let hash = hash_value(&value);
-        Resolved { value: Arc::new(value), hash }
+        Resolved {
+            value: Arc::new(value),
+            hash,
+        }
     }
 }
 
@@ -71,7 +74,10 @@ impl Env {
     fn up(self: &Arc<Env>, n: usize) -> Arc<Env> {
         let mut e = self.clone();
         for _ in 0..n {
-            e = e.parent.clone().expect("validated references stay inside the scope chain");
+            e = e
+                .parent
+                .clone()
+                .expect("validated references stay inside the scope chain");
         }
         e
     }
@@ -139,11 +145,17 @@ impl Executor {
             .thread_name(|i| format!("ras-cpu-{i}"))
             .build()
             .map_err(std::io::Error::other)?;
-        let bar = if opts.progress { ProgressBar::new(0) } else { ProgressBar::hidden() };
+        let bar = if opts.progress {
+            ProgressBar::new(0)
+        } else {
+            ProgressBar::hidden()
+        };
         bar.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {wide_msg}")
-                .expect("static template")
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {wide_msg}",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
         );
         Ok(Executor {
             inner: Arc::new(Inner {
@@ -173,18 +185,34 @@ impl Executor {
         self.inner.records.lock().expect("records lock").clone()
     }
 
-    pub async fn run(&self, plan: &Plan, inputs: BTreeMap<String, Value>) -> Result<RunResult, RunError> {
+    pub async fn run(
+        &self,
+        plan: &Plan,
+        inputs: BTreeMap<String, Value>,
+    ) -> Result<RunResult, RunError> {
         let start = Instant::now();
         self.inner.records.lock().expect("records lock").clear();
         for (name, ty) in &plan.inputs {
             let Some(v) = inputs.get(name) else {
-                return Err(RunError::MissingInput { name: name.clone(), ty: ty.clone() });
+                return Err(RunError::MissingInput {
+                    name: name.clone(),
+                    ty: ty.clone(),
+                });
             };
             if &v.ty != ty {
-                return Err(RunError::InputType { name: name.clone(), expected: ty.clone(), found: v.ty.clone() });
+                return Err(RunError::InputType {
+                    name: name.clone(),
+                    expected: ty.clone(),
+                    found: v.ty.clone(),
+                });
             }
         }
-        let graph_inputs: Arc<HashMap<String, Resolved>> = Arc::new(inputs.into_iter().map(|(k, v)| (k, Resolved::new(v))).collect());
+        let graph_inputs: Arc<HashMap<String, Resolved>> = Arc::new(
+            inputs
+                .into_iter()
+                .map(|(k, v)| (k, Resolved::new(v)))
+                .collect(),
+        );
         let env = instantiate(&self.inner, &plan.root, None, None, None, &graph_inputs);
         let results = futures::future::join_all(env.nodes.values().cloned()).await;
         let mut outputs = BTreeMap::new();
@@ -197,7 +225,8 @@ impl Executor {
         self.inner.bar.finish_and_clear();
         let interrupted = self.inner.cancel.load(Ordering::Relaxed);
         let records = self.records();
-        let failed = results.iter().any(|r| r.is_err()) || records.iter().any(|r| r.status == NodeStatus::Failed);
+        let failed = results.iter().any(|r| r.is_err())
+            || records.iter().any(|r| r.status == NodeStatus::Failed);
         let status = if interrupted {
             RunStatus::Interrupted
         } else if failed {
@@ -222,16 +251,33 @@ pub enum RunError {
     #[error("graph input `{name}` ({ty}) was not given (pass --input {name}=PATH)")]
     MissingInput { name: String, ty: PortType },
     #[error("graph input `{name}` expects {expected}, got {found}")]
-    InputType { name: String, expected: PortType, found: PortType },
+    InputType {
+        name: String,
+        expected: PortType,
+        found: PortType,
+    },
 }
 
 fn source_of(r: &Ref, env: &Arc<Env>, inputs: &HashMap<String, Resolved>) -> Source {
     match r {
-        Ref::GraphInput(n) => Source::Ready(inputs.get(n).cloned().expect("inputs checked before the run")),
-        Ref::Element { up, .. } => Source::Ready(env.up(*up).element.clone().expect("element exists inside maps")),
+        Ref::GraphInput(n) => Source::Ready(
+            inputs
+                .get(n)
+                .cloned()
+                .expect("inputs checked before the run"),
+        ),
+        Ref::Element { up, .. } => Source::Ready(
+            env.up(*up)
+                .element
+                .clone()
+                .expect("element exists inside maps"),
+        ),
         Ref::Node { up, node, port } => {
             let e = env.up(*up);
-            Source::Node(e.nodes.get(node).cloned().expect("validated node exists"), port.clone())
+            Source::Node(
+                e.nodes.get(node).cloned().expect("validated node exists"),
+                port.clone(),
+            )
         }
     }
 }
@@ -247,11 +293,25 @@ fn instantiate(
 ) -> Arc<Env> {
     // Nodes are in topological order, so every same-scope dependency already has a task when a
     // node's task is created; `partial` is a snapshot of this scope at that moment.
-    let mut partial = Arc::new(Env { parent, nodes: HashMap::new(), element, object: object.clone() });
+    let mut partial = Arc::new(Env {
+        parent,
+        nodes: HashMap::new(),
+        element,
+        object: object.clone(),
+    });
     for node in &scope.nodes {
-        let sources: Vec<(String, Source)> = node.inputs.iter().map(|(p, r)| (p.clone(), source_of(r, &partial, inputs))).collect();
+        let sources: Vec<(String, Source)> = node
+            .inputs
+            .iter()
+            .map(|(p, r)| (p.clone(), source_of(r, &partial, inputs)))
+            .collect();
         let fut: BoxFuture<'static, NodeResult> = match &node.kind {
-            PlanKind::Task { reg, params, cache, type_name } => {
+            PlanKind::Task {
+                reg,
+                params,
+                cache,
+                type_name,
+            } => {
                 inner.bar.inc_length(1);
                 let task = TaskSpec {
                     path: node.path.clone(),
@@ -263,21 +323,32 @@ fn instantiate(
                     outputs: node.outputs.clone(),
                 };
                 let inner = inner.clone();
-                tokio::spawn(run_task(inner, task, sources)).map(flatten_join).boxed()
+                tokio::spawn(run_task(inner, task, sources))
+                    .map(flatten_join)
+                    .boxed()
             }
-            PlanKind::Map { scope: body, gather, concurrency, .. } => {
+            PlanKind::Map {
+                scope: body,
+                gather,
+                concurrency,
+                ..
+            } => {
                 let spec = MapSpec {
                     path: node.path.clone(),
                     body: body.clone(),
                     gather: gather.clone(),
-                    concurrency: concurrency.unwrap_or(inner.config.objects.concurrency).max(1),
+                    concurrency: concurrency
+                        .unwrap_or(inner.config.objects.concurrency)
+                        .max(1),
                     outputs: node.outputs.clone(),
                     object: object.clone(),
                 };
                 let inner = inner.clone();
                 let env = partial.clone();
                 let inputs = inputs.clone();
-                tokio::spawn(run_map(inner, spec, sources, env, inputs)).map(flatten_join).boxed()
+                tokio::spawn(run_map(inner, spec, sources, env, inputs))
+                    .map(flatten_join)
+                    .boxed()
             }
         };
         let shared = fut.shared();
@@ -294,7 +365,13 @@ fn instantiate(
 }
 
 fn flatten_join(r: Result<NodeResult, tokio::task::JoinError>) -> NodeResult {
-    r.unwrap_or_else(|e| Err(Arc::new(Failure { node: "?".into(), object: None, message: format!("task panicked: {e}") })))
+    r.unwrap_or_else(|e| {
+        Err(Arc::new(Failure {
+            node: "?".into(),
+            object: None,
+            message: format!("task panicked: {e}"),
+        }))
+    })
 }
 
 struct TaskSpec {
@@ -317,8 +394,12 @@ impl Inner {
         if let Some(d) = self.model_digests.lock().expect("digest lock").get(p) {
             return *d;
         }
-        let d = hash_path(p).unwrap_or_else(|_| hash_bytes(format!("missing:{}", p.display()).as_bytes()));
-        self.model_digests.lock().expect("digest lock").insert(p.to_path_buf(), d);
+        let d = hash_path(p)
+            .unwrap_or_else(|_| hash_bytes(format!("missing:{}", p.display()).as_bytes()));
+        self.model_digests
+            .lock()
+            .expect("digest lock")
+            .insert(p.to_path_buf(), d);
         d
     }
 
@@ -332,7 +413,13 @@ impl Inner {
 }
 
 async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Source)>) -> NodeResult {
-    let fail = |message: String| Arc::new(Failure { node: task.path.clone(), object: task.object.clone(), message });
+    let fail = |message: String| {
+        Arc::new(Failure {
+            node: task.path.clone(),
+            object: task.object.clone(),
+            message,
+        })
+    };
     let mut values: BTreeMap<String, Resolved> = BTreeMap::new();
     for (port, src) in sources {
         match src.get().await {
@@ -355,7 +442,11 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let start = Instant::now();
     let manifest = task.reg.manifest().clone();
-    let backend = manifest.backend.as_ref().and_then(|b| inner.config.backend(b)).cloned();
+    let backend = manifest
+        .backend
+        .as_ref()
+        .and_then(|b| inner.config.backend(b))
+        .cloned();
     // The cache key: everything that determines the outputs, nothing that does not.
     let mut key = KeyBuilder::new();
     key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes())
@@ -363,8 +454,17 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         .field("version", manifest.version.as_bytes())
         .field("build", task.reg.build_id.as_bytes())
         .field("params", task.params.canonical_json().as_bytes())
-        .field("backend", serde_json::to_string(&backend).unwrap_or_default().as_bytes());
-    for f in task.reg.node.model_files(backend.as_ref(), &inner.config.base_dir) {
+        .field(
+            "backend",
+            serde_json::to_string(&backend)
+                .unwrap_or_default()
+                .as_bytes(),
+        );
+    for f in task
+        .reg
+        .node
+        .model_files(backend.as_ref(), &inner.config.base_dir)
+    {
         key.field("model", inner.model_digest(&f).to_hex().as_bytes());
     }
     for (port, r) in &values {
@@ -372,7 +472,11 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let key = key.finish();
     let span = tracing::info_span!("node", node = %task.path, object = task.object.as_deref().unwrap_or("-"), ty = %task.type_name);
-    let cache = if task.cache { inner.cache.clone() } else { None };
+    let cache = if task.cache {
+        inner.cache.clone()
+    } else {
+        None
+    };
     if let Some(c) = &cache {
         if let Some(hit) = load_hit(c, &key, &task) {
             let _e = span.enter();
@@ -393,10 +497,25 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         return Err(fail("cancelled before start".into()));
     }
     let sem = inner.semaphore(manifest.resource);
-    let _permit = sem.acquire_owned().await.expect("semaphores are never closed");
-    inner.bar.set_message(format!("{}{}", task.path, task.object.as_ref().map(|o| format!(" [{o}]")).unwrap_or_default()));
+    let _permit = sem
+        .acquire_owned()
+        .await
+        .expect("semaphores are never closed");
+    inner.bar.set_message(format!(
+        "{}{}",
+        task.path,
+        task.object
+            .as_ref()
+            .map(|o| format!(" [{o}]"))
+            .unwrap_or_default()
+    ));
     let compute_start = Instant::now();
-    let inputs = NodeInputs { values: values.iter().map(|(k, v)| (k.clone(), v.value.clone())).collect() };
+    let inputs = NodeInputs {
+        values: values
+            .iter()
+            .map(|(k, v)| (k.clone(), v.value.clone()))
+            .collect(),
+    };
     let (tx, rx) = tokio::sync::oneshot::channel();
     {
         let inner2 = inner.clone();
@@ -419,9 +538,13 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
                 cancel: &inner2.cancel,
                 progress: None,
             };
-            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| node.run(&ctx, &inputs)));
+            let r =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| node.run(&ctx, &inputs)));
             let _ = tx.send(r.map_err(|p| {
-                p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "panic".into())
+                p.downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".into())
             }));
         };
         match manifest.resource {
@@ -468,11 +591,20 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         let hash = hash_bytes(&bytes);
         if let Some(c) = &cache {
             if let Err(e) = c.put_encoded(&hash, &bytes) {
-                tracing::warn!("could not store output `{port}` of `{}` in the cache: {e}", task.path);
+                tracing::warn!(
+                    "could not store output `{port}` of `{}` in the cache: {e}",
+                    task.path
+                );
             }
         }
         entry.outputs.insert(port.clone(), hash.to_hex());
-        resolved.insert(port, Resolved { value: Arc::new(v), hash });
+        resolved.insert(
+            port,
+            Resolved {
+                value: Arc::new(v),
+                hash,
+            },
+        );
     }
     // The action goes in last: an entry exists only once every object it names does.
     if let Some(c) = &cache {
@@ -493,14 +625,24 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
 }
 
 /// A complete, verified cache hit, or `None` (a corrupt or missing object is a miss).
-fn load_hit(cache: &Cache, key: &Digest, task: &TaskSpec) -> Option<(BTreeMap<String, Resolved>, f64)> {
+fn load_hit(
+    cache: &Cache,
+    key: &Digest,
+    task: &TaskSpec,
+) -> Option<(BTreeMap<String, Resolved>, f64)> {
     let entry = cache.get_action(key)?;
     let mut out = BTreeMap::new();
     for (port, ty) in &task.outputs {
         let hash = Digest::from_hex(entry.outputs.get(port)?)?;
         match cache.get_value(&hash) {
             Ok(Some(v)) if &v.ty == ty => {
-                out.insert(port.clone(), Resolved { value: Arc::new(v), hash });
+                out.insert(
+                    port.clone(),
+                    Resolved {
+                        value: Arc::new(v),
+                        hash,
+                    },
+                );
             }
             Ok(_) => return None,
             Err(e) => {
@@ -513,11 +655,19 @@ fn load_hit(cache: &Cache, key: &Digest, task: &TaskSpec) -> Option<(BTreeMap<St
 }
 
 /// Every declared output present, with its declared type, and nothing else.
-fn check_outputs(declared: &BTreeMap<String, PortType>, out: NodeOutputs) -> Result<NodeOutputs, String> {
+fn check_outputs(
+    declared: &BTreeMap<String, PortType>,
+    out: NodeOutputs,
+) -> Result<NodeOutputs, String> {
     for (port, ty) in declared {
         match out.values.get(port) {
             None => return Err(format!("output port `{port}` was not produced")),
-            Some(v) if &v.ty != ty => return Err(format!("output port `{port}` is declared {ty} but the node produced {}", v.ty)),
+            Some(v) if &v.ty != ty => {
+                return Err(format!(
+                    "output port `{port}` is declared {ty} but the node produced {}",
+                    v.ty
+                ))
+            }
             _ => {}
         }
     }
@@ -561,48 +711,72 @@ async fn run_map(
     let items: Vec<Value> = list.value.items.clone();
     let spec = Arc::new(spec);
     use futures::stream::StreamExt;
-    let results: Vec<(usize, Result<BTreeMap<String, Resolved>, Arc<Failure>>)> = futures::stream::iter(items.into_iter().enumerate())
-        .map(|(i, item)| {
-            let inner = inner.clone();
-            let spec = spec.clone();
-            let env = env.clone();
-            let inputs = inputs.clone();
-            async move {
-                let object = object_id(&item, i, spec.object.as_deref());
-                let child = instantiate(&inner, &spec.body, Some(env), Some(Resolved::new(item)), Some(object), &inputs);
-                // Wait for the whole body, not just the gathered nodes, so concurrency bounds
-                // real work and a side branch's failure is reported.
-                let all = futures::future::join_all(child.nodes.values().cloned()).await;
-                if let Some(Err(f)) = all.into_iter().find(|r| r.is_err()) {
-                    return (i, Err(f));
-                }
-                let mut out = BTreeMap::new();
-                for (port, r) in &spec.gather {
-                    match source_of(r, &child, &inputs).get().await {
-                        Ok(v) => {
-                            out.insert(port.clone(), v);
-                        }
-                        Err(f) => return (i, Err(f)),
+    let results: Vec<(usize, Result<BTreeMap<String, Resolved>, Arc<Failure>>)> =
+        futures::stream::iter(items.into_iter().enumerate())
+            .map(|(i, item)| {
+                let inner = inner.clone();
+                let spec = spec.clone();
+                let env = env.clone();
+                let inputs = inputs.clone();
+                async move {
+                    let object = object_id(&item, i, spec.object.as_deref());
+                    let child = instantiate(
+                        &inner,
+                        &spec.body,
+                        Some(env),
+                        Some(Resolved::new(item)),
+                        Some(object),
+                        &inputs,
+                    );
+                    // Wait for the whole body, not just the gathered nodes, so concurrency bounds
+                    // real work and a side branch's failure is reported.
+                    let all = futures::future::join_all(child.nodes.values().cloned()).await;
+                    if let Some(Err(f)) = all.into_iter().find(|r| r.is_err()) {
+                        return (i, Err(f));
                     }
+                    let mut out = BTreeMap::new();
+                    for (port, r) in &spec.gather {
+                        match source_of(r, &child, &inputs).get().await {
+                            Ok(v) => {
+                                out.insert(port.clone(), v);
+                            }
+                            Err(f) => return (i, Err(f)),
+                        }
+                    }
+                    (i, Ok(out))
                 }
-                (i, Ok(out))
-            }
-        })
-        .buffered(spec.concurrency)
-        .collect()
-        .await;
-    let mut gathered: BTreeMap<String, Vec<Value>> = spec.outputs.keys().map(|k| (k.clone(), Vec::new())).collect();
+            })
+            .buffered(spec.concurrency)
+            .collect()
+            .await;
+    let mut gathered: BTreeMap<String, Vec<Value>> = spec
+        .outputs
+        .keys()
+        .map(|k| (k.clone(), Vec::new()))
+        .collect();
     for (i, r) in results {
         match r {
             Ok(out) => {
                 for (port, v) in out {
-                    gathered.get_mut(&port).expect("gather ports declared").push((*v.value).clone());
+                    gathered
+                        .get_mut(&port)
+                        .expect("gather ports declared")
+                        .push((*v.value).clone());
                 }
             }
             Err(f) => {
-                tracing::warn!("{} element {i} failed at `{}`: {}", spec.path, f.node, f.message);
+                tracing::warn!(
+                    "{} element {i} failed at `{}`: {}",
+                    spec.path,
+                    f.node,
+                    f.message
+                );
                 if inner.config.objects.on_failure == OnFailure::Abort {
-                    return Err(Arc::new(Failure { node: spec.path.clone(), object: f.object.clone(), message: format!("element {i} failed: {}", f.message) }));
+                    return Err(Arc::new(Failure {
+                        node: spec.path.clone(),
+                        object: f.object.clone(),
+                        message: format!("element {i} failed: {}", f.message),
+                    }));
                 }
             }
         }
@@ -630,5 +804,8 @@ pub fn path_input(path: &Path) -> Result<Value, std::io::Error> {
 
 /// The content-independent part of a `Path` value is its location; nodes read it here.
 pub fn path_of(v: &Value) -> Option<PathBuf> {
-    v.meta.get("path").and_then(|p| p.as_str()).map(PathBuf::from)
+    v.meta
+        .get("path")
+        .and_then(|p| p.as_str())
+        .map(PathBuf::from)
 }

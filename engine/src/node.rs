@@ -32,7 +32,11 @@ pub enum NodeError {
     #[error("param `{param}`: {message}")]
     Param { param: String, message: String },
     #[error("backend `{backend}`{}: {message}", file.as_ref().map(|f| format!(" (file {})", f.display())).unwrap_or_default())]
-    Backend { backend: String, file: Option<PathBuf>, message: String },
+    Backend {
+        backend: String,
+        file: Option<PathBuf>,
+        message: String,
+    },
     #[error("{0}")]
     Failed(String),
     #[error("cancelled")]
@@ -41,7 +45,10 @@ pub enum NodeError {
 
 impl NodeError {
     pub fn input(port: &str, message: impl Into<String>) -> Self {
-        NodeError::Input { port: port.to_string(), message: message.into() }
+        NodeError::Input {
+            port: port.to_string(),
+            message: message.into(),
+        }
     }
 
     pub fn failed(message: impl Into<String>) -> Self {
@@ -49,7 +56,11 @@ impl NodeError {
     }
 
     pub fn backend(backend: &str, file: Option<PathBuf>, message: impl Into<String>) -> Self {
-        NodeError::Backend { backend: backend.to_string(), file, message: message.into() }
+        NodeError::Backend {
+            backend: backend.to_string(),
+            file,
+            message: message.into(),
+        }
     }
 }
 
@@ -61,7 +72,10 @@ pub struct NodeInputs {
 
 impl NodeInputs {
     pub fn get(&self, port: &str) -> Result<&Value, NodeError> {
-        self.values.get(port).map(|v| v.as_ref()).ok_or_else(|| NodeError::input(port, "not connected"))
+        self.values
+            .get(port)
+            .map(|v| v.as_ref())
+            .ok_or_else(|| NodeError::input(port, "not connected"))
     }
 
     pub fn get_opt(&self, port: &str) -> Option<&Value> {
@@ -72,7 +86,10 @@ impl NodeInputs {
     pub fn typed(&self, port: &str, ty: &PortType) -> Result<&Value, NodeError> {
         let v = self.get(port)?;
         if &v.ty != ty {
-            return Err(NodeError::input(port, format!("expected {ty}, got {}", v.ty)));
+            return Err(NodeError::input(
+                port,
+                format!("expected {ty}, got {}", v.ty),
+            ));
         }
         Ok(v)
     }
@@ -144,7 +161,11 @@ impl NodeContext<'_> {
     }
 
     /// A standalone context for calling a node directly (tests, benchmarks, other tools).
-    pub fn standalone<R>(node_id: &str, params: &Params, f: impl FnOnce(&NodeContext<'_>) -> R) -> R {
+    pub fn standalone<R>(
+        node_id: &str,
+        params: &Params,
+        f: impl FnOnce(&NodeContext<'_>) -> R,
+    ) -> R {
         let cancel = AtomicBool::new(false);
         let scratch = std::env::temp_dir();
         let ctx = NodeContext {

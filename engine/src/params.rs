@@ -15,7 +15,12 @@ pub struct Params(pub Map<String, Json>);
 
 impl Params {
     pub fn from_pairs(pairs: &[(&str, Json)]) -> Params {
-        Params(pairs.iter().map(|(k, v)| (k.to_string(), v.clone())).collect())
+        Params(
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect(),
+        )
     }
 
     pub fn get(&self, name: &str) -> Option<&Json> {
@@ -23,15 +28,22 @@ impl Params {
     }
 
     fn need(&self, name: &str) -> Result<&Json, NodeError> {
-        self.0.get(name).ok_or_else(|| NodeError::Param { param: name.into(), message: "missing".into() })
+        self.0.get(name).ok_or_else(|| NodeError::Param {
+            param: name.into(),
+            message: "missing".into(),
+        })
     }
 
     pub fn f64(&self, name: &str) -> Result<f64, NodeError> {
-        self.need(name)?.as_f64().ok_or_else(|| bad(name, "expected a number"))
+        self.need(name)?
+            .as_f64()
+            .ok_or_else(|| bad(name, "expected a number"))
     }
 
     pub fn i64(&self, name: &str) -> Result<i64, NodeError> {
-        self.need(name)?.as_i64().ok_or_else(|| bad(name, "expected an integer"))
+        self.need(name)?
+            .as_i64()
+            .ok_or_else(|| bad(name, "expected an integer"))
     }
 
     pub fn usize(&self, name: &str) -> Result<usize, NodeError> {
@@ -40,11 +52,15 @@ impl Params {
     }
 
     pub fn bool(&self, name: &str) -> Result<bool, NodeError> {
-        self.need(name)?.as_bool().ok_or_else(|| bad(name, "expected true or false"))
+        self.need(name)?
+            .as_bool()
+            .ok_or_else(|| bad(name, "expected true or false"))
     }
 
     pub fn str(&self, name: &str) -> Result<&str, NodeError> {
-        self.need(name)?.as_str().ok_or_else(|| bad(name, "expected a string"))
+        self.need(name)?
+            .as_str()
+            .ok_or_else(|| bad(name, "expected a string"))
     }
 
     pub fn canonical_json(&self) -> String {
@@ -53,7 +69,10 @@ impl Params {
 }
 
 fn bad(name: &str, msg: &str) -> NodeError {
-    NodeError::Param { param: name.into(), message: msg.into() }
+    NodeError::Param {
+        param: name.into(),
+        message: msg.into(),
+    }
 }
 
 /// Why a param was refused at load time.
@@ -75,18 +94,32 @@ pub fn validate(specs: &[ParamSpec], given: &Map<String, Json>) -> Result<Params
             let known = if specs.is_empty() {
                 "no params".to_string()
             } else {
-                specs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
+                specs
+                    .iter()
+                    .map(|s| s.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             };
-            return Err(ParamError::Unknown { name: name.clone(), known });
+            return Err(ParamError::Unknown {
+                name: name.clone(),
+                known,
+            });
         }
     }
     let mut out = Map::new();
     for spec in specs {
         let v = match given.get(&spec.name).or(spec.default.as_ref()) {
             Some(v) => v.clone(),
-            None => return Err(ParamError::Missing { name: spec.name.clone() }),
+            None => {
+                return Err(ParamError::Missing {
+                    name: spec.name.clone(),
+                })
+            }
         };
-        let v = check(spec, v).map_err(|message| ParamError::Invalid { name: spec.name.clone(), message })?;
+        let v = check(spec, v).map_err(|message| ParamError::Invalid {
+            name: spec.name.clone(),
+            message,
+        })?;
         out.insert(spec.name.clone(), v);
     }
     Ok(Params(out))
@@ -95,23 +128,38 @@ pub fn validate(specs: &[ParamSpec], given: &Map<String, Json>) -> Result<Params
 fn check(spec: &ParamSpec, v: Json) -> Result<Json, String> {
     match &spec.kind {
         ParamKind::Int { min, max } => {
-            let i = v.as_i64().ok_or_else(|| format!("expected an integer, got {v}"))?;
+            let i = v
+                .as_i64()
+                .ok_or_else(|| format!("expected an integer, got {v}"))?;
             if min.is_some_and(|m| i < m) || max.is_some_and(|m| i > m) {
-                return Err(format!("{i} is outside {}", range(min.map(|x| x as f64), max.map(|x| x as f64))));
+                return Err(format!(
+                    "{i} is outside {}",
+                    range(min.map(|x| x as f64), max.map(|x| x as f64))
+                ));
             }
             Ok(Json::from(i))
         }
         ParamKind::Float { min, max } => {
-            let f = v.as_f64().ok_or_else(|| format!("expected a number, got {v}"))?;
+            let f = v
+                .as_f64()
+                .ok_or_else(|| format!("expected a number, got {v}"))?;
             if !f.is_finite() || min.is_some_and(|m| f < m) || max.is_some_and(|m| f > m) {
                 return Err(format!("{f} is outside {}", range(*min, *max)));
             }
             Ok(serde_json::json!(f))
         }
-        ParamKind::Bool => v.as_bool().map(Json::from).ok_or_else(|| format!("expected true or false, got {v}")),
-        ParamKind::String => v.as_str().map(Json::from).ok_or_else(|| format!("expected a string, got {v}")),
+        ParamKind::Bool => v
+            .as_bool()
+            .map(Json::from)
+            .ok_or_else(|| format!("expected true or false, got {v}")),
+        ParamKind::String => v
+            .as_str()
+            .map(Json::from)
+            .ok_or_else(|| format!("expected a string, got {v}")),
         ParamKind::Enum { choices } => {
-            let s = v.as_str().ok_or_else(|| format!("expected one of {}, got {v}", choices.join("|")))?;
+            let s = v
+                .as_str()
+                .ok_or_else(|| format!("expected one of {}, got {v}", choices.join("|")))?;
             if choices.iter().any(|c| c == s) {
                 Ok(Json::from(s))
             } else {
@@ -144,15 +192,42 @@ mod tests {
 
     fn specs() -> Vec<ParamSpec> {
         vec![
-            ParamSpec { name: "k".into(), kind: ParamKind::Int { min: Some(1), max: None }, default: Some(json!(20)), doc: String::new() },
-            ParamSpec { name: "tau".into(), kind: ParamKind::Float { min: Some(0.0), max: None }, default: Some(json!(3.0)), doc: String::new() },
-            ParamSpec { name: "mode".into(), kind: ParamKind::Enum { choices: vec!["a".into(), "b".into()] }, default: None, doc: String::new() },
+            ParamSpec {
+                name: "k".into(),
+                kind: ParamKind::Int {
+                    min: Some(1),
+                    max: None,
+                },
+                default: Some(json!(20)),
+                doc: String::new(),
+            },
+            ParamSpec {
+                name: "tau".into(),
+                kind: ParamKind::Float {
+                    min: Some(0.0),
+                    max: None,
+                },
+                default: Some(json!(3.0)),
+                doc: String::new(),
+            },
+            ParamSpec {
+                name: "mode".into(),
+                kind: ParamKind::Enum {
+                    choices: vec!["a".into(), "b".into()],
+                },
+                default: None,
+                doc: String::new(),
+            },
         ]
     }
 
     #[test]
     fn defaults_fill_and_ints_coerce_to_floats() {
-        let p = validate(&specs(), json!({"mode": "a", "tau": 2}).as_object().unwrap()).unwrap();
+        let p = validate(
+            &specs(),
+            json!({"mode": "a", "tau": 2}).as_object().unwrap(),
+        )
+        .unwrap();
         assert_eq!(p.i64("k").unwrap(), 20);
         assert_eq!(p.f64("tau").unwrap(), 2.0);
     }
@@ -160,13 +235,21 @@ mod tests {
     #[test]
     fn errors_name_the_param() {
         let e = validate(&specs(), json!({"mode": "a", "kk": 1}).as_object().unwrap()).unwrap_err();
-        assert!(matches!(e, ParamError::Unknown { ref name, .. } if name == "kk"), "{e}");
+        assert!(
+            matches!(e, ParamError::Unknown { ref name, .. } if name == "kk"),
+            "{e}"
+        );
         let e = validate(&specs(), json!({"mode": "c"}).as_object().unwrap()).unwrap_err();
         assert!(e.to_string().contains("mode"), "{e}");
         let e = validate(&specs(), json!({"mode": "a", "k": 0}).as_object().unwrap()).unwrap_err();
         assert!(e.to_string().contains("outside"), "{e}");
         let e = validate(&specs(), json!({}).as_object().unwrap()).unwrap_err();
-        assert_eq!(e, ParamError::Missing { name: "mode".into() });
+        assert_eq!(
+            e,
+            ParamError::Missing {
+                name: "mode".into()
+            }
+        );
     }
 
     #[test]

@@ -8,7 +8,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use ras_plugin_api::abi::{self, AbiVersionFn, FreeFn, ManifestFn, NodeManifest, PluginManifest, RasBuffer, RunFn, RunStatus};
+use ras_plugin_api::abi::{
+    self, AbiVersionFn, FreeFn, ManifestFn, NodeManifest, PluginManifest, RasBuffer, RunFn,
+    RunStatus,
+};
 
 use crate::hash::hash_path;
 use crate::node::{Node, NodeContext, NodeError, NodeInputs, NodeOutputs};
@@ -21,11 +24,18 @@ pub enum PluginError {
     #[error("plugin {path}: missing symbol `{symbol}` (was it built with ras_plugin_api::declare_plugin!?)")]
     Symbol { path: PathBuf, symbol: String },
     #[error("plugin {path}: ABI version {found}, but this ras speaks ABI version {expected}; rebuild the plugin against the matching ras-plugin-api")]
-    AbiMismatch { path: PathBuf, found: u32, expected: u32 },
+    AbiMismatch {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
     #[error("plugin {path}: bad manifest: {message}")]
     Manifest { path: PathBuf, message: String },
     #[error("plugin {path}: {source}")]
-    Duplicate { path: PathBuf, source: DuplicateType },
+    Duplicate {
+        path: PathBuf,
+        source: DuplicateType,
+    },
 }
 
 struct Library {
@@ -46,7 +56,11 @@ impl Node for PluginNodeProxy {
     }
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let values: BTreeMap<String, ras_plugin_api::Value> = inputs.values.iter().map(|(k, v)| (k.clone(), (**v).clone())).collect();
+        let values: BTreeMap<String, ras_plugin_api::Value> = inputs
+            .values
+            .iter()
+            .map(|(k, v)| (k.clone(), (**v).clone()))
+            .collect();
         let req = abi::encode_request(&self.manifest.type_name, &ctx.params.0, &values);
         let mut out = RasBuffer::empty();
         // SAFETY: the library exports `ras_plugin_run` with the ABI's signature (its ABI version
@@ -58,33 +72,64 @@ impl Node for PluginNodeProxy {
         let text = || String::from_utf8_lossy(&bytes).into_owned();
         match status {
             s if s == RunStatus::Ok as i32 => {
-                let outputs = abi::decode_reply(&bytes).map_err(|e| NodeError::failed(format!("plugin `{}` sent a bad reply: {e}", self.plugin)))?;
+                let outputs = abi::decode_reply(&bytes).map_err(|e| {
+                    NodeError::failed(format!("plugin `{}` sent a bad reply: {e}", self.plugin))
+                })?;
                 Ok(NodeOutputs { values: outputs })
             }
             s if s == RunStatus::NodeError as i32 => Err(NodeError::failed(text())),
-            s if s == RunStatus::Panic as i32 => Err(NodeError::failed(format!("plugin `{}` panicked: {}", self.plugin, text()))),
-            s if s == RunStatus::BadRequest as i32 => Err(NodeError::failed(format!("plugin `{}` refused the request: {}", self.plugin, text()))),
-            other => Err(NodeError::failed(format!("plugin `{}` returned unknown status {other}", self.plugin))),
+            s if s == RunStatus::Panic as i32 => Err(NodeError::failed(format!(
+                "plugin `{}` panicked: {}",
+                self.plugin,
+                text()
+            ))),
+            s if s == RunStatus::BadRequest as i32 => Err(NodeError::failed(format!(
+                "plugin `{}` refused the request: {}",
+                self.plugin,
+                text()
+            ))),
+            other => Err(NodeError::failed(format!(
+                "plugin `{}` returned unknown status {other}",
+                self.plugin
+            ))),
         }
     }
 }
 
 /// Loads a plugin library and registers its node types. Returns the plugin's manifest.
 pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<PluginManifest, PluginError> {
-    let load_err = |message: String| PluginError::Load { path: path.into(), message };
+    let load_err = |message: String| PluginError::Load {
+        path: path.into(),
+        message,
+    };
     // SAFETY: loading a library runs its initialisers; plugins are trusted code the user named.
     let lib = unsafe { libloading::Library::new(path) }.map_err(|e| load_err(e.to_string()))?;
-    let sym = |name: &[u8]| PluginError::Symbol { path: path.into(), symbol: String::from_utf8_lossy(&name[..name.len() - 1]).into_owned() };
+    let sym = |name: &[u8]| PluginError::Symbol {
+        path: path.into(),
+        symbol: String::from_utf8_lossy(&name[..name.len() - 1]).into_owned(),
+    };
     // SAFETY: symbol types follow the ABI; the version is checked before any other call.
     let (version, manifest_fn, run, free) = unsafe {
-        let version: AbiVersionFn = *lib.get::<AbiVersionFn>(abi::symbols::ABI_VERSION).map_err(|_| sym(abi::symbols::ABI_VERSION))?;
+        let version: AbiVersionFn = *lib
+            .get::<AbiVersionFn>(abi::symbols::ABI_VERSION)
+            .map_err(|_| sym(abi::symbols::ABI_VERSION))?;
         let found = version();
         if found != abi::ABI_VERSION {
-            return Err(PluginError::AbiMismatch { path: path.into(), found, expected: abi::ABI_VERSION });
+            return Err(PluginError::AbiMismatch {
+                path: path.into(),
+                found,
+                expected: abi::ABI_VERSION,
+            });
         }
-        let manifest_fn: ManifestFn = *lib.get::<ManifestFn>(abi::symbols::MANIFEST).map_err(|_| sym(abi::symbols::MANIFEST))?;
-        let run: RunFn = *lib.get::<RunFn>(abi::symbols::RUN).map_err(|_| sym(abi::symbols::RUN))?;
-        let free: FreeFn = *lib.get::<FreeFn>(abi::symbols::FREE).map_err(|_| sym(abi::symbols::FREE))?;
+        let manifest_fn: ManifestFn = *lib
+            .get::<ManifestFn>(abi::symbols::MANIFEST)
+            .map_err(|_| sym(abi::symbols::MANIFEST))?;
+        let run: RunFn = *lib
+            .get::<RunFn>(abi::symbols::RUN)
+            .map_err(|_| sym(abi::symbols::RUN))?;
+        let free: FreeFn = *lib
+            .get::<FreeFn>(abi::symbols::FREE)
+            .map_err(|_| sym(abi::symbols::FREE))?;
         (found, manifest_fn, run, free)
     };
     let _ = version;
@@ -95,20 +140,43 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<PluginManifes
         free(buf);
         bytes
     };
-    let manifest: PluginManifest = serde_json::from_slice(&manifest_bytes)
-        .map_err(|e| PluginError::Manifest { path: path.into(), message: e.to_string() })?;
+    let manifest: PluginManifest =
+        serde_json::from_slice(&manifest_bytes).map_err(|e| PluginError::Manifest {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
     if manifest.abi_version != abi::ABI_VERSION {
-        return Err(PluginError::AbiMismatch { path: path.into(), found: manifest.abi_version, expected: abi::ABI_VERSION });
+        return Err(PluginError::AbiMismatch {
+            path: path.into(),
+            found: manifest.abi_version,
+            expected: abi::ABI_VERSION,
+        });
     }
     // Never unloaded (see module docs).
     std::mem::forget(lib);
-    let build_id = hash_path(path).map(|d| d.to_hex()).unwrap_or_else(|_| manifest.version.clone());
+    let build_id = hash_path(path)
+        .map(|d| d.to_hex())
+        .unwrap_or_else(|_| manifest.version.clone());
     let shared = Arc::new(Library { run, free });
     for m in &manifest.nodes {
-        let proxy = PluginNodeProxy { lib: shared.clone(), manifest: m.clone(), plugin: manifest.name.clone() };
+        let proxy = PluginNodeProxy {
+            lib: shared.clone(),
+            manifest: m.clone(),
+            plugin: manifest.name.clone(),
+        };
         registry
-            .register(Arc::new(proxy), &build_id, Origin::Plugin { path: path.to_path_buf(), plugin: manifest.name.clone() })
-            .map_err(|source| PluginError::Duplicate { path: path.into(), source })?;
+            .register(
+                Arc::new(proxy),
+                &build_id,
+                Origin::Plugin {
+                    path: path.to_path_buf(),
+                    plugin: manifest.name.clone(),
+                },
+            )
+            .map_err(|source| PluginError::Duplicate {
+                path: path.into(),
+                source,
+            })?;
     }
     Ok(manifest)
 }
@@ -116,7 +184,9 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<PluginManifes
 /// Plugin files named by `RAS_PLUGIN_PATH` (a `:`-separated list of files or folders; folders
 /// contribute every shared library directly inside them).
 pub fn plugins_from_env() -> Vec<PathBuf> {
-    let Some(v) = std::env::var_os("RAS_PLUGIN_PATH") else { return Vec::new() };
+    let Some(v) = std::env::var_os("RAS_PLUGIN_PATH") else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
     for p in std::env::split_paths(&v) {
         if p.is_dir() {
@@ -124,7 +194,10 @@ pub fn plugins_from_env() -> Vec<PathBuf> {
                 let mut libs: Vec<PathBuf> = rd
                     .flatten()
                     .map(|e| e.path())
-                    .filter(|f| f.extension().is_some_and(|e| e == "so" || e == "dylib" || e == "dll"))
+                    .filter(|f| {
+                        f.extension()
+                            .is_some_and(|e| e == "so" || e == "dylib" || e == "dll")
+                    })
                     .collect();
                 libs.sort();
                 out.extend(libs);

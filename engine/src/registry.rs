@@ -50,18 +50,35 @@ impl Registry {
         Self::default()
     }
 
-    pub fn register(&mut self, node: Arc<dyn Node>, build_id: &str, origin: Origin) -> Result<(), DuplicateType> {
+    pub fn register(
+        &mut self,
+        node: Arc<dyn Node>,
+        build_id: &str,
+        origin: Origin,
+    ) -> Result<(), DuplicateType> {
         let name = node.manifest().type_name.clone();
         if let Some(existing) = self.nodes.get(&name) {
-            return Err(DuplicateType { type_name: name, first: existing.origin.clone(), second: origin });
+            return Err(DuplicateType {
+                type_name: name,
+                first: existing.origin.clone(),
+                second: origin,
+            });
         }
-        self.nodes.insert(name, Registered { node, build_id: build_id.to_string(), origin });
+        self.nodes.insert(
+            name,
+            Registered {
+                node,
+                build_id: build_id.to_string(),
+                origin,
+            },
+        );
         Ok(())
     }
 
     /// Registers a built-in node; a duplicate built-in is a programming error.
     pub fn builtin(&mut self, node: impl Node, build_id: &str) {
-        self.register(Arc::new(node), build_id, Origin::Builtin).expect("built-in node types are unique");
+        self.register(Arc::new(node), build_id, Origin::Builtin)
+            .expect("built-in node types are unique");
     }
 
     pub fn get(&self, type_name: &str) -> Option<&Registered> {
@@ -82,9 +99,18 @@ impl Registry {
 
     /// Up to three registered names closest to `name`, for "did you mean" hints.
     pub fn suggest(&self, name: &str) -> Vec<String> {
-        let mut scored: Vec<(usize, &String)> = self.nodes.keys().map(|k| (edit_distance(k, name), k)).collect();
+        let mut scored: Vec<(usize, &String)> = self
+            .nodes
+            .keys()
+            .map(|k| (edit_distance(k, name), k))
+            .collect();
         scored.sort();
-        scored.into_iter().filter(|(d, _)| *d <= 4).take(3).map(|(_, k)| k.clone()).collect()
+        scored
+            .into_iter()
+            .filter(|(d, _)| *d <= 4)
+            .take(3)
+            .map(|(_, k)| k.clone())
+            .collect()
     }
 }
 
@@ -95,7 +121,9 @@ pub fn edit_distance(a: &str, b: &str) -> usize {
     for (i, ca) in a.chars().enumerate() {
         let mut cur = vec![i + 1; b.len() + 1];
         for (j, cb) in b.iter().enumerate() {
-            cur[j + 1] = (prev[j] + usize::from(ca != *cb)).min(prev[j + 1] + 1).min(cur[j] + 1);
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
         }
         prev = cur;
     }

@@ -66,7 +66,10 @@ impl RunReport {
     /// Writes `run.json` atomically.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?)?;
+        std::fs::write(
+            &tmp,
+            serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?,
+        )?;
         std::fs::rename(&tmp, path)
     }
 
@@ -98,12 +101,22 @@ impl RunReport {
             }
         }
         let width = rows.keys().map(|k| k.len()).max().unwrap_or(4).max(4);
-        let mut out = format!("{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9}  {:>9}\n", "node", "runs", "computed", "cached", "failed", "time (s)", "saved (s)");
+        let mut out = format!(
+            "{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9}  {:>9}\n",
+            "node", "runs", "computed", "cached", "failed", "time (s)", "saved (s)"
+        );
         let mut sorted: Vec<_> = rows.into_iter().collect();
         sorted.sort_by(|a, b| b.1.seconds.total_cmp(&a.1.seconds));
         for (id, r) in &sorted {
-            let failed = if r.skipped > 0 { format!("{}+{}s", r.failed, r.skipped) } else { r.failed.to_string() };
-            out.push_str(&format!("{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9.3}  {:>9.3}\n", id, r.runs, r.computed, r.cached, failed, r.seconds, r.saved));
+            let failed = if r.skipped > 0 {
+                format!("{}+{}s", r.failed, r.skipped)
+            } else {
+                r.failed.to_string()
+            };
+            out.push_str(&format!(
+                "{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9.3}  {:>9.3}\n",
+                id, r.runs, r.computed, r.cached, failed, r.seconds, r.saved
+            ));
         }
         out.push_str(&format!(
             "{} node runs: {} computed, {} cached, {} failed, {} skipped; {:.2} s wall\n",

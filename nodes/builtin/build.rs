@@ -6,10 +6,16 @@
 use std::path::{Path, PathBuf};
 
 fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.flatten() {
         let p = e.path();
-        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        let name = p
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
         if p.is_dir() {
             if name != "target" && !name.starts_with('.') && name != "tests" && name != "benches" {
                 collect(&p, out);
@@ -42,5 +48,8 @@ fn main() {
             h.update(&bytes);
         }
     }
-    println!("cargo:rustc-env=RAS_NODES_BUILD_ID={}", &h.finalize().to_hex()[..32]);
+    println!(
+        "cargo:rustc-env=RAS_NODES_BUILD_ID={}",
+        &h.finalize().to_hex()[..32]
+    );
 }

@@ -25,7 +25,9 @@ impl SourceMap {
             }
             let indent = line.len() - line.trim_start().len();
             let body = line.trim_start();
-            let Some((key, rest)) = split_key(body) else { continue };
+            let Some((key, rest)) = split_key(body) else {
+                continue;
+            };
             while stack.last().is_some_and(|(ind, _)| *ind >= indent) {
                 stack.pop();
             }
@@ -61,7 +63,11 @@ impl SourceMap {
                     token.clear();
                 }
                 ':' => {
-                    let key = token.trim().trim_matches('"').trim_matches('\'').to_string();
+                    let key = token
+                        .trim()
+                        .trim_matches('"')
+                        .trim_matches('\'')
+                        .to_string();
                     if !key.is_empty() {
                         let level = depth_keys.last().copied().unwrap_or(base.len());
                         path.truncate(level);
@@ -92,7 +98,11 @@ impl SourceMap {
     pub fn duplicates_under(&self, parent: &[&str]) -> Vec<(String, usize)> {
         self.lines
             .iter()
-            .filter(|(k, v)| v.len() > 1 && k.len() == parent.len() + 1 && k.iter().zip(parent).all(|(a, b)| a == b))
+            .filter(|(k, v)| {
+                v.len() > 1
+                    && k.len() == parent.len() + 1
+                    && k.iter().zip(parent).all(|(a, b)| a == b)
+            })
             .map(|(k, v)| (k.last().cloned().unwrap_or_default(), v[1]))
             .collect()
     }
@@ -118,11 +128,20 @@ fn strip_comment(line: &str) -> &str {
 fn split_key(body: &str) -> Option<(String, &str)> {
     let (key, rest) = if let Some(stripped) = body.strip_prefix('"') {
         let end = stripped.find('"')?;
-        (stripped[..end].to_string(), stripped[end + 1..].strip_prefix(':')?)
+        (
+            stripped[..end].to_string(),
+            stripped[end + 1..].strip_prefix(':')?,
+        )
     } else {
         let idx = body.find(':')?;
         let key = &body[..idx];
-        if key.is_empty() || key.contains(' ') && !key.trim().chars().all(|c| c.is_alphanumeric() || "_-.$".contains(c)) {
+        if key.is_empty()
+            || key.contains(' ')
+                && !key
+                    .trim()
+                    .chars()
+                    .all(|c| c.is_alphanumeric() || "_-.$".contains(c))
+        {
             return None;
         }
         (key.trim().to_string(), &body[idx + 1..])

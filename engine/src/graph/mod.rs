@@ -30,4 +30,6 @@ mod validate;
 pub use locate::SourceMap;
 pub use model::{GraphFile, NodeDecl};
 pub use plan::{Plan, PlanKind, PlanNode, PlanOutput, Ref, Scope};
-pub use validate::{load_graph, load_graph_str, ErrorKind, Overrides, ValidationError, ValidationErrors};
+pub use validate::{
+    load_graph, load_graph_str, ErrorKind, Overrides, ValidationError, ValidationErrors,
+};

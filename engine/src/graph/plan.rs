@@ -15,8 +15,15 @@ use crate::registry::Registered;
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum Ref {
     GraphInput(String),
-    Element { up: usize, name: String },
-    Node { up: usize, node: String, port: String },
+    Element {
+        up: usize,
+        name: String,
+    },
+    Node {
+        up: usize,
+        node: String,
+        port: String,
+    },
 }
 
 #[derive(Clone)]
@@ -56,8 +63,19 @@ pub struct PlanNode {
 
 #[derive(Clone)]
 pub enum PlanKind {
-    Task { type_name: String, reg: Registered, params: Params, cache: bool },
-    Map { over: Ref, as_name: String, scope: Scope, gather: Vec<(String, Ref)>, concurrency: Option<usize> },
+    Task {
+        type_name: String,
+        reg: Registered,
+        params: Params,
+        cache: bool,
+    },
+    Map {
+        over: Ref,
+        as_name: String,
+        scope: Scope,
+        gather: Vec<(String, Ref)>,
+        concurrency: Option<usize>,
+    },
 }
 
 impl Plan {
@@ -77,15 +95,26 @@ impl Plan {
 
     /// Graphviz DOT of the plan: maps become clusters, edges carry port names and types.
     pub fn to_dot(&self) -> String {
-        let mut out = String::from("digraph pipeline {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n");
+        let mut out = String::from(
+            "digraph pipeline {\n  rankdir=LR;\n  node [shape=box, fontname=\"Helvetica\"];\n",
+        );
         for (name, ty) in &self.inputs {
-            out.push_str(&format!("  \"in:{name}\" [shape=ellipse, label=\"{name}\\n{ty}\"];\n"));
+            out.push_str(&format!(
+                "  \"in:{name}\" [shape=ellipse, label=\"{name}\\n{ty}\"];\n"
+            ));
         }
         let mut scopes: Vec<String> = Vec::new();
         dot_scope(&self.root, &mut scopes, &mut out, 1);
         for o in &self.outputs {
-            out.push_str(&format!("  \"out:{}\" [shape=ellipse, label=\"{}\\n{}\"];\n", o.name, o.name, o.ty));
-            out.push_str(&format!("  {} -> \"out:{}\";\n", dot_source(&o.source, &scopes), o.name));
+            out.push_str(&format!(
+                "  \"out:{}\" [shape=ellipse, label=\"{}\\n{}\"];\n",
+                o.name, o.name, o.ty
+            ));
+            out.push_str(&format!(
+                "  {} -> \"out:{}\";\n",
+                dot_source(&o.source, &scopes),
+                o.name
+            ));
         }
         out.push_str("}\n");
         out
@@ -102,7 +131,12 @@ impl Plan {
         }
         text_scope(&self.root, 1, &mut out);
         for o in &self.outputs {
-            out.push_str(&format!("  output {}: {} <- {}\n", o.name, o.ty, ref_text(&o.source)));
+            out.push_str(&format!(
+                "  output {}: {} <- {}\n",
+                o.name,
+                o.ty,
+                ref_text(&o.source)
+            ));
         }
         out
     }
@@ -120,11 +154,28 @@ fn text_scope(s: &Scope, depth: usize, out: &mut String) {
     let pad = "  ".repeat(depth);
     for n in &s.nodes {
         match &n.kind {
-            PlanKind::Task { type_name, params, .. } => {
-                out.push_str(&format!("{pad}{} [{}] {}\n", n.id, type_name, params.canonical_json()));
+            PlanKind::Task {
+                type_name, params, ..
+            } => {
+                out.push_str(&format!(
+                    "{pad}{} [{}] {}\n",
+                    n.id,
+                    type_name,
+                    params.canonical_json()
+                ));
             }
-            PlanKind::Map { over, as_name, scope, .. } => {
-                out.push_str(&format!("{pad}{} [map over {} as ${}]\n", n.id, ref_text(over), as_name));
+            PlanKind::Map {
+                over,
+                as_name,
+                scope,
+                ..
+            } => {
+                out.push_str(&format!(
+                    "{pad}{} [map over {} as ${}]\n",
+                    n.id,
+                    ref_text(over),
+                    as_name
+                ));
                 text_scope(scope, depth + 1, out);
             }
         }
@@ -141,11 +192,19 @@ fn dot_source(r: &Ref, scopes: &[String]) -> String {
     match r {
         Ref::GraphInput(n) => format!("\"in:{n}\""),
         Ref::Element { up, .. } => {
-            let s = scopes.len().checked_sub(*up).map(|i| scopes[..i].join("/")).unwrap_or_default();
+            let s = scopes
+                .len()
+                .checked_sub(*up)
+                .map(|i| scopes[..i].join("/"))
+                .unwrap_or_default();
             format!("\"{s}/$element\"")
         }
         Ref::Node { up, node, .. } => {
-            let prefix = scopes.len().checked_sub(*up).map(|i| scopes[..i].join("/")).unwrap_or_default();
+            let prefix = scopes
+                .len()
+                .checked_sub(*up)
+                .map(|i| scopes[..i].join("/"))
+                .unwrap_or_default();
             if prefix.is_empty() {
                 format!("\"{node}\"")
             } else {
@@ -161,26 +220,64 @@ fn dot_scope(s: &Scope, scopes: &mut Vec<String>, out: &mut String, depth: usize
         let me = format!("\"{}\"", n.path);
         match &n.kind {
             PlanKind::Task { type_name, .. } => {
-                out.push_str(&format!("{pad}{me} [label=\"{}\\n{}\"];\n", n.id, type_name));
+                out.push_str(&format!(
+                    "{pad}{me} [label=\"{}\\n{}\"];\n",
+                    n.id, type_name
+                ));
             }
-            PlanKind::Map { over, as_name, scope, gather, .. } => {
-                out.push_str(&format!("{pad}subgraph \"cluster_{}\" {{\n{pad}  label=\"map {} as ${}\";\n", n.path, n.id, as_name));
-                out.push_str(&format!("{pad}  \"{}/$element\" [shape=ellipse, label=\"${}\"];\n", n.path, as_name));
-                out.push_str(&format!("{pad}  {me} [shape=folder, label=\"{} (gather)\"];\n", n.id));
+            PlanKind::Map {
+                over,
+                as_name,
+                scope,
+                gather,
+                ..
+            } => {
+                out.push_str(&format!(
+                    "{pad}subgraph \"cluster_{}\" {{\n{pad}  label=\"map {} as ${}\";\n",
+                    n.path, n.id, as_name
+                ));
+                out.push_str(&format!(
+                    "{pad}  \"{}/$element\" [shape=ellipse, label=\"${}\"];\n",
+                    n.path, as_name
+                ));
+                out.push_str(&format!(
+                    "{pad}  {me} [shape=folder, label=\"{} (gather)\"];\n",
+                    n.id
+                ));
                 scopes.push(n.id.clone());
                 dot_scope(scope, scopes, out, depth + 1);
                 for (port, r) in gather {
-                    out.push_str(&format!("{pad}  {} -> {me} [label=\"{port}\"];\n", dot_source(r, scopes)));
+                    out.push_str(&format!(
+                        "{pad}  {} -> {me} [label=\"{port}\"];\n",
+                        dot_source(r, scopes)
+                    ));
                 }
                 scopes.pop();
                 out.push_str(&format!("{pad}}}\n"));
-                out.push_str(&format!("{pad}{} -> \"{}/$element\";\n", dot_source(over, scopes), n.path));
+                out.push_str(&format!(
+                    "{pad}{} -> \"{}/$element\";\n",
+                    dot_source(over, scopes),
+                    n.path
+                ));
             }
         }
         if let PlanKind::Task { .. } = n.kind {
             for (port, r) in &n.inputs {
-                out.push_str(&format!("{pad}{} -> {me} [label=\"{port}\"];\n", dot_source(r, scopes)));
+                out.push_str(&format!(
+                    "{pad}{} -> {me} [label=\"{port}\"];\n",
+                    dot_source(r, scopes)
+                ));
             }
         }
+    }
+}
+
+impl std::fmt::Debug for Plan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plan")
+            .field("file", &self.file)
+            .field("tasks", &self.task_count())
+            .field("hash", &self.graph_hash)
+            .finish()
     }
 }

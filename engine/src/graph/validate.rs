@@ -23,19 +23,42 @@ pub enum ErrorKind {
     Read(String),
     Syntax(String),
     UnsupportedVersion(u32),
-    UnknownNodeType { type_name: String, suggestions: Vec<String> },
-    UnknownPort { port: String, known: Vec<String> },
-    MissingInput { port: String, ty: PortType },
-    TypeMismatch { expected: PortType, found: PortType, source: String },
-    Cycle { nodes: Vec<String> },
+    UnknownNodeType {
+        type_name: String,
+        suggestions: Vec<String>,
+    },
+    UnknownPort {
+        port: String,
+        known: Vec<String>,
+    },
+    MissingInput {
+        port: String,
+        ty: PortType,
+    },
+    TypeMismatch {
+        expected: PortType,
+        found: PortType,
+        source: String,
+    },
+    Cycle {
+        nodes: Vec<String>,
+    },
     DuplicateNode,
     Param(ParamError),
-    UnknownGraphParam { name: String },
-    BadReference { reference: String, reason: String },
+    UnknownGraphParam {
+        name: String,
+    },
+    BadReference {
+        reference: String,
+        reason: String,
+    },
     BadType(String),
     BadMap(String),
     BadNodeId,
-    BadOverride { key: String, reason: String },
+    BadOverride {
+        key: String,
+        reason: String,
+    },
 }
 
 impl fmt::Display for ErrorKind {
@@ -43,29 +66,68 @@ impl fmt::Display for ErrorKind {
         match self {
             ErrorKind::Read(e) => write!(f, "cannot read graph: {e}"),
             ErrorKind::Syntax(e) => write!(f, "invalid graph YAML: {e}"),
-            ErrorKind::UnsupportedVersion(v) => write!(f, "graph format version {v} is not supported (this build reads version 1)"),
-            ErrorKind::UnknownNodeType { type_name, suggestions } => {
+            ErrorKind::UnsupportedVersion(v) => write!(
+                f,
+                "graph format version {v} is not supported (this build reads version 1)"
+            ),
+            ErrorKind::UnknownNodeType {
+                type_name,
+                suggestions,
+            } => {
                 write!(f, "unknown node type `{type_name}`")?;
                 if !suggestions.is_empty() {
-                    write!(f, " (did you mean {}?)", suggestions.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "))?;
+                    write!(
+                        f,
+                        " (did you mean {}?)",
+                        suggestions
+                            .iter()
+                            .map(|s| format!("`{s}`"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )?;
                 }
                 write!(f, "; `ras plugins list` shows every registered type")
             }
             ErrorKind::UnknownPort { port, known } => {
-                write!(f, "unknown port `{port}` (this node has: {})", if known.is_empty() { "none".into() } else { known.join(", ") })
+                write!(
+                    f,
+                    "unknown port `{port}` (this node has: {})",
+                    if known.is_empty() {
+                        "none".into()
+                    } else {
+                        known.join(", ")
+                    }
+                )
             }
-            ErrorKind::MissingInput { port, ty } => write!(f, "required input `{port}` ({ty}) is not connected"),
-            ErrorKind::TypeMismatch { expected, found, source } => {
-                write!(f, "type mismatch: expects {expected}, but `{source}` is {found}")
+            ErrorKind::MissingInput { port, ty } => {
+                write!(f, "required input `{port}` ({ty}) is not connected")
+            }
+            ErrorKind::TypeMismatch {
+                expected,
+                found,
+                source,
+            } => {
+                write!(
+                    f,
+                    "type mismatch: expects {expected}, but `{source}` is {found}"
+                )
             }
             ErrorKind::Cycle { nodes } => write!(f, "cycle: {}", nodes.join(" -> ")),
             ErrorKind::DuplicateNode => write!(f, "duplicate node id"),
             ErrorKind::Param(e) => write!(f, "{e}"),
-            ErrorKind::UnknownGraphParam { name } => write!(f, "`${name}` names no graph param (declare it under `params:`)"),
-            ErrorKind::BadReference { reference, reason } => write!(f, "bad reference `{reference}`: {reason}"),
+            ErrorKind::UnknownGraphParam { name } => write!(
+                f,
+                "`${name}` names no graph param (declare it under `params:`)"
+            ),
+            ErrorKind::BadReference { reference, reason } => {
+                write!(f, "bad reference `{reference}`: {reason}")
+            }
             ErrorKind::BadType(e) => write!(f, "{e}"),
             ErrorKind::BadMap(e) => write!(f, "bad map: {e}"),
-            ErrorKind::BadNodeId => write!(f, "node ids are letters, digits, `_` and `-`, starting with a letter or `_`"),
+            ErrorKind::BadNodeId => write!(
+                f,
+                "node ids are letters, digits, `_` and `-`, starting with a letter or `_`"
+            ),
             ErrorKind::BadOverride { key, reason } => write!(f, "override `{key}`: {reason}"),
         }
     }
@@ -131,20 +193,46 @@ impl ValidationErrors {
 #[derive(Clone, Debug, Default)]
 pub struct Overrides(pub BTreeMap<String, Json>);
 
-pub fn load_graph(path: &Path, registry: &Registry, overrides: &Overrides) -> Result<Plan, ValidationErrors> {
+pub fn load_graph(
+    path: &Path,
+    registry: &Registry,
+    overrides: &Overrides,
+) -> Result<Plan, ValidationErrors> {
     let text = std::fs::read_to_string(path).map_err(|e| {
-        ValidationErrors(vec![ValidationError { file: path.into(), line: None, node: None, port: None, kind: ErrorKind::Read(e.to_string()) }])
+        ValidationErrors(vec![ValidationError {
+            file: path.into(),
+            line: None,
+            node: None,
+            port: None,
+            kind: ErrorKind::Read(e.to_string()),
+        }])
     })?;
     load_graph_str(&text, path, registry, overrides)
 }
 
-pub fn load_graph_str(text: &str, file: &Path, registry: &Registry, overrides: &Overrides) -> Result<Plan, ValidationErrors> {
-    let mut v = Validator { file: file.to_path_buf(), src: SourceMap::scan(text), registry, errors: Vec::new() };
+pub fn load_graph_str(
+    text: &str,
+    file: &Path,
+    registry: &Registry,
+    overrides: &Overrides,
+) -> Result<Plan, ValidationErrors> {
+    let mut v = Validator {
+        file: file.to_path_buf(),
+        src: SourceMap::scan(text),
+        registry,
+        errors: Vec::new(),
+    };
     let gf: GraphFile = match serde_yaml_ng::from_str(text) {
         Ok(g) => g,
         Err(e) => {
             let line = e.location().map(|l| l.line());
-            return Err(ValidationErrors(vec![ValidationError { file: file.into(), line, node: None, port: None, kind: ErrorKind::Syntax(e.to_string()) }]));
+            return Err(ValidationErrors(vec![ValidationError {
+                file: file.into(),
+                line,
+                node: None,
+                port: None,
+                kind: ErrorKind::Syntax(e.to_string()),
+            }]));
         }
     };
     let plan = v.graph(&gf, overrides);
@@ -179,48 +267,102 @@ fn valid_id(id: &str) -> bool {
 impl Validator<'_> {
     fn err(&mut self, yaml_path: &[&str], node: Option<&str>, port: Option<&str>, kind: ErrorKind) {
         let line = self.src.line_of(yaml_path);
-        self.errors.push(ValidationError { file: self.file.clone(), line, node: node.map(String::from), port: port.map(String::from), kind });
+        self.errors.push(ValidationError {
+            file: self.file.clone(),
+            line,
+            node: node.map(String::from),
+            port: port.map(String::from),
+            kind,
+        });
     }
 
     fn graph(&mut self, gf: &GraphFile, overrides: &Overrides) -> Plan {
         if gf.version != 1 {
-            self.err(&["version"], None, None, ErrorKind::UnsupportedVersion(gf.version));
+            self.err(
+                &["version"],
+                None,
+                None,
+                ErrorKind::UnsupportedVersion(gf.version),
+            );
         }
         let mut inputs = Vec::new();
         for (name, ty) in &gf.inputs {
             match ty.parse::<PortType>() {
                 Ok(t) => inputs.push((name.clone(), t)),
-                Err(e) => self.err(&["inputs", name], None, Some(name), ErrorKind::BadType(e.to_string())),
+                Err(e) => self.err(
+                    &["inputs", name],
+                    None,
+                    Some(name),
+                    ErrorKind::BadType(e.to_string()),
+                ),
             }
         }
         // Graph params: defaults, then overrides without a dot.
-        let mut gparams: BTreeMap<String, Json> = gf.params.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut gparams: BTreeMap<String, Json> = gf
+            .params
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         let mut node_overrides: BTreeMap<Vec<String>, BTreeMap<String, Json>> = BTreeMap::new();
         for (key, value) in &overrides.0 {
             let parts: Vec<String> = key.split('.').map(String::from).collect();
             if parts.len() == 1 {
                 if !gparams.contains_key(key) {
-                    self.err(&["params"], None, None, ErrorKind::BadOverride { key: key.clone(), reason: "no such graph param".into() });
+                    self.err(
+                        &["params"],
+                        None,
+                        None,
+                        ErrorKind::BadOverride {
+                            key: key.clone(),
+                            reason: "no such graph param".into(),
+                        },
+                    );
                 }
                 gparams.insert(key.clone(), value.clone());
             } else {
                 let (param, node_path) = parts.split_last().expect("at least two parts");
                 if !node_exists(&gf.nodes, node_path) {
-                    self.err(&["nodes"], None, None, ErrorKind::BadOverride { key: key.clone(), reason: format!("no node `{}`", node_path.join(".")) });
+                    self.err(
+                        &["nodes"],
+                        None,
+                        None,
+                        ErrorKind::BadOverride {
+                            key: key.clone(),
+                            reason: format!("no node `{}`", node_path.join(".")),
+                        },
+                    );
                 }
-                node_overrides.entry(node_path.to_vec()).or_default().insert(param.clone(), value.clone());
+                node_overrides
+                    .entry(node_path.to_vec())
+                    .or_default()
+                    .insert(param.clone(), value.clone());
             }
         }
         let input_types: HashMap<String, PortType> = inputs.iter().cloned().collect();
         let mut stack: Vec<ScopeInfo> = Vec::new();
-        let ctx = Ctx { gparams: &gparams, node_overrides: &node_overrides, input_types: &input_types };
+        let ctx = Ctx {
+            gparams: &gparams,
+            node_overrides: &node_overrides,
+            input_types: &input_types,
+        };
         let root = self.scope(&gf.nodes, &[], &mut stack, None, &ctx);
         // Graph outputs resolve in the root scope, which the stack no longer holds.
         stack.push(self.scope_info(&gf.nodes, None, &[]));
         let mut outputs = Vec::new();
         for (name, r) in &gf.outputs {
-            if let Some((source, ty)) = self.resolve(r, &stack, &input_types, &["outputs", name], None, Some(name)) {
-                outputs.push(PlanOutput { name: name.clone(), source, ty });
+            if let Some((source, ty)) = self.resolve(
+                r,
+                &stack,
+                &input_types,
+                &["outputs", name],
+                None,
+                Some(name),
+            ) {
+                outputs.push(PlanOutput {
+                    name: name.clone(),
+                    source,
+                    ty,
+                });
             }
         }
         let mut key = KeyBuilder::new();
@@ -232,12 +374,24 @@ impl Validator<'_> {
         for o in &outputs {
             key.field("output", format!("{}:{:?}", o.name, o.source).as_bytes());
         }
-        Plan { file: self.file.clone(), description: gf.description.clone(), inputs, root, outputs, graph_hash: key.finish() }
+        Plan {
+            file: self.file.clone(),
+            description: gf.description.clone(),
+            inputs,
+            root,
+            outputs,
+            graph_hash: key.finish(),
+        }
     }
 
     /// Output types of the nodes of one scope (structural: a map's outputs depend only on its
     /// own body, so no ordering is needed).
-    fn scope_info(&self, nodes: &IndexMap<String, NodeDecl>, element: Option<(String, PortType)>, yaml_prefix: &[String]) -> ScopeInfo {
+    fn scope_info(
+        &self,
+        nodes: &IndexMap<String, NodeDecl>,
+        element: Option<(String, PortType)>,
+        yaml_prefix: &[String],
+    ) -> ScopeInfo {
         let mut outputs = HashMap::new();
         for (id, decl) in nodes {
             outputs.insert(id.clone(), self.decl_outputs(decl, yaml_prefix, id));
@@ -245,7 +399,12 @@ impl Validator<'_> {
         ScopeInfo { outputs, element }
     }
 
-    fn decl_outputs(&self, decl: &NodeDecl, yaml_prefix: &[String], id: &str) -> BTreeMap<String, PortType> {
+    fn decl_outputs(
+        &self,
+        decl: &NodeDecl,
+        yaml_prefix: &[String],
+        id: &str,
+    ) -> BTreeMap<String, PortType> {
         if let Some(inner) = &decl.nodes {
             let mut prefix = yaml_prefix.to_vec();
             prefix.extend(["nodes".to_string(), id.to_string()]);
@@ -261,7 +420,11 @@ impl Validator<'_> {
             }
             out
         } else if let Some(reg) = decl.ty.as_ref().and_then(|t| self.registry.get(t)) {
-            reg.manifest().outputs.iter().map(|p| (p.name.clone(), p.ty.clone())).collect()
+            reg.manifest()
+                .outputs
+                .iter()
+                .map(|p| (p.name.clone(), p.ty.clone()))
+                .collect()
         } else {
             BTreeMap::new()
         }
@@ -276,12 +439,21 @@ impl Validator<'_> {
         node: Option<&str>,
         port: Option<&str>,
     ) -> Option<(Ref, PortType)> {
-        let bad = |reason: &str| ErrorKind::BadReference { reference: r.to_string(), reason: reason.to_string() };
+        let bad = |reason: &str| ErrorKind::BadReference {
+            reference: r.to_string(),
+            reason: reason.to_string(),
+        };
         if let Some(name) = r.strip_prefix('$') {
             for (up, info) in stack.iter().rev().enumerate() {
                 if let Some((n, t)) = &info.element {
                     if n == name {
-                        return Some((Ref::Element { up, name: name.to_string() }, t.clone()));
+                        return Some((
+                            Ref::Element {
+                                up,
+                                name: name.to_string(),
+                            },
+                            t.clone(),
+                        ));
                     }
                 }
             }
@@ -289,7 +461,19 @@ impl Validator<'_> {
                 return Some((Ref::GraphInput(name.to_string()), t.clone()));
             }
             let known: Vec<String> = inputs.keys().map(|k| format!("${k}")).collect();
-            self.err(yaml, node, port, bad(&format!("no graph input or map element named `{name}` (graph inputs: {})", if known.is_empty() { "none".into() } else { known.join(", ") })));
+            self.err(
+                yaml,
+                node,
+                port,
+                bad(&format!(
+                    "no graph input or map element named `{name}` (graph inputs: {})",
+                    if known.is_empty() {
+                        "none".into()
+                    } else {
+                        known.join(", ")
+                    }
+                )),
+            );
             return None;
         }
         let Some((target, out_port)) = r.split_once('.') else {
@@ -299,16 +483,40 @@ impl Validator<'_> {
         for (up, info) in stack.iter().rev().enumerate() {
             if let Some(outs) = info.outputs.get(target) {
                 return match outs.get(out_port) {
-                    Some(t) => Some((Ref::Node { up, node: target.to_string(), port: out_port.to_string() }, t.clone())),
+                    Some(t) => Some((
+                        Ref::Node {
+                            up,
+                            node: target.to_string(),
+                            port: out_port.to_string(),
+                        },
+                        t.clone(),
+                    )),
                     None => {
                         let known: Vec<String> = outs.keys().cloned().collect();
-                        self.err(yaml, node, port, bad(&format!("node `{target}` has no output `{out_port}` (outputs: {})", if known.is_empty() { "none".into() } else { known.join(", ") })));
+                        self.err(
+                            yaml,
+                            node,
+                            port,
+                            bad(&format!(
+                                "node `{target}` has no output `{out_port}` (outputs: {})",
+                                if known.is_empty() {
+                                    "none".into()
+                                } else {
+                                    known.join(", ")
+                                }
+                            )),
+                        );
                         None
                     }
                 };
             }
         }
-        self.err(yaml, node, port, bad(&format!("no node `{target}` in scope")));
+        self.err(
+            yaml,
+            node,
+            port,
+            bad(&format!("no node `{target}` in scope")),
+        );
         None
     }
 
@@ -324,7 +532,13 @@ impl Validator<'_> {
         let mut nodes_path = prefix_refs.clone();
         nodes_path.push("nodes");
         for (dup, line) in self.src.duplicates_under(&nodes_path) {
-            self.errors.push(ValidationError { file: self.file.clone(), line: Some(line), node: Some(node_path(yaml_prefix, &dup)), port: None, kind: ErrorKind::DuplicateNode });
+            self.errors.push(ValidationError {
+                file: self.file.clone(),
+                line: Some(line),
+                node: Some(node_path(yaml_prefix, &dup)),
+                port: None,
+                kind: ErrorKind::DuplicateNode,
+            });
         }
         stack.push(self.scope_info(nodes, element, yaml_prefix));
         let mut planned: Vec<PlanNode> = Vec::new();
@@ -345,26 +559,64 @@ impl Validator<'_> {
         self.toposort(planned, yaml_prefix, depth)
     }
 
-    fn node(&mut self, id: &str, decl: &NodeDecl, yaml: &[String], path: &str, stack: &mut Vec<ScopeInfo>, ctx: &Ctx<'_>) -> Option<PlanNode> {
+    fn node(
+        &mut self,
+        id: &str,
+        decl: &NodeDecl,
+        yaml: &[String],
+        path: &str,
+        stack: &mut Vec<ScopeInfo>,
+        ctx: &Ctx<'_>,
+    ) -> Option<PlanNode> {
         let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
         let line = self.src.line_of(&yref);
         match (&decl.ty, &decl.map) {
             (Some(_), Some(_)) => {
-                self.err(&yref, Some(path), None, ErrorKind::BadMap("a node has either `type` or `map`, not both".into()));
+                self.err(
+                    &yref,
+                    Some(path),
+                    None,
+                    ErrorKind::BadMap("a node has either `type` or `map`, not both".into()),
+                );
                 None
             }
             (None, None) => {
-                self.err(&yref, Some(path), None, ErrorKind::BadMap("a node needs `type` (or `map` with `nodes`)".into()));
+                self.err(
+                    &yref,
+                    Some(path),
+                    None,
+                    ErrorKind::BadMap("a node needs `type` (or `map` with `nodes`)".into()),
+                );
                 None
             }
             (Some(type_name), None) => {
-                if decl.nodes.is_some() || decl.as_name.is_some() || !decl.outputs.is_empty() || decl.concurrency.is_some() {
-                    self.err(&yref, Some(path), None, ErrorKind::BadMap("`nodes`, `as`, `outputs` and `concurrency` belong to `map` scopes".into()));
+                if decl.nodes.is_some()
+                    || decl.as_name.is_some()
+                    || !decl.outputs.is_empty()
+                    || decl.concurrency.is_some()
+                {
+                    self.err(
+                        &yref,
+                        Some(path),
+                        None,
+                        ErrorKind::BadMap(
+                            "`nodes`, `as`, `outputs` and `concurrency` belong to `map` scopes"
+                                .into(),
+                        ),
+                    );
                 }
                 let Some(reg) = self.registry.get(type_name).cloned() else {
                     let mut y = yref.clone();
                     y.push("type");
-                    self.err(&y, Some(path), None, ErrorKind::UnknownNodeType { type_name: type_name.clone(), suggestions: self.registry.suggest(type_name) });
+                    self.err(
+                        &y,
+                        Some(path),
+                        None,
+                        ErrorKind::UnknownNodeType {
+                            type_name: type_name.clone(),
+                            suggestions: self.registry.suggest(type_name),
+                        },
+                    );
                     return None;
                 };
                 let manifest = reg.manifest().clone();
@@ -374,12 +626,35 @@ impl Validator<'_> {
                     let mut y = yref.clone();
                     y.extend(["inputs", port.as_str()]);
                     let Some(spec) = manifest.inputs.iter().find(|p| &p.name == port) else {
-                        self.err(&y, Some(path), Some(port), ErrorKind::UnknownPort { port: port.clone(), known: manifest.inputs.iter().map(|p| format!("{}: {}", p.name, p.ty)).collect() });
+                        self.err(
+                            &y,
+                            Some(path),
+                            Some(port),
+                            ErrorKind::UnknownPort {
+                                port: port.clone(),
+                                known: manifest
+                                    .inputs
+                                    .iter()
+                                    .map(|p| format!("{}: {}", p.name, p.ty))
+                                    .collect(),
+                            },
+                        );
                         continue;
                     };
-                    if let Some((src, ty)) = self.resolve(r, stack, ctx.input_types, &y, Some(path), Some(port)) {
+                    if let Some((src, ty)) =
+                        self.resolve(r, stack, ctx.input_types, &y, Some(path), Some(port))
+                    {
                         if ty != spec.ty {
-                            self.err(&y, Some(path), Some(port), ErrorKind::TypeMismatch { expected: spec.ty.clone(), found: ty, source: r.clone() });
+                            self.err(
+                                &y,
+                                Some(path),
+                                Some(port),
+                                ErrorKind::TypeMismatch {
+                                    expected: spec.ty.clone(),
+                                    found: ty,
+                                    source: r.clone(),
+                                },
+                            );
                         }
                         inputs.push((port.clone(), src));
                     }
@@ -388,7 +663,15 @@ impl Validator<'_> {
                     if spec.required && !decl.inputs.contains_key(&spec.name) {
                         let mut y = yref.clone();
                         y.push("inputs");
-                        self.err(&y, Some(path), Some(&spec.name), ErrorKind::MissingInput { port: spec.name.clone(), ty: spec.ty.clone() });
+                        self.err(
+                            &y,
+                            Some(path),
+                            Some(&spec.name),
+                            ErrorKind::MissingInput {
+                                port: spec.name.clone(),
+                                ty: spec.ty.clone(),
+                            },
+                        );
                     }
                 }
                 // Params: substitute `$graph_param`, apply overrides, validate.
@@ -400,7 +683,14 @@ impl Validator<'_> {
                             None => {
                                 let mut y = yref.clone();
                                 y.extend(["params", k.as_str()]);
-                                self.err(&y, Some(path), None, ErrorKind::UnknownGraphParam { name: name.to_string() });
+                                self.err(
+                                    &y,
+                                    Some(path),
+                                    None,
+                                    ErrorKind::UnknownGraphParam {
+                                        name: name.to_string(),
+                                    },
+                                );
                                 continue;
                             }
                         },
@@ -419,7 +709,9 @@ impl Validator<'_> {
                     Err(e) => {
                         let mut y: Vec<String> = yaml.to_vec();
                         y.push("params".into());
-                        if let ParamError::Unknown { name, .. } | ParamError::Invalid { name, .. } = &e {
+                        if let ParamError::Unknown { name, .. } | ParamError::Invalid { name, .. } =
+                            &e
+                        {
                             y.push(name.clone());
                         }
                         let y: Vec<&str> = y.iter().map(String::as_str).collect();
@@ -428,27 +720,66 @@ impl Validator<'_> {
                     }
                 };
                 let cache = decl.cache.unwrap_or(true) && manifest.cacheable;
-                let outputs = manifest.outputs.iter().map(|p| (p.name.clone(), p.ty.clone())).collect();
-                Some(PlanNode { id: id.to_string(), path: path.to_string(), line, kind: PlanKind::Task { type_name: type_name.clone(), reg, params, cache }, inputs, outputs })
+                let outputs = manifest
+                    .outputs
+                    .iter()
+                    .map(|p| (p.name.clone(), p.ty.clone()))
+                    .collect();
+                Some(PlanNode {
+                    id: id.to_string(),
+                    path: path.to_string(),
+                    line,
+                    kind: PlanKind::Task {
+                        type_name: type_name.clone(),
+                        reg,
+                        params,
+                        cache,
+                    },
+                    inputs,
+                    outputs,
+                })
             }
             (None, Some(over)) => {
                 let mut y = yref.clone();
                 y.push("map");
-                let (over_ref, over_ty) = self.resolve(over, stack, ctx.input_types, &y, Some(path), Some("map"))?;
+                let (over_ref, over_ty) =
+                    self.resolve(over, stack, ctx.input_types, &y, Some(path), Some("map"))?;
                 let Some(elem) = over_ty.element().cloned() else {
-                    self.err(&y, Some(path), Some("map"), ErrorKind::BadMap(format!("`{over}` is {over_ty}, not a List")));
+                    self.err(
+                        &y,
+                        Some(path),
+                        Some("map"),
+                        ErrorKind::BadMap(format!("`{over}` is {over_ty}, not a List")),
+                    );
                     return None;
                 };
                 let Some(as_name) = decl.as_name.clone() else {
-                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `as: name` for its element".into()));
+                    self.err(
+                        &yref,
+                        Some(path),
+                        None,
+                        ErrorKind::BadMap("a map needs `as: name` for its element".into()),
+                    );
                     return None;
                 };
                 let Some(inner) = &decl.nodes else {
-                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `nodes`".into()));
+                    self.err(
+                        &yref,
+                        Some(path),
+                        None,
+                        ErrorKind::BadMap("a map needs `nodes`".into()),
+                    );
                     return None;
                 };
                 if !decl.inputs.is_empty() || !decl.params.is_empty() {
-                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map takes no `inputs` or `params`; its nodes do".into()));
+                    self.err(
+                        &yref,
+                        Some(path),
+                        None,
+                        ErrorKind::BadMap(
+                            "a map takes no `inputs` or `params`; its nodes do".into(),
+                        ),
+                    );
                 }
                 let scope = self.scope(inner, yaml, stack, Some((as_name.clone(), elem)), ctx);
                 // Gathered outputs refer to nodes of the map's own body.
@@ -458,25 +789,52 @@ impl Validator<'_> {
                 for (port, r) in &decl.outputs {
                     let mut y = yref.clone();
                     y.extend(["outputs", port.as_str()]);
-                    let own = r.split_once('.').is_some_and(|(n, _)| inner.contains_key(n));
+                    let own = r
+                        .split_once('.')
+                        .is_some_and(|(n, _)| inner.contains_key(n));
                     if !own {
-                        self.err(&y, Some(path), Some(port), ErrorKind::BadMap(format!("map output `{r}` must name a node inside the map")));
+                        self.err(
+                            &y,
+                            Some(path),
+                            Some(port),
+                            ErrorKind::BadMap(format!(
+                                "map output `{r}` must name a node inside the map"
+                            )),
+                        );
                         continue;
                     }
-                    if let Some((src, ty)) = self.resolve(r, &stack[stack.len() - 1..], ctx.input_types, &y, Some(path), Some(port)) {
+                    if let Some((src, ty)) = self.resolve(
+                        r,
+                        &stack[stack.len() - 1..],
+                        ctx.input_types,
+                        &y,
+                        Some(path),
+                        Some(port),
+                    ) {
                         gather.push((port.clone(), src));
                         outputs.insert(port.clone(), PortType::list_of(ty));
                     }
                 }
                 stack.pop();
                 if outputs.is_empty() {
-                    self.err(&yref, Some(path), None, ErrorKind::BadMap("a map needs `outputs` to gather".into()));
+                    self.err(
+                        &yref,
+                        Some(path),
+                        None,
+                        ErrorKind::BadMap("a map needs `outputs` to gather".into()),
+                    );
                 }
                 Some(PlanNode {
                     id: id.to_string(),
                     path: path.to_string(),
                     line,
-                    kind: PlanKind::Map { over: over_ref.clone(), as_name, scope, gather, concurrency: decl.concurrency },
+                    kind: PlanKind::Map {
+                        over: over_ref.clone(),
+                        as_name,
+                        scope,
+                        gather,
+                        concurrency: decl.concurrency,
+                    },
                     inputs: vec![("map".to_string(), over_ref)],
                     outputs,
                 })
@@ -489,7 +847,11 @@ impl Validator<'_> {
     fn toposort(&mut self, nodes: Vec<PlanNode>, yaml_prefix: &[String], depth: usize) -> Scope {
         let mut g = DiGraph::<usize, ()>::new();
         let idx: Vec<_> = (0..nodes.len()).map(|i| g.add_node(i)).collect();
-        let by_id: HashMap<&str, usize> = nodes.iter().enumerate().map(|(i, n)| (n.id.as_str(), i)).collect();
+        let by_id: HashMap<&str, usize> = nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.id.as_str(), i))
+            .collect();
         for (i, n) in nodes.iter().enumerate() {
             let mut deps = BTreeSet::new();
             collect_deps(n, 0, &mut deps);
@@ -503,14 +865,20 @@ impl Validator<'_> {
         match petgraph::algo::toposort(&g, None) {
             Ok(order) => {
                 let mut slots: Vec<Option<PlanNode>> = nodes.into_iter().map(Some).collect();
-                Scope { nodes: order.into_iter().map(|ix| slots[g[ix]].take().expect("each node once")).collect() }
+                Scope {
+                    nodes: order
+                        .into_iter()
+                        .map(|ix| slots[g[ix]].take().expect("each node once"))
+                        .collect(),
+                }
             }
             Err(_) => {
                 // Name every node on a cycle (strongly connected components of size > 1, or self loops).
                 for scc in petgraph::algo::tarjan_scc(&g) {
                     let self_loop = scc.len() == 1 && g.contains_edge(scc[0], scc[0]);
                     if scc.len() > 1 || self_loop {
-                        let mut names: Vec<String> = scc.iter().map(|ix| nodes[g[*ix]].path.clone()).collect();
+                        let mut names: Vec<String> =
+                            scc.iter().map(|ix| nodes[g[*ix]].path.clone()).collect();
                         names.sort();
                         names.push(names[0].clone());
                         let first = names[0].rsplit('/').next().unwrap_or_default().to_string();
@@ -534,7 +902,12 @@ struct Ctx<'a> {
 
 fn node_path(yaml_prefix: &[String], id: &str) -> String {
     // yaml_prefix is [nodes, a, nodes, b, ...]: the node ids are every second element.
-    let mut parts: Vec<&str> = yaml_prefix.iter().skip(1).step_by(2).map(String::as_str).collect();
+    let mut parts: Vec<&str> = yaml_prefix
+        .iter()
+        .skip(1)
+        .step_by(2)
+        .map(String::as_str)
+        .collect();
     parts.push(id);
     parts.join("/")
 }
@@ -545,7 +918,10 @@ fn node_exists(nodes: &IndexMap<String, NodeDecl>, path: &[String]) -> bool {
         Some((first, rest)) => match nodes.get(first) {
             None => false,
             Some(d) if rest.is_empty() => d.ty.is_some(),
-            Some(d) => d.nodes.as_ref().is_some_and(|inner| node_exists(inner, rest)),
+            Some(d) => d
+                .nodes
+                .as_ref()
+                .is_some_and(|inner| node_exists(inner, rest)),
         },
     }
 }
@@ -574,13 +950,24 @@ fn hash_scope(s: &Scope, key: &mut KeyBuilder) {
             key.field("in", format!("{p}={r:?}").as_bytes());
         }
         match &n.kind {
-            PlanKind::Task { type_name, params, cache, reg } => {
+            PlanKind::Task {
+                type_name,
+                params,
+                cache,
+                reg,
+            } => {
                 key.field("type", type_name.as_bytes());
                 key.field("version", reg.manifest().version.as_bytes());
                 key.field("params", params.canonical_json().as_bytes());
                 key.field("cache", &[*cache as u8]);
             }
-            PlanKind::Map { as_name, scope, gather, concurrency, .. } => {
+            PlanKind::Map {
+                as_name,
+                scope,
+                gather,
+                concurrency,
+                ..
+            } => {
                 key.field("map", as_name.as_bytes());
                 key.field("concurrency", format!("{concurrency:?}").as_bytes());
                 for (p, r) in gather {

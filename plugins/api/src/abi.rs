@@ -39,7 +39,11 @@ pub struct RasBuffer {
 impl RasBuffer {
     pub fn from_vec(v: Vec<u8>) -> RasBuffer {
         let mut v = std::mem::ManuallyDrop::new(v);
-        RasBuffer { ptr: v.as_mut_ptr(), len: v.len(), cap: v.capacity() }
+        RasBuffer {
+            ptr: v.as_mut_ptr(),
+            len: v.len(),
+            cap: v.capacity(),
+        }
     }
 
     pub fn empty() -> RasBuffer {
@@ -189,22 +193,48 @@ impl NodeManifest {
     }
 
     pub fn input(mut self, name: &str, ty: PortType, doc: &str) -> Self {
-        self.inputs.push(PortSpec { name: name.into(), ty, required: true, doc: doc.into() });
+        self.inputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            required: true,
+            doc: doc.into(),
+        });
         self
     }
 
     pub fn optional_input(mut self, name: &str, ty: PortType, doc: &str) -> Self {
-        self.inputs.push(PortSpec { name: name.into(), ty, required: false, doc: doc.into() });
+        self.inputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            required: false,
+            doc: doc.into(),
+        });
         self
     }
 
     pub fn output(mut self, name: &str, ty: PortType, doc: &str) -> Self {
-        self.outputs.push(PortSpec { name: name.into(), ty, required: true, doc: doc.into() });
+        self.outputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            required: true,
+            doc: doc.into(),
+        });
         self
     }
 
-    pub fn param(mut self, name: &str, kind: ParamKind, default: Option<serde_json::Value>, doc: &str) -> Self {
-        self.params.push(ParamSpec { name: name.into(), kind, default, doc: doc.into() });
+    pub fn param(
+        mut self,
+        name: &str,
+        kind: ParamKind,
+        default: Option<serde_json::Value>,
+        doc: &str,
+    ) -> Self {
+        self.params.push(ParamSpec {
+            name: name.into(),
+            kind,
+            default,
+            doc: doc.into(),
+        });
         self
     }
 
@@ -255,7 +285,13 @@ pub fn encode_request(
         "params": params,
         "inputs": inputs.keys().collect::<Vec<_>>(),
     });
-    Value { ty: PortType::Json, meta, blobs: vec![], items: inputs.values().cloned().collect() }.encode()
+    Value {
+        ty: PortType::Json,
+        meta,
+        blobs: vec![],
+        items: inputs.values().cloned().collect(),
+    }
+    .encode()
 }
 
 /// A decoded run request (plugin side).
@@ -267,7 +303,10 @@ pub struct Request {
 
 pub fn decode_request(bytes: &[u8]) -> Result<Request, String> {
     let v = Value::decode(bytes).map_err(|e| e.to_string())?;
-    let node_type = v.meta["node_type"].as_str().ok_or("request lacks node_type")?.to_string();
+    let node_type = v.meta["node_type"]
+        .as_str()
+        .ok_or("request lacks node_type")?
+        .to_string();
     let params = v.meta["params"].as_object().cloned().unwrap_or_default();
     let names = v.meta["inputs"].as_array().ok_or("request lacks inputs")?;
     if names.len() != v.items.len() {
@@ -275,15 +314,28 @@ pub fn decode_request(bytes: &[u8]) -> Result<Request, String> {
     }
     let mut inputs = BTreeMap::new();
     for (n, item) in names.iter().zip(v.items) {
-        inputs.insert(n.as_str().ok_or("input name is not a string")?.to_string(), item);
+        inputs.insert(
+            n.as_str().ok_or("input name is not a string")?.to_string(),
+            item,
+        );
     }
-    Ok(Request { node_type, params, inputs })
+    Ok(Request {
+        node_type,
+        params,
+        inputs,
+    })
 }
 
 /// Encodes a reply (plugin side).
 pub fn encode_reply(outputs: &BTreeMap<String, Value>) -> Vec<u8> {
     let meta = serde_json::json!({ "outputs": outputs.keys().collect::<Vec<_>>() });
-    Value { ty: PortType::Json, meta, blobs: vec![], items: outputs.values().cloned().collect() }.encode()
+    Value {
+        ty: PortType::Json,
+        meta,
+        blobs: vec![],
+        items: outputs.values().cloned().collect(),
+    }
+    .encode()
 }
 
 /// Decodes a reply (host side).
@@ -295,7 +347,10 @@ pub fn decode_reply(bytes: &[u8]) -> Result<BTreeMap<String, Value>, String> {
     }
     let mut out = BTreeMap::new();
     for (n, item) in names.iter().zip(v.items) {
-        out.insert(n.as_str().ok_or("output name is not a string")?.to_string(), item);
+        out.insert(
+            n.as_str().ok_or("output name is not a string")?.to_string(),
+            item,
+        );
     }
     Ok(out)
 }
@@ -307,10 +362,18 @@ pub fn dispatch(nodes: &[Box<dyn PluginNode>], req: &[u8]) -> (RunStatus, Vec<u8
         Ok(r) => r,
         Err(e) => return (RunStatus::BadRequest, e.into_bytes()),
     };
-    let Some(node) = nodes.iter().find(|n| n.manifest().type_name == request.node_type) else {
-        return (RunStatus::BadRequest, format!("unknown node type `{}`", request.node_type).into_bytes());
+    let Some(node) = nodes
+        .iter()
+        .find(|n| n.manifest().type_name == request.node_type)
+    else {
+        return (
+            RunStatus::BadRequest,
+            format!("unknown node type `{}`", request.node_type).into_bytes(),
+        );
     };
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| node.run(&request.params, &request.inputs)));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        node.run(&request.params, &request.inputs)
+    }));
     match result {
         Ok(Ok(outputs)) => (RunStatus::Ok, encode_reply(&outputs)),
         Ok(Err(msg)) => (RunStatus::NodeError, msg.into_bytes()),

@@ -75,9 +75,32 @@ pub enum PortType {
 
 /// The names of all nominal types, in documentation order.
 pub const NOMINAL_TYPES: &[&str] = &[
-    "Path", "Frames", "Image", "DepthMaps", "Cameras", "PointMaps", "Geometry", "Indices", "Masks",
-    "Tracks", "Categories", "Instances", "Instance", "View", "Asset", "Mesh", "Sim3", "Matches",
-    "Object", "Relations", "Scene", "Report", "Scalar", "Text", "Json", "Files",
+    "Path",
+    "Frames",
+    "Image",
+    "DepthMaps",
+    "Cameras",
+    "PointMaps",
+    "Geometry",
+    "Indices",
+    "Masks",
+    "Tracks",
+    "Categories",
+    "Instances",
+    "Instance",
+    "View",
+    "Asset",
+    "Mesh",
+    "Sim3",
+    "Matches",
+    "Object",
+    "Relations",
+    "Scene",
+    "Report",
+    "Scalar",
+    "Text",
+    "Json",
+    "Files",
 ];
 
 impl PortType {
@@ -175,7 +198,12 @@ pub struct PortTypeParseError(pub String);
 
 impl fmt::Display for PortTypeParseError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "unknown port type `{}` (known: {}, and List<T>)", self.0, NOMINAL_TYPES.join(", "))
+        write!(
+            f,
+            "unknown port type `{}` (known: {}, and List<T>)",
+            self.0,
+            NOMINAL_TYPES.join(", ")
+        )
     }
 }
 
@@ -187,7 +215,9 @@ impl FromStr for PortType {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let t = s.trim();
         if let Some(rest) = t.strip_prefix("List<") {
-            let inner = rest.strip_suffix('>').ok_or_else(|| PortTypeParseError(s.to_string()))?;
+            let inner = rest
+                .strip_suffix('>')
+                .ok_or_else(|| PortTypeParseError(s.to_string()))?;
             return Ok(PortType::list_of(inner.parse()?));
         }
         PortType::from_nominal(t).ok_or_else(|| PortTypeParseError(s.to_string()))

@@ -48,7 +48,10 @@ impl std::fmt::Display for DecodeError {
         match self {
             DecodeError::BadMagic => write!(f, "not a ras value (bad magic)"),
             DecodeError::UnsupportedVersion(v) => {
-                write!(f, "wire version {v} is not supported (this build reads {WIRE_VERSION})")
+                write!(
+                    f,
+                    "wire version {v} is not supported (this build reads {WIRE_VERSION})"
+                )
             }
             DecodeError::Truncated => write!(f, "value is truncated"),
             DecodeError::BadType(t) => write!(f, "bad type name in value: {t}"),
@@ -63,12 +66,22 @@ impl std::error::Error for DecodeError {}
 impl Value {
     /// A value whose content is small structured data.
     pub fn json(ty: PortType, meta: serde_json::Value) -> Value {
-        Value { ty, meta, blobs: Vec::new(), items: Vec::new() }
+        Value {
+            ty,
+            meta,
+            blobs: Vec::new(),
+            items: Vec::new(),
+        }
     }
 
     /// A list value; `element` is the element type (the list's type is `List<element>`).
     pub fn list(element: PortType, items: Vec<Value>) -> Value {
-        Value { ty: PortType::list_of(element), meta: serde_json::Value::Null, blobs: Vec::new(), items }
+        Value {
+            ty: PortType::list_of(element),
+            meta: serde_json::Value::Null,
+            blobs: Vec::new(),
+            items,
+        }
     }
 
     pub fn scalar(x: f64) -> Value {
@@ -105,8 +118,10 @@ impl Value {
     }
 
     pub fn encode(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(64 + self.blobs.iter().map(|b| b.len() + 8).sum::<usize>());
-        self.encode_to(&mut out).expect("writing to a Vec cannot fail");
+        let mut out =
+            Vec::with_capacity(64 + self.blobs.iter().map(|b| b.len() + 8).sum::<usize>());
+        self.encode_to(&mut out)
+            .expect("writing to a Vec cannot fail");
         out
     }
 
@@ -154,13 +169,18 @@ struct Reader<'a> {
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
         let end = self.pos.checked_add(n).ok_or(DecodeError::Truncated)?;
-        let s = self.bytes.get(self.pos..end).ok_or(DecodeError::Truncated)?;
+        let s = self
+            .bytes
+            .get(self.pos..end)
+            .ok_or(DecodeError::Truncated)?;
         self.pos = end;
         Ok(s)
     }
 
     fn u32(&mut self) -> Result<u32, DecodeError> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
 
     fn u64(&mut self) -> Result<usize, DecodeError> {
@@ -170,10 +190,14 @@ impl<'a> Reader<'a> {
 
     fn body(&mut self) -> Result<Value, DecodeError> {
         let n = self.u32()? as usize;
-        let ty_str = std::str::from_utf8(self.take(n)?).map_err(|e| DecodeError::BadType(e.to_string()))?;
-        let ty: PortType = ty_str.parse().map_err(|_| DecodeError::BadType(ty_str.to_string()))?;
+        let ty_str =
+            std::str::from_utf8(self.take(n)?).map_err(|e| DecodeError::BadType(e.to_string()))?;
+        let ty: PortType = ty_str
+            .parse()
+            .map_err(|_| DecodeError::BadType(ty_str.to_string()))?;
         let n = self.u64()?;
-        let meta = serde_json::from_slice(self.take(n)?).map_err(|e| DecodeError::BadMeta(e.to_string()))?;
+        let meta = serde_json::from_slice(self.take(n)?)
+            .map_err(|e| DecodeError::BadMeta(e.to_string()))?;
         let nb = self.u32()? as usize;
         let mut blobs = Vec::with_capacity(nb.min(1024));
         for _ in 0..nb {
@@ -185,7 +209,12 @@ impl<'a> Reader<'a> {
         for _ in 0..ni {
             items.push(self.body()?);
         }
-        Ok(Value { ty, meta, blobs, items })
+        Ok(Value {
+            ty,
+            meta,
+            blobs,
+            items,
+        })
     }
 }
 
@@ -203,7 +232,11 @@ pub fn bytes_to_f32s(b: &[u8]) -> Option<Vec<f32>> {
     if b.len() % 4 != 0 {
         return None;
     }
-    Some(b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect())
+    Some(
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect(),
+    )
 }
 
 #[cfg(test)]
@@ -211,11 +244,20 @@ mod tests {
     use super::*;
 
     fn sample() -> Value {
-        let mut v = Value::json(PortType::Geometry, serde_json::json!({"b": 1, "a": [1.5, "x"]}));
+        let mut v = Value::json(
+            PortType::Geometry,
+            serde_json::json!({"b": 1, "a": [1.5, "x"]}),
+        );
         v.push_blob(f32s_to_bytes(&[1.0, -2.5, 3.25]));
         v.push_blob(vec![]);
-        let list = Value::list(PortType::Scalar, vec![Value::scalar(1.0), Value::scalar(2.0)]);
-        Value { items: vec![list], ..v }
+        let list = Value::list(
+            PortType::Scalar,
+            vec![Value::scalar(1.0), Value::scalar(2.0)],
+        );
+        Value {
+            items: vec![list],
+            ..v
+        }
     }
 
     #[test]
@@ -224,25 +266,40 @@ mod tests {
         let bytes = v.encode();
         let back = Value::decode(&bytes).unwrap();
         assert_eq!(back, v);
-        assert_eq!(bytes_to_f32s(&back.blobs[0]).unwrap(), vec![1.0, -2.5, 3.25]);
+        assert_eq!(
+            bytes_to_f32s(&back.blobs[0]).unwrap(),
+            vec![1.0, -2.5, 3.25]
+        );
     }
 
     #[test]
     fn equal_values_encode_equally_regardless_of_key_order() {
-        let a = Value::json(PortType::Json, serde_json::from_str(r#"{"x":1,"y":2}"#).unwrap());
-        let b = Value::json(PortType::Json, serde_json::from_str(r#"{"y":2,"x":1}"#).unwrap());
+        let a = Value::json(
+            PortType::Json,
+            serde_json::from_str(r#"{"x":1,"y":2}"#).unwrap(),
+        );
+        let b = Value::json(
+            PortType::Json,
+            serde_json::from_str(r#"{"y":2,"x":1}"#).unwrap(),
+        );
         assert_eq!(a.encode(), b.encode());
     }
 
     #[test]
     fn corrupt_bytes_are_rejected() {
         let bytes = sample().encode();
-        assert!(matches!(Value::decode(&bytes[..bytes.len() - 3]), Err(DecodeError::Truncated)));
+        assert!(matches!(
+            Value::decode(&bytes[..bytes.len() - 3]),
+            Err(DecodeError::Truncated)
+        ));
         let mut bad = bytes.clone();
         bad[0] = b'X';
         assert!(matches!(Value::decode(&bad), Err(DecodeError::BadMagic)));
         let mut extra = bytes;
         extra.push(0);
-        assert!(matches!(Value::decode(&extra), Err(DecodeError::TrailingBytes(1))));
+        assert!(matches!(
+            Value::decode(&extra),
+            Err(DecodeError::TrailingBytes(1))
+        ));
     }
 }

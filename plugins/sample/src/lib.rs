@@ -15,10 +15,22 @@ pub struct Scale;
 
 impl PluginNode for Scale {
     fn manifest(&self) -> NodeManifest {
-        NodeManifest::new("sample.scale", "1", "Multiplies a scalar by `factor` (sample plugin).")
-            .input("x", PortType::Scalar, "value")
-            .output("out", PortType::Scalar, "x * factor")
-            .param("factor", ParamKind::Float { min: None, max: None }, Some(serde_json::json!(2.0)), "multiplier")
+        NodeManifest::new(
+            "sample.scale",
+            "1",
+            "Multiplies a scalar by `factor` (sample plugin).",
+        )
+        .input("x", PortType::Scalar, "value")
+        .output("out", PortType::Scalar, "x * factor")
+        .param(
+            "factor",
+            ParamKind::Float {
+                min: None,
+                max: None,
+            },
+            Some(serde_json::json!(2.0)),
+            "multiplier",
+        )
     }
 
     fn run(
@@ -26,8 +38,14 @@ impl PluginNode for Scale {
         params: &serde_json::Map<String, serde_json::Value>,
         inputs: &BTreeMap<String, Value>,
     ) -> Result<BTreeMap<String, Value>, String> {
-        let x = inputs.get("x").and_then(Value::as_scalar).ok_or("input `x` is not a scalar")?;
-        let f = params.get("factor").and_then(|v| v.as_f64()).ok_or("param `factor` missing")?;
+        let x = inputs
+            .get("x")
+            .and_then(Value::as_scalar)
+            .ok_or("input `x` is not a scalar")?;
+        let f = params
+            .get("factor")
+            .and_then(|v| v.as_f64())
+            .ok_or("param `factor` missing")?;
         Ok([("out".to_string(), Value::scalar(x * f))].into())
     }
 }
@@ -36,9 +54,13 @@ pub struct Panics;
 
 impl PluginNode for Panics {
     fn manifest(&self) -> NodeManifest {
-        NodeManifest::new("sample.panic", "1", "Panics inside the plugin (sample plugin).")
-            .input("x", PortType::Scalar, "ignored")
-            .output("out", PortType::Scalar, "never produced")
+        NodeManifest::new(
+            "sample.panic",
+            "1",
+            "Panics inside the plugin (sample plugin).",
+        )
+        .input("x", PortType::Scalar, "ignored")
+        .output("out", PortType::Scalar, "never produced")
     }
 
     fn run(

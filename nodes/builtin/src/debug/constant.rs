@@ -1,13 +1,29 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
+};
 
 /// Emits its `value` param: the usual source of test graphs.
 pub struct Constant(NodeManifest);
 
 impl Constant {
     pub fn new() -> Self {
-        Constant(NodeManifest::new("debug.constant", "1", "Emits the `value` param as a scalar.")
+        Constant(
+            NodeManifest::new(
+                "debug.constant",
+                "1",
+                "Emits the `value` param as a scalar.",
+            )
             .output("out", PortType::Scalar, "the value")
-            .param("value", ParamKind::Float { min: None, max: None }, Some(serde_json::json!(0.0)), "value to emit"))
+            .param(
+                "value",
+                ParamKind::Float {
+                    min: None,
+                    max: None,
+                },
+                Some(serde_json::json!(0.0)),
+                "value to emit",
+            ),
+        )
     }
 }
 

@@ -1,6 +1,8 @@
 use std::time::{Duration, Instant};
 
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
+};
 
 use super::scalar;
 
@@ -10,10 +12,24 @@ pub struct Delay(NodeManifest);
 
 impl Delay {
     pub fn new() -> Self {
-        Delay(NodeManifest::new("debug.delay", "1", "Passes a scalar through after sleeping `ms` milliseconds (cancellable).")
+        Delay(
+            NodeManifest::new(
+                "debug.delay",
+                "1",
+                "Passes a scalar through after sleeping `ms` milliseconds (cancellable).",
+            )
             .input("x", PortType::Scalar, "value to pass through")
             .output("out", PortType::Scalar, "the same value")
-            .param("ms", ParamKind::Int { min: Some(0), max: None }, Some(serde_json::json!(100)), "delay in milliseconds"))
+            .param(
+                "ms",
+                ParamKind::Int {
+                    min: Some(0),
+                    max: None,
+                },
+                Some(serde_json::json!(100)),
+                "delay in milliseconds",
+            ),
+        )
     }
 }
 

@@ -1,4 +1,6 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
+};
 
 use super::scalar;
 
@@ -8,10 +10,24 @@ pub struct FailIf(NodeManifest);
 
 impl FailIf {
     pub fn new() -> Self {
-        FailIf(NodeManifest::new("debug.fail_if", "1", "Fails when the input equals `value`, else passes it through.")
+        FailIf(
+            NodeManifest::new(
+                "debug.fail_if",
+                "1",
+                "Fails when the input equals `value`, else passes it through.",
+            )
             .input("x", PortType::Scalar, "value to test")
             .output("out", PortType::Scalar, "the same value")
-            .param("value", ParamKind::Float { min: None, max: None }, None, "the value that fails"))
+            .param(
+                "value",
+                ParamKind::Float {
+                    min: None,
+                    max: None,
+                },
+                None,
+                "the value that fails",
+            ),
+        )
     }
 }
 
@@ -29,7 +45,9 @@ impl Node for FailIf {
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let x = scalar(inputs.get("x")?, "x")?;
         if x == ctx.params.f64("value")? {
-            return Err(NodeError::failed(format!("input is {x}, the failing value")));
+            return Err(NodeError::failed(format!(
+                "input is {x}, the failing value"
+            )));
         }
         Ok(NodeOutputs::new().with("out", Value::scalar(x)))
     }

@@ -33,5 +33,6 @@ pub fn register(reg: &mut Registry) {
 }
 
 pub(crate) fn scalar(v: &Value, port: &str) -> Result<f64, NodeError> {
-    v.as_scalar().ok_or_else(|| NodeError::input(port, "not a number"))
+    v.as_scalar()
+        .ok_or_else(|| NodeError::input(port, "not a number"))
 }

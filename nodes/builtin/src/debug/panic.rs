@@ -5,9 +5,11 @@ pub struct Panic(NodeManifest);
 
 impl Panic {
     pub fn new() -> Self {
-        Panic(NodeManifest::new("debug.panic", "1", "Panics (to test failure isolation).")
-            .input("x", PortType::Scalar, "ignored")
-            .output("out", PortType::Scalar, "never produced"))
+        Panic(
+            NodeManifest::new("debug.panic", "1", "Panics (to test failure isolation).")
+                .input("x", PortType::Scalar, "ignored")
+                .output("out", PortType::Scalar, "never produced"),
+        )
     }
 }
 

@@ -1,13 +1,29 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
+};
 
 /// The list `0, 1, …, n-1`: a source for `map` fan-outs in tests.
 pub struct Range(NodeManifest);
 
 impl Range {
     pub fn new() -> Self {
-        Range(NodeManifest::new("debug.range", "1", "Emits the list of scalars 0..n.")
-            .output("list", PortType::list_of(PortType::Scalar), "0, 1, ..., n-1")
-            .param("n", ParamKind::Int { min: Some(0), max: Some(1_000_000) }, Some(serde_json::json!(4)), "list length"))
+        Range(
+            NodeManifest::new("debug.range", "1", "Emits the list of scalars 0..n.")
+                .output(
+                    "list",
+                    PortType::list_of(PortType::Scalar),
+                    "0, 1, ..., n-1",
+                )
+                .param(
+                    "n",
+                    ParamKind::Int {
+                        min: Some(0),
+                        max: Some(1_000_000),
+                    },
+                    Some(serde_json::json!(4)),
+                    "list length",
+                ),
+        )
     }
 }
 

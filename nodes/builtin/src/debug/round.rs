@@ -1,4 +1,6 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
+};
 
 use super::scalar;
 
@@ -8,10 +10,20 @@ pub struct Round(NodeManifest);
 
 impl Round {
     pub fn new() -> Self {
-        Round(NodeManifest::new("debug.round", "1", "Rounds down to a multiple of `step`.")
-            .input("x", PortType::Scalar, "value")
-            .output("out", PortType::Scalar, "floor(x / step) * step")
-            .param("step", ParamKind::Float { min: Some(1e-12), max: None }, Some(serde_json::json!(1.0)), "rounding step"))
+        Round(
+            NodeManifest::new("debug.round", "1", "Rounds down to a multiple of `step`.")
+                .input("x", PortType::Scalar, "value")
+                .output("out", PortType::Scalar, "floor(x / step) * step")
+                .param(
+                    "step",
+                    ParamKind::Float {
+                        min: Some(1e-12),
+                        max: None,
+                    },
+                    Some(serde_json::json!(1.0)),
+                    "rounding step",
+                ),
+        )
     }
 }
 

@@ -1,4 +1,6 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, Value};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, Value,
+};
 
 use super::scalar;
 
@@ -7,9 +9,11 @@ pub struct Sum(NodeManifest);
 
 impl Sum {
     pub fn new() -> Self {
-        Sum(NodeManifest::new("debug.sum", "1", "Sums a list of scalars.")
-            .input("items", PortType::list_of(PortType::Scalar), "values")
-            .output("out", PortType::Scalar, "their sum"))
+        Sum(
+            NodeManifest::new("debug.sum", "1", "Sums a list of scalars.")
+                .input("items", PortType::list_of(PortType::Scalar), "values")
+                .output("out", PortType::Scalar, "their sum"),
+        )
     }
 }
 
