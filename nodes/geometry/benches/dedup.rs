@@ -19,7 +19,11 @@ fn fragments() -> Vec<Fragment> {
     let mut out = Vec::with_capacity(200);
     for obj in 0..40 {
         let category = CATEGORIES[obj % CATEGORIES.len()].to_string();
-        let c = [rng.random_range(0.0..10.0f32), rng.random_range(0.0..10.0f32), 0.0];
+        let c = [
+            rng.random_range(0.0..10.0f32),
+            rng.random_range(0.0..10.0f32),
+            0.0,
+        ];
         let half = [
             rng.random_range(0.15..0.75f32),
             rng.random_range(0.15..0.75f32),
@@ -33,12 +37,22 @@ fn fragments() -> Vec<Fragment> {
             while points.len() < 50_000 {
                 // Uniform point on the box surface.
                 let r: f32 = rng.random_range(0.0..total);
-                let axis = if r < areas[0] { 0 } else if r < areas[0] + areas[1] { 1 } else { 2 };
+                let axis = if r < areas[0] {
+                    0
+                } else if r < areas[0] + areas[1] {
+                    1
+                } else {
+                    2
+                };
                 let mut p = [0.0f32; 3];
                 for (k, pk) in p.iter_mut().enumerate() {
                     *pk = rng.random_range(-half[k]..half[k]);
                 }
-                p[axis] = if rng.random::<bool>() { half[axis] } else { -half[axis] };
+                p[axis] = if rng.random::<bool>() {
+                    half[axis]
+                } else {
+                    -half[axis]
+                };
                 let az = p[1].atan2(p[0]).to_degrees().rem_euclid(360.0);
                 if (az - a0).rem_euclid(360.0) >= 180.0 {
                     continue;

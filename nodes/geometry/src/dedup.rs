@@ -136,12 +136,16 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
 
     let mut pairs = Vec::new();
     for i in 0..fragments.len() {
-        let Some(bi) = trees[i].bounds() else { continue };
+        let Some(bi) = trees[i].bounds() else {
+            continue;
+        };
         for j in i + 1..fragments.len() {
             if fragments[i].category != fragments[j].category {
                 continue;
             }
-            let Some(bj) = trees[j].bounds() else { continue };
+            let Some(bj) = trees[j].bounds() else {
+                continue;
+            };
             let reach = taus[i].max(taus[j]);
             if box_gap_sq(&bi, &bj) < reach * reach {
                 pairs.push((i, j));
@@ -152,7 +156,9 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
     let directed: Vec<f64> = pairs
         .par_iter()
         .flat_map_iter(|&(i, j)| [(i, j), (j, i)])
-        .map(|(a, b)| directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples))
+        .map(|(a, b)| {
+            directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples)
+        })
         .collect();
 
     let mut uf = UnionFind::new(fragments.len());
@@ -336,7 +342,10 @@ mod tests {
     fn directed_overlap_matches_brute_force() {
         let a = sphere_arc(1, "x", [0.0; 3], 0.0, 200.0, 1500);
         let b = sphere_arc(2, "x", [0.3, 0.0, 0.0], 90.0, 300.0, 1200);
-        let (ta, tb) = (KdTree::new(&a.points).unwrap(), KdTree::new(&b.points).unwrap());
+        let (ta, tb) = (
+            KdTree::new(&a.points).unwrap(),
+            KdTree::new(&b.points).unwrap(),
+        );
         for tau in [0.01f32, 0.05, 0.2] {
             let brute = a
                 .points
@@ -416,14 +425,20 @@ mod tests {
             category: "a".into(),
             points: vec![Point3::new(0.0, 0.0, 0.0)],
         };
-        let res = deduplicate(&[empty, single, strip("a", 0.0, 0.2)], &DedupParams::default())
-            .unwrap();
+        let res = deduplicate(
+            &[empty, single, strip("a", 0.0, 0.2)],
+            &DedupParams::default(),
+        )
+        .unwrap();
         assert_eq!(res.radii[0], 0.0);
         assert_eq!(res.radii[1], 0.0);
         // The grid strip contains the single point, so ov(strip→single) is tiny but the single
         // point's own overlap is 0 (tau = 0): no merge.
         assert_eq!(res.num_instances, 3);
-        assert!(deduplicate(&[], &DedupParams::default()).unwrap().instance_ids.is_empty());
+        assert!(deduplicate(&[], &DedupParams::default())
+            .unwrap()
+            .instance_ids
+            .is_empty());
         let bad = DedupParams {
             overlap: 1.5,
             ..Default::default()

@@ -4,7 +4,9 @@
 
 pub mod dedup;
 pub mod error;
+pub mod metrics;
 pub mod robust;
+pub mod sampling;
 pub mod spatial_index;
 pub mod umeyama;
 pub mod union_find;

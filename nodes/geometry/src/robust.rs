@@ -206,7 +206,9 @@ pub fn robust_umeyama(
             (ss + (transform.apply(s) - d).norm_squared(), m + 1)
         });
     if m < 3 {
-        return Err(GeomError::Degenerate("fewer than 3 inliers after refinement"));
+        return Err(GeomError::Degenerate(
+            "fewer than 3 inliers after refinement",
+        ));
     }
     Ok(RobustFit {
         transform,
@@ -257,7 +259,12 @@ mod tests {
     use crate::test_support::{assert_sim3_close, gaussian, random_points, random_sim3};
     use nalgebra::Vector3;
 
-    fn corrupted(seed: u64, n: usize, outlier_frac: f64, noise: f64) -> (Sim3, Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<bool>) {
+    fn corrupted(
+        seed: u64,
+        n: usize,
+        outlier_frac: f64,
+        noise: f64,
+    ) -> (Sim3, Vec<Point3<f64>>, Vec<Point3<f64>>, Vec<bool>) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let t = random_sim3(&mut rng);
         let src = random_points(&mut rng, n, 2.0);
@@ -275,7 +282,12 @@ mod tests {
                     ))
                 } else {
                     t.apply(p)
-                        + noise * Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng))
+                        + noise
+                            * Vector3::new(
+                                gaussian(&mut rng),
+                                gaussian(&mut rng),
+                                gaussian(&mut rng),
+                            )
                 }
             })
             .collect();
@@ -287,7 +299,9 @@ mod tests {
         let (t, src, dst, truth) = corrupted(11, 500, 0.3, 0.002);
         // The plain fit is ruined by the outliers...
         let plain = umeyama(&src, &dst, true).unwrap();
-        assert!(plain.rotation.angle_to(&t.rotation) > 0.05 || (plain.scale - t.scale).abs() > 0.05);
+        assert!(
+            plain.rotation.angle_to(&t.rotation) > 0.05 || (plain.scale - t.scale).abs() > 0.05
+        );
         // ...the robust one is not.
         let params = RobustParams {
             inlier_threshold: 0.02 * t.scale.max(1.0),
@@ -298,7 +312,12 @@ mod tests {
         assert!((fit.transform.scale - t.scale).abs() / t.scale < 2e-3);
         assert!((fit.transform.translation - t.translation).norm() < 0.02);
         // Inlier labels agree with the ground truth almost everywhere.
-        let agree = fit.inliers.iter().zip(&truth).filter(|(a, b)| a == b).count();
+        let agree = fit
+            .inliers
+            .iter()
+            .zip(&truth)
+            .filter(|(a, b)| a == b)
+            .count();
         assert!(agree as f64 >= 0.99 * src.len() as f64, "agree {agree}");
         assert!(fit.rmse < 0.01);
     }

@@ -279,7 +279,11 @@ impl KdTree {
         let qa = [q.x, q.y, q.z];
         let mut stack = vec![(0u32, box_dist_sq(&self.nodes[0], &qa))];
         while let Some((id, d)) = stack.pop() {
-            let bound = if best.len() == k { best[k - 1].0 } else { f32::INFINITY };
+            let bound = if best.len() == k {
+                best[k - 1].0
+            } else {
+                f32::INFINITY
+            };
             if d >= bound {
                 continue;
             }
@@ -287,7 +291,11 @@ impl KdTree {
             if node.left == NO_CHILD {
                 for pos in node.start as usize..node.end as usize {
                     let dd = (self.points[pos] - q).norm_squared();
-                    let bound = if best.len() == k { best[k - 1].0 } else { f32::INFINITY };
+                    let bound = if best.len() == k {
+                        best[k - 1].0
+                    } else {
+                        f32::INFINITY
+                    };
                     if dd < bound {
                         let at = best.partition_point(|e| e.0 <= dd);
                         best.insert(at, (dd, pos));
@@ -306,7 +314,9 @@ impl KdTree {
                 }
             }
         }
-        best.into_iter().map(|(d, pos)| self.neighbor(pos, d)).collect()
+        best.into_iter()
+            .map(|(d, pos)| self.neighbor(pos, d))
+            .collect()
     }
 }
 
@@ -316,7 +326,13 @@ struct Entry {
     idx: u32,
 }
 
-fn build(entries: &mut [Entry], nodes: &mut Vec<Node>, start: usize, end: usize, depth: usize) -> u32 {
+fn build(
+    entries: &mut [Entry],
+    nodes: &mut Vec<Node>,
+    start: usize,
+    end: usize,
+    depth: usize,
+) -> u32 {
     let (lo, hi) = bbox(&entries[start..end]);
     let id = nodes.len() as u32;
     nodes.push(Node {
@@ -470,9 +486,14 @@ mod tests {
         assert_eq!(t.nearest(&Point3::origin()).unwrap().distance_sq, 14.0);
         assert_eq!(t.within_radius(&same[0], 0.5).len(), 1000);
         // Exponentially spaced points exercise the median fallback.
-        let expo: Vec<_> = (0..200).map(|i| Point3::new(2f32.powi(-i / 2), 0.0, 0.0)).collect();
+        let expo: Vec<_> = (0..200)
+            .map(|i| Point3::new(2f32.powi(-i / 2), 0.0, 0.0))
+            .collect();
         let t = KdTree::new(&expo).unwrap();
-        assert_eq!(t.nearest(&Point3::new(1.0, 0.0, 0.0)).unwrap().distance_sq, 0.0);
+        assert_eq!(
+            t.nearest(&Point3::new(1.0, 0.0, 0.0)).unwrap().distance_sq,
+            0.0
+        );
         assert!(KdTree::new(&[Point3::new(f32::NAN, 0.0, 0.0)]).is_err());
     }
 }

@@ -142,10 +142,11 @@ pub fn umeyama_weighted(
     // reflection. This is what keeps R in SO(3) for mirrored or noisy planar data.
     let mut s_diag = Vector3::new(1.0, 1.0, 1.0);
     if u.determinant() * v_t.determinant() < 0.0 {
-        let (k, _) = d
-            .iter()
-            .enumerate()
-            .fold((0, f64::INFINITY), |acc, (k, &v)| if v < acc.1 { (k, v) } else { acc });
+        let (k, _) =
+            d.iter().enumerate().fold(
+                (0, f64::INFINITY),
+                |acc, (k, &v)| if v < acc.1 { (k, v) } else { acc },
+            );
         s_diag[k] = -1.0;
     }
     let r = u * Matrix3::from_diagonal(&s_diag) * v_t;

@@ -164,7 +164,10 @@ pub struct ViewSelection {
 /// Scores all candidates in parallel and returns the best one (the first on ties).
 ///
 /// Errors on an empty candidate list or when any candidate is malformed.
-pub fn select_view(candidates: &[ViewCandidate<'_>], criterion: ViewCriterion) -> Result<ViewSelection> {
+pub fn select_view(
+    candidates: &[ViewCandidate<'_>],
+    criterion: ViewCriterion,
+) -> Result<ViewSelection> {
     if candidates.is_empty() {
         return Err(GeomError::TooFew {
             what: "view candidates",
@@ -254,7 +257,10 @@ mod tests {
         // (n-1) pixel steps in each direction; one step spans z/fx by z/fy metres.
         let expected = ((n - 1) as f64 * 2.5 / 100.0) * ((n - 1) as f64 * 2.5 / 80.0);
         let got = lifted_surface_area(&mask, &depth, &k, 0.05).unwrap();
-        assert!((got - expected).abs() < 1e-9 * expected, "{got} vs {expected}");
+        assert!(
+            (got - expected).abs() < 1e-9 * expected,
+            "{got} vs {expected}"
+        );
     }
 
     #[test]
@@ -280,7 +286,11 @@ mod tests {
         let whole = lifted_surface_area(&mask, &depth, &k, 0.05).unwrap();
         let near = lifted_surface_area(&near_only, &depth, &k, 0.05).unwrap();
         let far = lifted_surface_area(&far_only, &depth, &k, 0.05).unwrap();
-        assert!((whole - (near + far)).abs() < 1e-12, "{whole} vs {}", near + far);
+        assert!(
+            (whole - (near + far)).abs() < 1e-12,
+            "{whole} vs {}",
+            near + far
+        );
         // Without the discontinuity rule the step would add a large curtain.
         let curtain = lifted_surface_area(&mask, &depth, &k, 10.0).unwrap();
         assert!(curtain > whole + 1.0, "{curtain} vs {whole}");
@@ -298,7 +308,12 @@ mod tests {
         );
         let (m1, d1) = render_square(&k, &frontal);
         let (m2, d2) = render_square(&k, &oblique);
-        assert!(pixel_area(&m2) > pixel_area(&m1), "{} {}", pixel_area(&m2), pixel_area(&m1));
+        assert!(
+            pixel_area(&m2) > pixel_area(&m1),
+            "{} {}",
+            pixel_area(&m2),
+            pixel_area(&m1)
+        );
         let cands = [
             ViewCandidate {
                 mask: &m2,
@@ -314,7 +329,11 @@ mod tests {
         let by_area = select_view(&cands, ViewCriterion::default()).unwrap();
         assert_eq!(by_area.index, 1, "{:?}", by_area.scores);
         // The frontal view recovers most of the true 1 m² surface.
-        assert!(by_area.scores[1] > 0.85 && by_area.scores[1] <= 1.0, "{:?}", by_area.scores);
+        assert!(
+            by_area.scores[1] > 0.85 && by_area.scores[1] <= 1.0,
+            "{:?}",
+            by_area.scores
+        );
         let by_pixels = select_view(&cands, ViewCriterion::PixelArea).unwrap();
         assert_eq!(by_pixels.index, 0);
     }

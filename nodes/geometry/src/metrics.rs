@@ -1,0 +1,349 @@
+//! Evaluation metrics of the C3DR protocol: point-set geometry (MonoSDF style) and image
+//! fidelity (PSNR, SSIM).
+//!
+//! Geometry metrics compare dense surface samples (see [`crate::sampling::sample_surface`]);
+//! every nearest-neighbour query goes through a k-d tree and runs in parallel.
+
+use nalgebra::{Point3, Vector3};
+use ras_scene::Image;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GeomError, Result};
+use crate::spatial_index::KdTree;
+
+/// Default precision/recall threshold (5 cm in metres), as in MonoSDF.
+pub const DEFAULT_FSCORE_THRESHOLD: f64 = 0.05;
+
+/// Geometry metrics between a predicted and a ground-truth surface sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GeometryMetrics {
+    /// Mean distance pred → nearest GT.
+    pub accuracy: f64,
+    /// Mean distance GT → nearest pred.
+    pub completeness: f64,
+    /// `(accuracy + completeness) / 2`.
+    pub chamfer: f64,
+    /// Fraction of pred points within the threshold of GT.
+    pub precision: f64,
+    /// Fraction of GT points within the threshold of pred.
+    pub recall: f64,
+    /// `2PR / (P + R)`, 0 when both are 0.
+    pub fscore: f64,
+    /// Mean of `|n_pred · n_gt(nearest)|` over both directions, averaged.
+    pub normal_consistency: f64,
+}
+
+/// Computes [`GeometryMetrics`]. Normals need not be unit length (they are normalised; a zero
+/// normal contributes 0). Errors on empty sets, point/normal count mismatch, non-finite values
+/// or a non-positive threshold.
+pub fn geometry_metrics(
+    pred: &[Point3<f32>],
+    pred_normals: &[Vector3<f32>],
+    gt: &[Point3<f32>],
+    gt_normals: &[Vector3<f32>],
+    threshold: f64,
+) -> Result<GeometryMetrics> {
+    if pred.is_empty() || gt.is_empty() {
+        return Err(GeomError::TooFew {
+            what: "points in each set",
+            needed: 1,
+            got: 0,
+        });
+    }
+    if pred.len() != pred_normals.len() {
+        return Err(GeomError::SizeMismatch {
+            what: "prediction points and normals",
+            left: pred.len(),
+            right: pred_normals.len(),
+        });
+    }
+    if gt.len() != gt_normals.len() {
+        return Err(GeomError::SizeMismatch {
+            what: "ground-truth points and normals",
+            left: gt.len(),
+            right: gt_normals.len(),
+        });
+    }
+    if !(threshold.is_finite() && threshold > 0.0) {
+        return Err(GeomError::InvalidParameter {
+            name: "threshold",
+            reason: "must be positive and finite",
+        });
+    }
+    let (gt_tree, pred_tree) = rayon::join(|| KdTree::new(gt), || KdTree::new(pred));
+    let (gt_tree, pred_tree) = (gt_tree?, pred_tree?);
+    let (acc, prec, nc_p) = one_way(pred, pred_normals, &gt_tree, gt_normals, threshold);
+    let (comp, rec, nc_g) = one_way(gt, gt_normals, &pred_tree, pred_normals, threshold);
+    let fscore = if prec + rec > 0.0 {
+        2.0 * prec * rec / (prec + rec)
+    } else {
+        0.0
+    };
+    Ok(GeometryMetrics {
+        accuracy: acc,
+        completeness: comp,
+        chamfer: 0.5 * (acc + comp),
+        precision: prec,
+        recall: rec,
+        fscore,
+        normal_consistency: 0.5 * (nc_p + nc_g),
+    })
+}
+
+/// (mean distance, fraction within threshold, mean |normal dot|) from `src` to `dst`.
+fn one_way(
+    src: &[Point3<f32>],
+    src_n: &[Vector3<f32>],
+    dst: &KdTree,
+    dst_n: &[Vector3<f32>],
+    threshold: f64,
+) -> (f64, f64, f64) {
+    let (dist, within, dot) = src
+        .par_iter()
+        .zip(src_n)
+        .map(|(p, n)| {
+            let nn = dst.nearest(p).map_or((f64::INFINITY, 0), |nn| {
+                (f64::from(nn.distance()), nn.index)
+            });
+            let m = dst_n[nn.1];
+            let denom = f64::from(n.norm()) * f64::from(m.norm());
+            let dot = if denom > 0.0 {
+                f64::from(n.dot(&m)).abs() / denom
+            } else {
+                0.0
+            };
+            (nn.0, (nn.0 < threshold) as usize, dot)
+        })
+        .reduce(|| (0.0, 0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+    let n = src.len() as f64;
+    (dist / n, within as f64 / n, dot / n)
+}
+
+fn check_pair(a: &Image, b: &Image) -> Result<()> {
+    if (a.width, a.height, a.channels) != (b.width, b.height, b.channels) {
+        return Err(GeomError::SizeMismatch {
+            what: "image width*height*channels",
+            left: a.width as usize * a.height as usize * a.channels as usize,
+            right: b.width as usize * b.height as usize * b.channels as usize,
+        });
+    }
+    let len = a.width as usize * a.height as usize * a.channels as usize;
+    if len == 0 {
+        return Err(GeomError::TooFew {
+            what: "pixels",
+            needed: 1,
+            got: 0,
+        });
+    }
+    if a.data.len() != len || b.data.len() != len {
+        return Err(GeomError::SizeMismatch {
+            what: "image buffer length vs width*height*channels",
+            left: a.data.len().min(b.data.len()),
+            right: len,
+        });
+    }
+    Ok(())
+}
+
+/// Peak signal-to-noise ratio in dB for 8-bit images (peak 255), over all channels.
+///
+/// Identical images return `f64::INFINITY` explicitly (MSE = 0) rather than dividing by zero.
+pub fn psnr(a: &Image, b: &Image) -> Result<f64> {
+    check_pair(a, b)?;
+    let se: u64 = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .map(|(&x, &y)| {
+            let d = i64::from(x) - i64::from(y);
+            (d * d) as u64
+        })
+        .sum();
+    if se == 0 {
+        return Ok(f64::INFINITY);
+    }
+    let mse = se as f64 / a.data.len() as f64;
+    Ok(10.0 * (255.0f64 * 255.0 / mse).log10())
+}
+
+/// Structural similarity (Wang et al. 2004), matching scikit-image's
+/// `structural_similarity(a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
+/// data_range=255, channel_axis=-1)`:
+/// 11-tap Gaussian window (sigma 1.5, truncate 3.5), `K1 = 0.01`, `K2 = 0.03`, population
+/// covariances, mean of the SSIM map after cropping the 5-pixel border (where skimage's
+/// reflect padding would matter), computed **per channel and averaged over channels**
+/// (all channels, including alpha if present).
+///
+/// Errors when the images differ in size or are smaller than 11×11.
+pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
+    check_pair(a, b)?;
+    let (w, h, c) = (a.width as usize, a.height as usize, a.channels as usize);
+    const WIN: usize = 11;
+    if w < WIN || h < WIN {
+        return Err(GeomError::TooFew {
+            what: "pixels per side for the 11x11 SSIM window",
+            needed: WIN,
+            got: w.min(h),
+        });
+    }
+    let sigma = 1.5f64;
+    let mut kernel = [0.0f64; WIN];
+    for (i, k) in kernel.iter_mut().enumerate() {
+        let x = i as f64 - 5.0;
+        *k = (-0.5 * x * x / (sigma * sigma)).exp();
+    }
+    let ksum: f64 = kernel.iter().sum();
+    kernel.iter_mut().for_each(|k| *k /= ksum);
+    let c1 = (0.01 * 255.0f64).powi(2);
+    let c2 = (0.03 * 255.0f64).powi(2);
+
+    let per_channel: Vec<f64> = (0..c)
+        .into_par_iter()
+        .map(|ch| {
+            let x: Vec<f64> = (0..w * h).map(|i| f64::from(a.data[i * c + ch])).collect();
+            let y: Vec<f64> = (0..w * h).map(|i| f64::from(b.data[i * c + ch])).collect();
+            let xx: Vec<f64> = x.iter().map(|v| v * v).collect();
+            let yy: Vec<f64> = y.iter().map(|v| v * v).collect();
+            let xy: Vec<f64> = x.iter().zip(&y).map(|(p, q)| p * q).collect();
+            let [mx, my, mxx, myy, mxy] =
+                [&x, &y, &xx, &yy, &xy].map(|img| blur_valid(img, w, h, &kernel));
+            let (ow, oh) = (w - WIN + 1, h - WIN + 1);
+            let mut sum = 0.0;
+            for i in 0..ow * oh {
+                let (ux, uy) = (mx[i], my[i]);
+                let vx = mxx[i] - ux * ux;
+                let vy = myy[i] - uy * uy;
+                let vxy = mxy[i] - ux * uy;
+                sum += ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
+                    / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+            }
+            sum / (ow * oh) as f64
+        })
+        .collect();
+    Ok(per_channel.iter().sum::<f64>() / c as f64)
+}
+
+/// Separable Gaussian filter evaluated only where the window fits ("valid" region), which is
+/// exactly the region skimage keeps after cropping.
+fn blur_valid(img: &[f64], w: usize, h: usize, k: &[f64; 11]) -> Vec<f64> {
+    let ow = w - 10;
+    let oh = h - 10;
+    let mut horiz = vec![0.0; ow * h];
+    for y in 0..h {
+        let row = &img[y * w..(y + 1) * w];
+        for x in 0..ow {
+            horiz[y * ow + x] = (0..11).map(|t| k[t] * row[x + t]).sum();
+        }
+    }
+    let mut out = vec![0.0; ow * oh];
+    for y in 0..oh {
+        for x in 0..ow {
+            out[y * ow + x] = (0..11).map(|t| k[t] * horiz[(y + t) * ow + x]).sum();
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane(z: f32, n: usize) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>) {
+        let mut p = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                p.push(Point3::new(i as f32 / n as f32, j as f32 / n as f32, z));
+            }
+        }
+        let normals = vec![Vector3::z(); p.len()];
+        (p, normals)
+    }
+
+    #[test]
+    fn identical_sets_are_perfect() {
+        let (p, n) = plane(0.0, 100);
+        let m = geometry_metrics(&p, &n, &p, &n, 0.05).unwrap();
+        assert_eq!(m.chamfer, 0.0);
+        assert_eq!(m.fscore, 1.0);
+        assert!((m.normal_consistency - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn parallel_planes_give_known_chamfer_and_fscore() {
+        let (p, n) = plane(0.0, 100);
+        let (q, m) = plane(0.03, 100);
+        let r = geometry_metrics(&p, &n, &q, &m, 0.05).unwrap();
+        // Same xy grid: every nearest point is straight above/below, at exactly 3 cm.
+        assert!((r.chamfer - 0.03).abs() < 1e-6, "{r:?}");
+        assert_eq!(r.fscore, 1.0);
+        let r = geometry_metrics(&p, &n, &q, &m, 0.02).unwrap();
+        assert_eq!(r.precision, 0.0);
+        assert_eq!(r.fscore, 0.0);
+        // Perpendicular normals give zero consistency.
+        let side = vec![Vector3::x(); q.len()];
+        let r = geometry_metrics(&p, &n, &q, &side, 0.05).unwrap();
+        assert!(r.normal_consistency.abs() < 1e-12);
+    }
+
+    #[test]
+    fn partial_prediction_lowers_recall_only() {
+        let (gt, gn) = plane(0.0, 100);
+        // Prediction: the left half of the same plane.
+        let (pred, pn): (Vec<_>, Vec<_>) = gt
+            .iter()
+            .zip(&gn)
+            .filter(|(p, _)| p.x < 0.5)
+            .map(|(p, n)| (*p, *n))
+            .unzip();
+        let r = geometry_metrics(&pred, &pn, &gt, &gn, 0.05).unwrap();
+        assert_eq!(r.precision, 1.0);
+        // GT points with x < 0.5 + 0.05 are covered: 55 of 100 columns (x = 0.50..0.54 are
+        // within 5 cm of the last predicted column x = 0.49).
+        assert!((r.recall - 0.55).abs() < 0.011, "{r:?}");
+        assert!(geometry_metrics(&[], &[], &gt, &gn, 0.05).is_err());
+        assert!(geometry_metrics(&pred, &pn[1..], &gt, &gn, 0.05).is_err());
+    }
+
+    fn gradient(w: u32, h: u32, c: u8) -> Image {
+        let mut img = Image::new(w, h, c);
+        for (i, v) in img.data.iter_mut().enumerate() {
+            *v = ((i * 7) % 256) as u8;
+        }
+        img
+    }
+
+    #[test]
+    fn psnr_known_values() {
+        let a = gradient(16, 16, 3);
+        assert_eq!(psnr(&a, &a).unwrap(), f64::INFINITY);
+        // Every value off by 5 (no clipping): MSE = 25 -> 10 log10(255² / 25).
+        let mut a = Image::new(16, 16, 3);
+        a.data.iter_mut().for_each(|v| *v = 100);
+        let mut b = a.clone();
+        b.data.iter_mut().for_each(|v| *v = 105);
+        let expected = 10.0 * (255.0f64 * 255.0 / 25.0).log10();
+        assert!((psnr(&a, &b).unwrap() - expected).abs() < 1e-12);
+        assert!(psnr(&a, &Image::new(8, 8, 3)).is_err());
+    }
+
+    #[test]
+    fn ssim_known_values() {
+        let a = gradient(32, 24, 3);
+        assert!((ssim(&a, &a).unwrap() - 1.0).abs() < 1e-12);
+        // Two constant images: mu = 100 and 110, zero variance ->
+        // SSIM = (2·100·110 + C1) / (100² + 110² + C1) everywhere.
+        let mut x = Image::new(20, 20, 1);
+        x.data.iter_mut().for_each(|v| *v = 100);
+        let mut y = x.clone();
+        y.data.iter_mut().for_each(|v| *v = 110);
+        let c1 = (0.01f64 * 255.0).powi(2);
+        let expected = (2.0 * 100.0 * 110.0 + c1) / (100.0f64.powi(2) + 110.0f64.powi(2) + c1);
+        assert!((ssim(&x, &y).unwrap() - expected).abs() < 1e-12);
+        // Inverting contrast drives SSIM negative.
+        let mut inv = a.clone();
+        inv.data.iter_mut().for_each(|v| *v = 255 - *v);
+        assert!(ssim(&a, &inv).unwrap() < 0.0);
+        assert!(ssim(&Image::new(8, 8, 1), &Image::new(8, 8, 1)).is_err());
+    }
+}
