@@ -4,6 +4,7 @@
 
 pub mod dedup;
 pub mod error;
+pub mod icp;
 pub mod metrics;
 pub mod robust;
 pub mod sampling;
