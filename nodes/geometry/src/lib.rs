@@ -2,10 +2,12 @@
 //!
 //! Placeholder; expanded below as modules land.
 
+pub mod assignment;
 pub mod dedup;
 pub mod error;
 pub mod icp;
 pub mod metrics;
+pub mod plane;
 pub mod robust;
 pub mod sampling;
 pub mod spatial_index;
