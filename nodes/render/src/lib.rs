@@ -43,6 +43,7 @@
 //! targets and readback buffers (the GPU queue serialises them anyway). Creating one renderer
 //! per thread also works but costs a device each (hundreds of ms to start on a GPU).
 
+pub mod demo;
 mod mesh;
 
 use std::collections::HashMap;

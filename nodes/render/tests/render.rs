@@ -192,8 +192,8 @@ fn depth_and_ids_match_cpu_ray_cast() {
     let inside = interior(&cpu.ids, w, h);
     let mut checked = 0;
     let mut id_mismatch_edges = 0;
-    for i in 0..w * h {
-        if !inside[i] {
+    for (i, &is_inside) in inside.iter().enumerate() {
+        if !is_inside {
             id_mismatch_edges += (cpu.ids[i] != out.ids[i]) as usize;
             continue;
         }
