@@ -36,7 +36,11 @@ pub fn hungarian(cost: &[f64], rows: usize, cols: usize) -> Result<Assignment> {
         });
     }
     let transpose = rows > cols;
-    let (n, m) = if transpose { (cols, rows) } else { (rows, cols) };
+    let (n, m) = if transpose {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
     let at = |i: usize, j: usize| {
         if transpose {
             cost[j * cols + i]
@@ -155,7 +159,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         for (rows, cols) in [(5, 5), (3, 6), (6, 3), (1, 4), (4, 1), (6, 6)] {
             for _ in 0..5 {
-                let cost: Vec<f64> = (0..rows * cols).map(|_| rng.random_range(-5.0..10.0)).collect();
+                let cost: Vec<f64> = (0..rows * cols)
+                    .map(|_| rng.random_range(-5.0..10.0))
+                    .collect();
                 let a = hungarian(&cost, rows, cols).unwrap();
                 assert_eq!(a.pairs.len(), rows.min(cols));
                 let mut rs: Vec<_> = a.pairs.iter().map(|p| p.0).collect();

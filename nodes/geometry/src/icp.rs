@@ -81,13 +81,13 @@ pub fn icp(
             got: 0,
         });
     }
-    if !(params.max_correspondence_distance > 0.0) {
+    if params.max_correspondence_distance.is_nan() || params.max_correspondence_distance <= 0.0 {
         return Err(GeomError::InvalidParameter {
             name: "max_correspondence_distance",
             reason: "must be positive",
         });
     }
-    if !(params.tolerance >= 0.0) {
+    if params.tolerance.is_nan() || params.tolerance < 0.0 {
         return Err(GeomError::InvalidParameter {
             name: "tolerance",
             reason: "must be >= 0",
@@ -111,7 +111,10 @@ pub fn icp(
     };
     let tree = KdTree::new(dst)?;
     let src64: Vec<Point3<f64>> = src.iter().map(|p| p.cast::<f64>()).collect();
-    if src64.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+    if src64
+        .iter()
+        .any(|p| !p.coords.iter().all(|v| v.is_finite()))
+    {
         return Err(GeomError::NonFinite("source points"));
     }
     let max_d = params.max_correspondence_distance;
@@ -122,7 +125,11 @@ pub fn icp(
     for _ in 0..params.max_iterations {
         iterations += 1;
         let (pairs, rmse) = correspondences(&src64, &tree, &t, max_d);
-        let needed = if params.method == IcpMethod::PointToPlane { 7 } else { 3 };
+        let needed = if params.method == IcpMethod::PointToPlane {
+            7
+        } else {
+            3
+        };
         if pairs.len() < needed {
             return Err(GeomError::TooFew {
                 what: "correspondences within max_correspondence_distance",
@@ -197,14 +204,17 @@ fn point_to_plane_step(
     t: &Sim3,
     with_scale: bool,
 ) -> Result<Sim3> {
-    let moved: Vec<Vector3<f64>> = pairs.iter().map(|&(i, _)| t.apply(&src[i]).coords).collect();
+    let moved: Vec<Vector3<f64>> = pairs
+        .iter()
+        .map(|&(i, _)| t.apply(&src[i]).coords)
+        .collect();
     let c = moved.iter().sum::<Vector3<f64>>() / moved.len() as f64;
     let mut ata = SMatrix::<f64, 7, 7>::zeros();
     let mut atb = SVector::<f64, 7>::zeros();
     for (q, &(_, j)) in moved.iter().zip(pairs) {
         let n = normals[j].cast::<f64>();
         let nn = n.norm();
-        if !(nn > 0.0) {
+        if nn.is_nan() || nn <= 0.0 {
             continue;
         }
         let n = n / nn;
@@ -234,7 +244,9 @@ fn point_to_plane_step(
     }
     let x = ata
         .cholesky()
-        .ok_or(GeomError::Degenerate("point-to-plane normal equations are singular"))?
+        .ok_or(GeomError::Degenerate(
+            "point-to-plane normal equations are singular",
+        ))?
         .solve(&atb);
     let rot = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
     let s = x[6].exp();
@@ -249,13 +261,16 @@ mod tests {
     use crate::sampling::sample_surface;
     use crate::test_support::box_mesh;
 
+    #[allow(clippy::type_complexity)]
     fn setup(scale: f64) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>, Vec<Point3<f32>>, Sim3) {
         let mesh = box_mesh(1.0, 0.6, 0.3);
         let (dst, nrm) = sample_surface(&mesh, 40_000, 1).unwrap();
         let (src0, _) = sample_surface(&mesh, 3_000, 2).unwrap();
         let pert = Sim3::new(
             scale,
-            UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8).normalize() * 4f64.to_radians()),
+            UnitQuaternion::from_scaled_axis(
+                Vector3::new(0.3, -0.5, 0.8).normalize() * 4f64.to_radians(),
+            ),
             Vector3::new(0.03, -0.02, 0.015),
         );
         let src = src0
@@ -267,9 +282,21 @@ mod tests {
 
     fn check(est: &Sim3, pert: &Sim3, rot_tol: f64, trans_tol: f64) {
         let residual = est.compose(pert);
-        assert!(residual.rotation.angle() < rot_tol, "rot {}", residual.rotation.angle());
-        assert!(residual.translation.norm() < trans_tol, "trans {:?}", residual.translation);
-        assert!((residual.scale - 1.0).abs() < 5e-3, "scale {}", residual.scale);
+        assert!(
+            residual.rotation.angle() < rot_tol,
+            "rot {}",
+            residual.rotation.angle()
+        );
+        assert!(
+            residual.translation.norm() < trans_tol,
+            "trans {:?}",
+            residual.translation
+        );
+        assert!(
+            (residual.scale - 1.0).abs() < 5e-3,
+            "scale {}",
+            residual.scale
+        );
     }
 
     #[test]
@@ -292,7 +319,17 @@ mod tests {
             max_iterations: 100,
             ..Default::default()
         };
-        let start = icp(&src, &dst, None, &Sim3::identity(), &IcpParams { max_iterations: 0, ..params }).unwrap();
+        let start = icp(
+            &src,
+            &dst,
+            None,
+            &Sim3::identity(),
+            &IcpParams {
+                max_iterations: 0,
+                ..params
+            },
+        )
+        .unwrap();
         let r = icp(&src, &dst, None, &Sim3::identity(), &params).unwrap();
         check(&r.transform, &pert, 0.5f64.to_radians(), 5e-3);
         assert!(r.rmse < 0.5 * start.rmse, "{} vs {}", r.rmse, start.rmse);
@@ -312,7 +349,11 @@ mod tests {
         assert!(icp(&src, &dst, None, &Sim3::identity(), &p).is_err());
         assert!(icp(&src, &dst, Some(&nrm[1..]), &Sim3::identity(), &p).is_err());
         assert!(icp(&[], &dst, Some(&nrm), &Sim3::identity(), &p).is_err());
-        let far = Sim3::new(1.0, UnitQuaternion::identity(), Vector3::new(10.0, 0.0, 0.0));
+        let far = Sim3::new(
+            1.0,
+            UnitQuaternion::identity(),
+            Vector3::new(10.0, 0.0, 0.0),
+        );
         assert!(matches!(
             icp(&src, &dst, Some(&nrm), &far, &p),
             Err(GeomError::TooFew { .. })

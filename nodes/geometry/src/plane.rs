@@ -91,7 +91,7 @@ pub fn fit_plane_ransac(points: &[Point3<f32>], params: &PlaneParams) -> Result<
         let cr = (b - a).cross(&(c - a));
         let len = cr.norm();
         let scale = (b - a).norm().max((c - a).norm());
-        if !(len > 1e-12 * scale * scale) {
+        if len.is_nan() || len <= 1e-12 * scale * scale {
             continue;
         }
         let nrm = cr / len;
@@ -114,7 +114,9 @@ pub fn fit_plane_ransac(points: &[Point3<f32>], params: &PlaneParams) -> Result<
         }
     }
     let Some((_, mut nrm, mut d)) = best else {
-        return Err(GeomError::Degenerate("all points are collinear or coincident"));
+        return Err(GeomError::Degenerate(
+            "all points are collinear or coincident",
+        ));
     };
     // Least-squares refit on the consensus set (two rounds: the set may grow after the first).
     for _ in 0..2 {
@@ -147,7 +149,9 @@ pub fn fit_plane_ransac(points: &[Point3<f32>], params: &PlaneParams) -> Result<
         .iter()
         .zip(&inliers)
         .filter(|(_, &b)| b)
-        .fold((0.0, 0usize), |(s, m), (p, _)| (s + (nrm.dot(p) + d).powi(2), m + 1));
+        .fold((0.0, 0usize), |(s, m), (p, _)| {
+            (s + (nrm.dot(p) + d).powi(2), m + 1)
+        });
     Ok(PlaneFit {
         normal: nrm,
         offset: d,
@@ -175,7 +179,11 @@ mod tests {
             truth.push(true);
         }
         for _ in 0..800 {
-            pts.push(Point3::new(4.0, rng.random_range(0.0..4.0), rng.random_range(0.1..2.5)));
+            pts.push(Point3::new(
+                4.0,
+                rng.random_range(0.0..4.0),
+                rng.random_range(0.1..2.5),
+            ));
             truth.push(false);
         }
         for _ in 0..600 {
@@ -190,7 +198,12 @@ mod tests {
         assert!(fit.normal.z > 0.9999, "{:?}", fit.normal);
         assert!((fit.offset + 0.1).abs() < 2e-3, "{}", fit.offset);
         assert!(fit.rmse < 0.007);
-        let agree = fit.inliers.iter().zip(&truth).filter(|(a, b)| a == b).count();
+        let agree = fit
+            .inliers
+            .iter()
+            .zip(&truth)
+            .filter(|(a, b)| a == b)
+            .count();
         assert!(agree as f64 > 0.99 * pts.len() as f64, "{agree}");
         assert!((fit.distance(&Point3::new(1.0, 1.0, 1.1)) - 1.0).abs() < 3e-3);
     }
@@ -204,7 +217,11 @@ mod tests {
             threshold: 0.0,
             ..Default::default()
         };
-        let tri = [Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        let tri = [
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ];
         assert!(fit_plane_ransac(&tri, &bad).is_err());
         let fit = fit_plane_ransac(&tri, &PlaneParams::default()).unwrap();
         assert_eq!(fit.inlier_count(), 3);

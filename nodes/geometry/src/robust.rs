@@ -259,6 +259,7 @@ mod tests {
     use crate::test_support::{assert_sim3_close, gaussian, random_points, random_sim3};
     use nalgebra::Vector3;
 
+    #[allow(clippy::type_complexity)]
     fn corrupted(
         seed: u64,
         n: usize,

@@ -11,6 +11,9 @@ use ras_scene::Mesh;
 
 use crate::error::{GeomError, Result};
 
+/// Sample positions and their unit face normals, index-aligned.
+pub type SurfaceSamples = (Vec<Point3<f32>>, Vec<Vector3<f32>>);
+
 /// Samples `n` points uniformly over the surface of `mesh`, with their (unit) face normals.
 ///
 /// Triangles are chosen with probability proportional to area, points inside a triangle with the
@@ -18,11 +21,7 @@ use crate::error::{GeomError, Result};
 /// normals follow the winding order (counter-clockwise = front).
 ///
 /// Errors: out-of-range indices, non-finite positions, or a mesh with zero total area.
-pub fn sample_surface(
-    mesh: &Mesh,
-    n: usize,
-    seed: u64,
-) -> Result<(Vec<Point3<f32>>, Vec<Vector3<f32>>)> {
+pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfaceSamples> {
     let count = mesh.positions.len();
     let mut cdf = Vec::with_capacity(mesh.indices.len());
     let mut total = 0.0f64;

@@ -400,8 +400,8 @@ fn bbox(entries: &[Entry]) -> ([f32; 3], [f32; 3]) {
 #[inline]
 fn box_dist_sq(n: &Node, q: &[f32; 3]) -> f32 {
     let mut d = 0.0;
-    for k in 0..3 {
-        let v = (n.lo[k] - q[k]).max(0.0).max(q[k] - n.hi[k]);
+    for ((lo, hi), x) in n.lo.iter().zip(&n.hi).zip(q) {
+        let v = (lo - x).max(0.0).max(x - hi);
         d += v * v;
     }
     d

@@ -64,9 +64,8 @@ pub fn lifted_surface_area(
         });
     }
     let k = intrinsics;
-    if !(k.fx.is_finite() && k.fy.is_finite() && k.fx != 0.0 && k.fy != 0.0)
-        || !(k.cx.is_finite() && k.cy.is_finite())
-    {
+    let finite = k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite();
+    if !finite || k.fx == 0.0 || k.fy == 0.0 {
         return Err(GeomError::InvalidParameter {
             name: "intrinsics",
             reason: "focal lengths must be finite and non-zero",
