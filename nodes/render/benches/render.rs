@@ -13,6 +13,24 @@ use std::time::Instant;
 
 use ras_render::{demo, RenderOptions, Renderer};
 
+/// Process CPU seconds (user + system, all threads, lavapipe's rasteriser threads included)
+/// from /proc/self/stat, so figures stay interpretable on a machine shared with builds.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+fn cpu_note(before: Option<f64>) -> String {
+    match (before, cpu_seconds()) {
+        (Some(a), Some(b)) => format!(", {:.2} s CPU", b - a),
+        _ => String::new(),
+    }
+}
+
 fn main() {
     let r = match Renderer::new() {
         Ok(r) => r,
@@ -22,6 +40,9 @@ fn main() {
         }
     };
     println!("adapter: {}", r.adapter_info());
+    if let Ok(load) = std::fs::read_to_string("/proc/loadavg") {
+        println!("load average: {}", load.trim());
+    }
     println!(
         "threads available: {}",
         std::thread::available_parallelism().map_or(0, |n| n.get())
@@ -50,12 +71,14 @@ fn main() {
         .expect("warm-up");
 
     let t = Instant::now();
+    let c = cpu_seconds();
     let out = r.render_handles(&handles, &cams, &opts).expect("render");
+    let cpu = cpu_note(c);
     let batched = t.elapsed().as_secs_f64();
     assert_eq!(out.len(), frames);
     let fg: usize = out.iter().map(|o| o.foreground().area()).sum();
     println!(
-        "(a) batched: {frames} frames 640x480 rgb+depth+ids in {batched:.2} s ({:.1} ms/frame, {:.1} fps); foreground {:.0}%",
+        "(a) batched: {frames} frames 640x480 rgb+depth+ids in {batched:.2} s{cpu} ({:.1} ms/frame, {:.1} fps); foreground {:.0}%",
         batched * 1e3 / frames as f64,
         frames as f64 / batched,
         100.0 * fg as f64 / (frames * 640 * 480) as f64
@@ -63,6 +86,7 @@ fn main() {
     drop(out);
 
     let t = Instant::now();
+    let c = cpu_seconds();
     for cam in &cams {
         let o = r
             .render_handles(&handles, std::slice::from_ref(cam), &opts)
@@ -71,7 +95,8 @@ fn main() {
     }
     let single = t.elapsed().as_secs_f64();
     println!(
-        "(a) per-frame calls: {frames} frames in {single:.2} s ({:.1} ms/frame)",
+        "(a) per-frame calls: {frames} frames in {single:.2} s{} ({:.1} ms/frame)",
+        cpu_note(c),
         single * 1e3 / frames as f64
     );
 
@@ -80,6 +105,7 @@ fn main() {
     let views: Vec<_> = demo::orbit_cameras(7, 256, 256);
     let iterations = 50;
     let t = Instant::now();
+    let c = cpu_seconds();
     for i in 0..iterations {
         let mut pose = object.1;
         pose.translation.x += 0.001 * i as f64;
@@ -90,7 +116,8 @@ fn main() {
     }
     let align = t.elapsed().as_secs_f64();
     println!(
-        "(b) alignment: {iterations} x 7 views 256x256 in {align:.2} s ({:.2} ms/view)",
+        "(b) alignment: {iterations} x 7 views 256x256 in {align:.2} s{} ({:.2} ms/view)",
+        cpu_note(c),
         align * 1e3 / (iterations * 7) as f64
     );
 }

@@ -327,7 +327,8 @@ struct State {
     views: Option<DynUniform>,
     objects: Option<DynUniform>,
     targets: HashMap<(u32, u32), TargetSet>,
-    readback: Option<(wgpu::Buffer, u64)>,
+    /// Two readback buffers: batch k is converted on the CPU while batch k + 1 renders.
+    readback: [Option<(wgpu::Buffer, u64)>; 2],
 }
 
 static NEXT_RENDERER_ID: AtomicU64 = AtomicU64::new(1);
@@ -870,7 +871,7 @@ impl Renderer {
             b
         };
         let max_layers = self.device.limits().max_texture_array_layers.clamp(1, 256) as usize;
-        let mut outputs = Vec::with_capacity(cameras.len());
+        let mut ranges = Vec::new();
         let mut start = 0;
         while start < cameras.len() {
             let (w, h) = (intrinsics[start].width, intrinsics[start].height);
@@ -885,15 +886,38 @@ impl Renderer {
             {
                 end += 1;
             }
-            self.render_batch(
-                state,
-                objects,
-                &cameras[start..end],
-                &intrinsics[start..end],
-                opts,
-                &mut outputs,
-            )?;
+            ranges.push(start..end);
             start = end;
+        }
+        // Software pipelining: submit batch k + 1 before converting batch k, so the GPU (or
+        // lavapipe's rasteriser threads) renders while this thread copies pixels out.
+        let mut outputs = Vec::with_capacity(cameras.len());
+        let mut pending: Option<PendingBatch> = None;
+        for (k, r) in ranges.iter().enumerate() {
+            let next = self.submit_batch(
+                state,
+                k % 2,
+                objects,
+                &cameras[r.clone()],
+                &intrinsics[r.clone()],
+                opts,
+            );
+            let next = match next {
+                Ok(p) => p,
+                Err(e) => {
+                    if let Some(p) = pending.take() {
+                        p.buffer.unmap();
+                    }
+                    return Err(e);
+                }
+            };
+            if let Some(p) = pending.take() {
+                self.finish_batch(p, &mut outputs)?;
+            }
+            pending = Some(next);
+        }
+        if let Some(p) = pending {
+            self.finish_batch(p, &mut outputs)?;
         }
         Ok(outputs)
     }
@@ -1023,15 +1047,17 @@ impl Renderer {
         &targets[&key]
     }
 
-    fn render_batch(
+    /// Encodes one batch (one render pass per view into the layers of the array targets,
+    /// then one copy per target into readback buffer `slot`), submits it and requests the map.
+    fn submit_batch(
         &self,
         state: &mut State,
+        slot: usize,
         objects: &[(MeshHandle, Sim3, u32)],
         cameras: &[Camera],
         intrinsics: &[Intrinsics],
         opts: &RenderOptions,
-        outputs: &mut Vec<RenderOutput>,
-    ) -> Result<(), RenderError> {
+    ) -> Result<PendingBatch, RenderError> {
         let n = cameras.len() as u32;
         let (w, h) = (intrinsics[0].width, intrinsics[0].height);
         let (near, far) = (self.config.near as f64, self.config.far as f64);
@@ -1088,7 +1114,10 @@ impl Renderer {
         if opts.want_normals {
             push(Section::Normals, 16);
         }
-        if state.readback.as_ref().is_none_or(|(_, cap)| *cap < total) {
+        if state.readback[slot]
+            .as_ref()
+            .is_none_or(|(_, cap)| *cap < total)
+        {
             let cap = total.next_power_of_two();
             let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),
@@ -1096,11 +1125,11 @@ impl Renderer {
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            state.readback = Some((buf, cap));
+            state.readback[slot] = Some((buf, cap));
         }
         let targets = self.ensure_targets(&mut state.targets, w, h, n, opts.want_normals);
         let (Some(views_u), Some(objects_u), Some((readback, _))) =
-            (&state.views, &state.objects, &state.readback)
+            (&state.views, &state.objects, &state.readback[slot])
         else {
             return Err(RenderError::Gpu("uniform buffers missing".into()));
         };
@@ -1209,19 +1238,49 @@ impl Renderer {
                 },
             );
         }
-        self.queue.submit(Some(encoder.finish()));
-
-        let slice = readback.slice(..total);
+        let submission = self.queue.submit(Some(encoder.finish()));
         let (tx, rx) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
+        readback
+            .slice(..total)
+            .map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        Ok(PendingBatch {
+            buffer: readback.clone(),
+            submission,
+            rx,
+            total,
+            sections,
+            width: w,
+            height: h,
+            layers: n,
+        })
+    }
+
+    /// Waits for a submitted batch, converts its readback into outputs and unmaps it.
+    fn finish_batch(
+        &self,
+        p: PendingBatch,
+        outputs: &mut Vec<RenderOutput>,
+    ) -> Result<(), RenderError> {
+        let wait = self
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(p.submission.clone()),
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Readback(e.to_string()));
+        let mapped = wait.and_then(|_| {
+            p.rx.recv()
+                .map_err(|_| RenderError::Readback("map callback dropped".into()))?
+                .map_err(|e| RenderError::Readback(e.to_string()))
         });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|_| RenderError::Readback("map callback dropped".into()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        if let Err(e) = mapped {
+            p.buffer.unmap();
+            return Err(e);
+        }
+        let (w, h, n, sections, readback) = (p.width, p.height, p.layers, &p.sections, &p.buffer);
+        let slice = readback.slice(..p.total);
         let result = (|| {
             let data = slice
                 .get_mapped_range()
@@ -1234,7 +1293,7 @@ impl Renderer {
                     ids: vec![0; px],
                     normals: None,
                 };
-                for &(section, offset, bpp) in &sections {
+                for &(section, offset, bpp) in sections {
                     let pitch = padded_row(w, bpp) as usize;
                     let base = (offset + layer * pitch as u64 * h as u64) as usize;
                     let row = |y: usize| {
@@ -1255,17 +1314,13 @@ impl Renderer {
                         Section::Depth => {
                             for y in 0..h as usize {
                                 let dst = &mut out.depth.data[y * w as usize..][..w as usize];
-                                for (d, s) in dst.iter_mut().zip(row(y).chunks_exact(4)) {
-                                    *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
-                                }
+                                decode_row(dst, row(y));
                             }
                         }
                         Section::Ids => {
                             for y in 0..h as usize {
                                 let dst = &mut out.ids[y * w as usize..][..w as usize];
-                                for (d, s) in dst.iter_mut().zip(row(y).chunks_exact(4)) {
-                                    *d = u32::from_le_bytes([s[0], s[1], s[2], s[3]]);
-                                }
+                                decode_row(dst, row(y));
                             }
                         }
                         Section::Normals => {
@@ -1289,6 +1344,32 @@ impl Renderer {
         })();
         readback.unmap();
         result
+    }
+}
+
+/// A submitted batch whose readback buffer has a map request in flight.
+struct PendingBatch {
+    buffer: wgpu::Buffer,
+    submission: wgpu::SubmissionIndex,
+    rx: mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+    total: u64,
+    sections: Vec<(Section, u64, u32)>,
+    width: u32,
+    height: u32,
+    layers: u32,
+}
+
+/// Copies a row of 4-byte texels (little-endian, as every wgpu backend stores them) into
+/// `dst`; a straight memcpy when the mapped row is 4-byte aligned, which wgpu's
+/// `MAP_ALIGNMENT` and the 256-byte row pitch guarantee in practice.
+fn decode_row<T: Pod>(dst: &mut [T], src: &[u8]) {
+    match bytemuck::try_cast_slice::<u8, T>(src) {
+        Ok(texels) => dst.copy_from_slice(texels),
+        Err(_) => {
+            for (d, s) in dst.iter_mut().zip(src.chunks_exact(4)) {
+                *d = bytemuck::pod_read_unaligned(s);
+            }
+        }
     }
 }
 
