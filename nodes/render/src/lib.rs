@@ -27,7 +27,7 @@
 //!   ([`RenderOutput::rgb`] is RGB8 sRGB, as a camera would record it).
 //! - Texture coordinates follow glTF: uv (0, 0) is the top-left corner of the image (its first
 //!   row), u to the right, v down; coordinates outside [0, 1] repeat. Textures are sampled
-//!   bilinearly without mipmaps. The texture is multiplied by the vertex colour (white when the
+//!   trilinearly from a mip chain built at upload (box filter in linear light). The texture is multiplied by the vertex colour (white when the
 //!   mesh has no colours), as glTF's base colour factor.
 //! - Normals: when `mesh.normals` is empty, flat face normals are computed (right-hand rule);
 //!   otherwise the given per-vertex normals are interpolated (smooth). Shading is two-sided:
@@ -581,6 +581,7 @@ impl Renderer {
             address_mode_w: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
         let white_tex = device.create_texture_with_data(
@@ -706,25 +707,42 @@ impl Renderer {
             });
         let (texture, bind_group) = match (&mesh.texture, texture_rgba) {
             (Some(img), Some(rgba)) => {
-                let tex = self.device.create_texture_with_data(
-                    &self.queue,
-                    &wgpu::TextureDescriptor {
-                        label: Some("mesh texture"),
-                        size: wgpu::Extent3d {
-                            width: img.width,
-                            height: img.height,
+                let levels = mesh::mip_chain(rgba, img.width, img.height);
+                let tex = self.device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("mesh texture"),
+                    size: wgpu::Extent3d {
+                        width: img.width,
+                        height: img.height,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: levels.len() as u32,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: COLOR_FORMAT,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                });
+                for (level, (w, h, data)) in levels.iter().enumerate() {
+                    self.queue.write_texture(
+                        wgpu::TexelCopyTextureInfo {
+                            texture: &tex,
+                            mip_level: level as u32,
+                            origin: wgpu::Origin3d::ZERO,
+                            aspect: wgpu::TextureAspect::All,
+                        },
+                        data,
+                        wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(w * 4),
+                            rows_per_image: Some(*h),
+                        },
+                        wgpu::Extent3d {
+                            width: *w,
+                            height: *h,
                             depth_or_array_layers: 1,
                         },
-                        mip_level_count: 1,
-                        sample_count: 1,
-                        dimension: wgpu::TextureDimension::D2,
-                        format: COLOR_FORMAT,
-                        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                        view_formats: &[],
-                    },
-                    wgpu::util::TextureDataOrder::LayerMajor,
-                    &rgba,
-                );
+                    );
+                }
                 let bg = Self::texture_bind_group(
                     &self.device,
                     &self.texture_layout,

@@ -139,6 +139,67 @@ pub(crate) fn to_rgba8(img: &ras_scene::Image) -> Result<Vec<u8>, RenderError> {
     Ok(out)
 }
 
+/// sRGB byte -> linear, and back: mip levels are averaged in linear light so that
+/// minified textures keep their brightness (averaging sRGB bytes darkens contrasty patterns).
+fn srgb_to_linear(v: u8) -> f32 {
+    let c = v as f32 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn linear_to_srgb(c: f32) -> u8 {
+    let c = c.clamp(0.0, 1.0);
+    let s = if c <= 0.0031308 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round() as u8
+}
+
+/// Full mip chain of an RGBA8 sRGB image (level 0 first), 2x2 box filter in linear light;
+/// odd sizes clamp the last row/column. Mipmaps matter because metrics and alignment render
+/// assets far smaller than their textures; without them the renders alias and shimmer.
+pub(crate) fn mip_chain(rgba: Vec<u8>, width: u32, height: u32) -> Vec<(u32, u32, Vec<u8>)> {
+    let lut: Vec<f32> = (0..=255u8).map(srgb_to_linear).collect();
+    let mut levels = vec![(width, height, rgba)];
+    loop {
+        let (w, h, prev) = match levels.last() {
+            Some(l) => (l.0, l.1, &l.2),
+            None => break,
+        };
+        if w == 1 && h == 1 {
+            break;
+        }
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = vec![0u8; (nw * nh * 4) as usize];
+        for y in 0..nh {
+            for x in 0..nw {
+                let mut acc = [0.0f32; 4];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let sx = (2 * x + dx).min(w - 1);
+                    let sy = (2 * y + dy).min(h - 1);
+                    let i = ((sy * w + sx) * 4) as usize;
+                    for k in 0..3 {
+                        acc[k] += lut[prev[i + k] as usize];
+                    }
+                    acc[3] += prev[i + 3] as f32;
+                }
+                let o = ((y * nw + x) * 4) as usize;
+                for k in 0..3 {
+                    next[o + k] = linear_to_srgb(acc[k] / 4.0);
+                }
+                next[o + 3] = (acc[3] / 4.0).round() as u8;
+            }
+        }
+        levels.push((nw, nh, next));
+    }
+    levels
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,6 +215,21 @@ mod tests {
         assert_eq!(p.vertices.len(), 3);
         assert_eq!(p.vertices[0].normal, [0.0, 0.0, 1.0]);
         assert_eq!(p.vertices[0].color, DEFAULT_GREY);
+    }
+
+    #[test]
+    fn mip_chain_averages_in_linear_light() {
+        // Black/white checker: the 1x1 level is linear 0.5, i.e. sRGB 188, not 128.
+        let rgba = [
+            0u8, 0, 0, 255, 255, 255, 255, 255, 255, 255, 255, 255, 0, 0, 0, 255,
+        ];
+        let chain = mip_chain(rgba.to_vec(), 2, 2);
+        assert_eq!(chain.len(), 2);
+        assert_eq!(chain[1].2, vec![188, 188, 188, 255]);
+        let chain = mip_chain(vec![7; 5 * 3 * 4], 5, 3);
+        let sizes: Vec<_> = chain.iter().map(|l| (l.0, l.1)).collect();
+        assert_eq!(sizes, vec![(5, 3), (2, 1), (1, 1)]);
+        assert!(chain.iter().all(|l| l.2.iter().all(|&v| v == 7)));
     }
 
     #[test]

@@ -502,3 +502,95 @@ fn renders_concurrently_from_threads() {
         }
     });
 }
+
+#[test]
+fn many_small_batches_and_mixed_sizes_match_single_renders() {
+    // A tiny readback budget forces one view per batch, exercising the double-buffered
+    // pipeline (batch k converted while k + 1 renders); sizes alternate to force target
+    // switches between consecutive batches.
+    let r = ras_render::Renderer::with_config(ras_render::RendererConfig {
+        readback_budget_bytes: 1,
+        ..Default::default()
+    })
+    .expect("renderer");
+    let s = scene();
+    let handles: Vec<_> = s
+        .iter()
+        .map(|(m, p, id)| (r.upload(m).expect("upload"), *p, *id))
+        .collect();
+    let cams: Vec<Camera> = (0..6)
+        .map(|i| {
+            let a = i as f64 * 1.1;
+            let (w, h) = if i % 3 == 2 { (40, 30) } else { (56, 42) };
+            Camera::look_at(
+                Intrinsics::from_fov(w, h, 65.0),
+                Point3::new(3.2 * a.cos(), 3.2 * a.sin(), 1.6),
+                Point3::new(0.0, 0.0, 0.4),
+                Vector3::z(),
+            )
+        })
+        .collect();
+    let opts = RenderOptions::default();
+    let batch = r.render_handles(&handles, &cams, &opts).expect("batch");
+    assert_eq!(batch.len(), cams.len());
+    // Reference from the shared renderer (default budget, one call per view).
+    let objs = objects(&s);
+    for (i, cam) in cams.iter().enumerate() {
+        let single = render_one(&objs, cam, &opts);
+        assert_eq!(
+            (batch[i].width(), batch[i].height()),
+            (cam.intrinsics.width, cam.intrinsics.height)
+        );
+        assert_eq!(single, batch[i], "view {i}");
+    }
+    // A handle from another renderer is refused, not a GPU validation panic.
+    let foreign = (
+        renderer().upload(&s[0].0).expect("upload"),
+        Sim3::identity(),
+        1,
+    );
+    assert!(r.render_handles(&[foreign], &cams[..1], &opts).is_err());
+}
+
+#[test]
+fn minified_textures_are_filtered_not_aliased() {
+    // 256x256 one-texel checker on a quad ~20 px wide: with mipmaps every pixel sees the
+    // linear-light average (sRGB ~188); point sampling would give speckled 0/255.
+    let mut tex = Image::new(256, 256, 1);
+    for y in 0..256usize {
+        for x in 0..256usize {
+            tex.data[y * 256 + x] = if (x + y) % 2 == 0 { 255 } else { 0 };
+        }
+    }
+    let quad = textured_quad(0.5, tex);
+    let k = Intrinsics::from_fov(64, 64, 40.0);
+    let cam = Camera::look_at(
+        k,
+        Point3::new(0.0, -5.0, 0.5),
+        Point3::new(0.0, 0.0, 0.5),
+        Vector3::z(),
+    );
+    let objs = [RenderObject {
+        mesh: &quad,
+        pose: Sim3::identity(),
+        id: 1,
+    }];
+    let out = render_one(
+        &objs,
+        &cam,
+        &RenderOptions {
+            light: Lighting::unlit(),
+            ..Default::default()
+        },
+    );
+    let inside = interior(&out.ids, 64, 64);
+    let vals: Vec<f64> = (0..64 * 64)
+        .filter(|&i| inside[i] && out.ids[i] == 1)
+        .map(|i| out.rgb.data[i * 3] as f64)
+        .collect();
+    assert!(vals.len() > 100, "quad too small: {}", vals.len());
+    let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+    let var = vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / vals.len() as f64;
+    assert!((mean - 188.0).abs() < 12.0, "mean {mean}");
+    assert!(var.sqrt() < 12.0, "std {}", var.sqrt());
+}
