@@ -166,11 +166,7 @@ fn linear_to_srgb(c: f32) -> u8 {
 pub(crate) fn mip_chain(rgba: Vec<u8>, width: u32, height: u32) -> Vec<(u32, u32, Vec<u8>)> {
     let lut: Vec<f32> = (0..=255u8).map(srgb_to_linear).collect();
     let mut levels = vec![(width, height, rgba)];
-    loop {
-        let (w, h, prev) = match levels.last() {
-            Some(l) => (l.0, l.1, &l.2),
-            None => break,
-        };
+    while let Some((w, h, prev)) = levels.last().map(|l| (l.0, l.1, &l.2)) {
         if w == 1 && h == 1 {
             break;
         }
