@@ -14,6 +14,8 @@
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+pub mod gltf;
+
 /// Documentation of the asset canonical frame, shared with the glTF exporter.
 ///
 /// Assets (generated or ground truth) are expressed y-up, as glTF and SAM 3D Objects emit them:

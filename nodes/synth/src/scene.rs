@@ -1,0 +1,118 @@
+//! The generated scene and its ground truth, and the top-level [`generate`] function.
+
+use crate::camera_path;
+use crate::furniture::Category;
+use crate::obb::{Aabb, Obb};
+use crate::options::{Preset, SynthOptions};
+use crate::placement;
+use crate::room::{Room, Structure};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use ras_scene::{Camera, Mesh, Sim3};
+use serde::{Deserialize, Serialize};
+
+/// Version of the generator's output; bump when the same seed would give a different scene.
+pub const GENERATOR_VERSION: u32 = 1;
+
+/// What an object rests on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SupportTarget {
+    Floor,
+    /// Another object, by id.
+    Object(u32),
+}
+
+/// Ground-truth scene-graph relations (the paper's refinement vocabulary).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "relation", rename_all = "snake_case")]
+pub enum Relation {
+    /// Bottom of the object's bbox touches the top of the target (within 1 mm).
+    SupportedBy { target: SupportTarget },
+    /// Back face flush with wall `wall` (index into `Room::walls`).
+    AttachedTo { wall: usize },
+    /// Part of wall `wall`: the bbox straddles the wall plane, centred on it.
+    EmbeddedIn { wall: usize },
+}
+
+/// One ground-truth object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneObject {
+    /// Instance id (> 0) as rendered in `instances/*.png`.
+    pub id: u32,
+    pub category: Category,
+    /// Canonical -> world similarity transform.
+    pub pose: Sim3,
+    /// Mesh in the canonical frame (y up, +z front, origin bottom-centre), metres.
+    pub mesh: Mesh,
+    pub canonical_bbox: Aabb,
+    pub relations: Vec<Relation>,
+}
+
+impl SceneObject {
+    pub fn label(&self) -> &'static str {
+        self.category.label()
+    }
+
+    /// World-space oriented box.
+    pub fn obb(&self) -> Obb {
+        Obb::from_pose(&self.canonical_bbox, &self.pose)
+    }
+
+    /// World-space axis-aligned box.
+    pub fn world_bbox(&self) -> Aabb {
+        self.obb().aabb()
+    }
+
+    /// The supporter, if the object rests on one.
+    pub fn support(&self) -> Option<SupportTarget> {
+        self.relations.iter().find_map(|r| match r {
+            Relation::SupportedBy { target } => Some(*target),
+            _ => None,
+        })
+    }
+}
+
+/// A generated scene: room, objects with ground truth, and the camera trajectory.
+#[derive(Clone, Debug)]
+pub struct SynthScene {
+    pub seed: u64,
+    pub preset: Preset,
+    pub options: SynthOptions,
+    pub room: Room,
+    pub structure: Vec<Structure>,
+    pub objects: Vec<SceneObject>,
+    pub cameras: Vec<Camera>,
+}
+
+pub(crate) fn bbox_of(mesh: &Mesh) -> Aabb {
+    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    Aabb {
+        min: lo.map(|v| v as f64),
+        max: hi.map(|v| v as f64),
+    }
+}
+
+/// Generates a scene. Deterministic in `(seed, preset, opts)`: one ChaCha stream per concern
+/// (room, objects, camera), so changing e.g. the frame count does not move the furniture.
+pub fn generate(seed: u64, preset: Preset, opts: &SynthOptions) -> SynthScene {
+    let stream = |k: u64| {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        r.set_stream(k);
+        r
+    };
+    let mut room_rng = stream(1);
+    let room = placement::random_room(&mut room_rng, preset);
+    let structure = room.structure(&mut room_rng, opts.vertex_spacing * 2.0);
+    let objects = placement::place_objects(&mut stream(2), &room, preset, opts.vertex_spacing);
+    let cameras = camera_path::generate_path(&mut stream(3), &room, &objects, preset, opts);
+    SynthScene {
+        seed,
+        preset,
+        options: opts.clone(),
+        room,
+        structure,
+        objects,
+        cameras,
+    }
+}
