@@ -9,15 +9,34 @@
 
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
+pub mod image_util;
+pub mod matcher_classical;
+pub mod vlm_json;
+pub mod vlm_openai;
+pub mod vlm_prompts;
+pub mod vlm_sim_server;
+
+pub use matcher_classical::{ClassicalMatcher, ClassicalMatcherConfig};
+pub use vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
+pub use vlm_sim_server::{Malformed, SimAnswerer, SimFaults, SimRequest, SimVlmServer};
+
 /// Why a backend failed; always names the backend and, where one is involved, the file.
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
     #[error("backend `{backend}`: model file {file}: {message}")]
-    Model { backend: String, file: std::path::PathBuf, message: String },
+    Model {
+        backend: String,
+        file: std::path::PathBuf,
+        message: String,
+    },
     #[error("backend `{backend}`: {message}")]
     Failed { backend: String, message: String },
     #[error("backend `{backend}`: request to {url} failed: {message}")]
-    Http { backend: String, url: String, message: String },
+    Http {
+        backend: String,
+        url: String,
+        message: String,
+    },
 }
 
 /// What a geometry model (VGGT) estimates for a set of frames, in one arbitrary-scale world.
@@ -63,7 +82,12 @@ pub struct PixelMatch {
 pub trait Matcher: Send + Sync {
     fn name(&self) -> &str;
     /// `mask_b` (optional) restricts matches to pixels of interest in `b` (the rendered object).
-    fn match_pair(&self, a: &Image, b: &Image, mask_b: Option<&Mask>) -> Result<Vec<PixelMatch>, BackendError>;
+    fn match_pair(
+        &self,
+        a: &Image,
+        b: &Image,
+        mask_b: Option<&Mask>,
+    ) -> Result<Vec<PixelMatch>, BackendError>;
 }
 
 /// A generated asset: canonical mesh (y-up) and the layout mapping it into the camera frame.
@@ -77,7 +101,12 @@ pub struct GeneratedAsset {
 pub trait AssetGenerator: Send + Sync {
     fn name(&self) -> &str;
     /// `points`: the view's camera-frame point map (row-major, same size as the image), masked.
-    fn generate(&self, image: &Image, mask: &Mask, points: Option<&[[f32; 3]]>) -> Result<GeneratedAsset, BackendError>;
+    fn generate(
+        &self,
+        image: &Image,
+        mask: &Mask,
+        points: Option<&[[f32; 3]]>,
+    ) -> Result<GeneratedAsset, BackendError>;
 }
 
 /// A relation the VLM names for one object.
@@ -96,5 +125,11 @@ pub trait Vlm: Send + Sync {
     /// Objects visible in all `images` at once (the paper's global-video ablation).
     fn discover_video(&self, images: &[Image]) -> Result<Vec<String>, BackendError>;
     /// The relation of object `label` (highlighted by `mask` in `image`) to the others in `others`.
-    fn relation(&self, image: &Image, mask: &Mask, label: &str, others: &[String]) -> Result<RelationAnswer, BackendError>;
+    fn relation(
+        &self,
+        image: &Image,
+        mask: &Mask,
+        label: &str,
+        others: &[String],
+    ) -> Result<RelationAnswer, BackendError>;
 }

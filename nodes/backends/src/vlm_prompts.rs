@@ -1,0 +1,164 @@
+//! The project's VLM prompts, and their inverse for simulated answerers.
+//!
+//! Every prompt embeds its variable parts (registry, label, other objects) as one JSON value on
+//! a line of its own after a fixed tag, so that [`parse_prompt`] can recover them exactly. That
+//! lets the simulated VLM (served by [`crate::vlm_sim_server`]) answer from ground truth while the
+//! real client and the real wire protocol run unchanged.
+
+/// What a prompt asks; recovered by [`parse_prompt`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PromptKind {
+    /// Progressive discovery on one frame, against the current registry.
+    Discover { registry: Vec<String> },
+    /// Global video inference: all frames in one request.
+    DiscoverVideo { frames: usize },
+    /// Relation of the highlighted object `label` to `others` (plus `floor` / `wall`).
+    Relation { label: String, others: Vec<String> },
+}
+
+const REGISTRY_TAG: &str = "REGISTRY:";
+const FRAMES_TAG: &str = "FRAMES:";
+const LABEL_TAG: &str = "OBJECT:";
+const OTHERS_TAG: &str = "OTHERS:";
+
+/// The follow-up sent when a reply was not parsable JSON.
+pub const JSON_ONLY_FOLLOW_UP: &str = "Your previous reply was not valid JSON in the requested \
+shape. Reply with valid JSON only, exactly in the requested shape, with no other text.";
+
+/// The system message: short, because some servers (llama.cpp with small context) truncate.
+pub const SYSTEM: &str = "You are a precise visual annotator for 3D scene reconstruction. \
+You always answer with a single JSON object and nothing else.";
+
+fn json_list(items: &[String]) -> String {
+    serde_json::to_string(items).expect("strings serialise")
+}
+
+/// Progressive discovery: only objects not in the registry; synonyms count as present.
+pub fn discovery(registry: &[String]) -> String {
+    format!(
+        "List the objects visible in this image that are NOT in this registry of already known \
+object categories.\n{REGISTRY_TAG} {}\n\
+Treat synonyms as the same category (e.g. sofa/couch, tv/television, rug/carpet) and do not \
+repeat registry entries under another name. Name each category with a short lowercase singular \
+noun phrase (\"chair\", \"floor lamp\"). Include furniture, appliances, decorations and items on \
+surfaces; exclude walls, floor, ceiling and people. If nothing new is visible, answer with an \
+empty list.\nAnswer as JSON {{\"objects\": [\"...\"]}}",
+        json_list(registry)
+    )
+}
+
+/// Global video inference: one request with all frames.
+pub fn discovery_video(frames: usize) -> String {
+    format!(
+        "These images are frames of one video walking through a room.\n{FRAMES_TAG} {frames}\n\
+List every distinct object category visible in any of the frames, each once (treat synonyms \
+such as sofa/couch as the same category). Name each with a short lowercase singular noun phrase. \
+Include furniture, appliances, decorations and items on surfaces; exclude walls, floor, ceiling \
+and people.\nAnswer as JSON {{\"objects\": [\"...\"]}}"
+    )
+}
+
+/// Relation of the highlighted object. The image carries the object's mask tinted and outlined
+/// in red (see [`crate::image_util::highlight_mask`]).
+pub fn relation(label: &str, others: &[String]) -> String {
+    let label_json = serde_json::to_string(label).expect("string serialises");
+    format!(
+        "The object highlighted in red (tinted and outlined) in this image is:\n{LABEL_TAG} \
+{label_json}\nOther objects in the scene:\n{OTHERS_TAG} {}\n\
+What is the physical relation of the highlighted object to its surroundings? Choose one:\n\
+- supported_by: it rests on top of another object or on the floor\n\
+- attached_to: it is mounted on a wall or fixed to another object (e.g. a wall shelf, a TV on a \
+wall)\n\
+- embedded_in: it is set into a wall or object (e.g. a window, a door, a built-in oven)\n\
+- none: none of the above\n\
+The target must be one of the other objects, \"floor\" or \"wall\" (empty for none).\n\
+Answer JSON {{\"relation\": \"supported_by|attached_to|embedded_in|none\", \"target\": \"...\"}}",
+        json_list(others)
+    )
+}
+
+fn tagged_json<T: serde::de::DeserializeOwned>(text: &str, tag: &str) -> Option<T> {
+    let line = text.lines().find_map(|l| l.trim().strip_prefix(tag))?;
+    serde_json::from_str(line.trim()).ok()
+}
+
+/// Recovers what a prompt built by this module asks. `None` for any other text.
+pub fn parse_prompt(text: &str) -> Option<PromptKind> {
+    if let Some(registry) = tagged_json::<Vec<String>>(text, REGISTRY_TAG) {
+        return Some(PromptKind::Discover { registry });
+    }
+    if let Some(frames) = tagged_json::<usize>(text, FRAMES_TAG) {
+        return Some(PromptKind::DiscoverVideo { frames });
+    }
+    let label = tagged_json::<String>(text, LABEL_TAG)?;
+    let others = tagged_json::<Vec<String>>(text, OTHERS_TAG)?;
+    Some(PromptKind::Relation { label, others })
+}
+
+/// Normalises a category name: lowercase, single spaces, trimmed of punctuation.
+pub fn normalise_label(s: &str) -> String {
+    s.trim()
+        .trim_matches(|c: char| c.is_ascii_punctuation() && c != '-')
+        .to_lowercase()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Maps a relation word to the canonical vocabulary; `None` if it is none of them.
+pub fn normalise_relation(s: &str) -> Option<&'static str> {
+    let k = s.trim().to_lowercase().replace([' ', '-'], "_");
+    Some(match k.as_str() {
+        "supported_by" | "supported" | "on" | "on_top_of" | "rests_on" => "supported_by",
+        "attached_to" | "attached" | "mounted_on" | "hung_on" => "attached_to",
+        "embedded_in" | "embedded" | "built_in" | "inset_in" => "embedded_in",
+        "none" | "" | "null" => "none",
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prompts_round_trip_through_parse_prompt() {
+        let reg = vec!["sofa".to_string(), "a \"quoted\" lamp".to_string()];
+        assert_eq!(
+            parse_prompt(&discovery(&reg)),
+            Some(PromptKind::Discover { registry: reg })
+        );
+        assert_eq!(
+            parse_prompt(&discovery(&[])),
+            Some(PromptKind::Discover { registry: vec![] })
+        );
+        assert_eq!(
+            parse_prompt(&discovery_video(7)),
+            Some(PromptKind::DiscoverVideo { frames: 7 })
+        );
+        let others = vec!["table".to_string()];
+        assert_eq!(
+            parse_prompt(&relation("mug", &others)),
+            Some(PromptKind::Relation {
+                label: "mug".into(),
+                others
+            })
+        );
+        assert_eq!(parse_prompt("hello"), None);
+    }
+
+    #[test]
+    fn discovery_prompt_states_the_contract() {
+        let p = discovery(&["sofa".into()]);
+        assert!(p.contains("NOT in this registry") && p.contains("sofa/couch"));
+        assert!(p.contains("{\"objects\": [\"...\"]}"));
+    }
+
+    #[test]
+    fn relation_words_normalise() {
+        assert_eq!(normalise_relation("Supported By"), Some("supported_by"));
+        assert_eq!(normalise_relation("attached-to"), Some("attached_to"));
+        assert_eq!(normalise_relation("floating"), None);
+        assert_eq!(normalise_label("  Floor   Lamp. "), "floor lamp");
+    }
+}
