@@ -27,8 +27,9 @@
 //!   ([`RenderOutput::rgb`] is RGB8 sRGB, as a camera would record it).
 //! - Texture coordinates follow glTF: uv (0, 0) is the top-left corner of the image (its first
 //!   row), u to the right, v down; coordinates outside [0, 1] repeat. Textures are sampled
-//!   trilinearly from a mip chain built at upload (box filter in linear light). The texture is multiplied by the vertex colour (white when the
-//!   mesh has no colours), as glTF's base colour factor.
+//!   trilinearly from a mip chain built at upload (box filter in linear light). The texture
+//!   is multiplied by the vertex colour (white when the mesh has no colours), as glTF's base
+//!   colour factor.
 //! - Normals: when `mesh.normals` is empty, flat face normals are computed (right-hand rule);
 //!   otherwise the given per-vertex normals are interpolated (smooth). Shading is two-sided:
 //!   the normal is flipped to the side the camera sees, so inward-facing room walls and
