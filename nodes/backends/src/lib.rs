@@ -11,6 +11,7 @@ use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
 pub mod image_util;
 pub mod matcher_classical;
+pub mod video;
 pub mod vlm_json;
 pub mod vlm_openai;
 pub mod vlm_prompts;
