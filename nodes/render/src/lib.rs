@@ -19,8 +19,8 @@
 //!   [`ras_scene::Intrinsics::scaled`] (principal point and focal lengths scale with the axes),
 //!   which is how metrics render at a lower resolution than the video.
 //! - Depth: [`RenderOutput::depth`] is camera-space z in world units (metres for metric
-//!   scenes; the pose's similarity scale applies), 0.0 where nothing was hit. It is written to
-//!   an R32Float target, so no depth-buffer linearisation is involved. Geometry nearer than
+//!   scenes; the pose's similarity scale applies), 0.0 where nothing was hit. It is written as
+//!   f32 bits to a 32-bit colour target, so no depth-buffer linearisation is involved. Geometry nearer than
 //!   [`RendererConfig::near`] or beyond [`RendererConfig::far`] is clipped.
 //! - Colours: mesh vertex colours are linear RGB; textures are sRGB; the background colour is
 //!   linear RGB. Shading happens in linear space and is encoded to sRGB on output
@@ -60,9 +60,11 @@ use mesh::{Vertex, VERTEX_ATTRIBUTES};
 
 const SHADER: &str = include_str!("shader.wgsl");
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+/// Camera z as f32 bits (see shader.wgsl for why integer targets).
+const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
-const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+/// World normal xyz (+ unused w) as f32 bits.
+const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
 const ZBUF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// Errors from adapter selection, uploads and rendering.

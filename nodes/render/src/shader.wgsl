@@ -4,9 +4,11 @@
 // frustum matrix), so a camera-space point (x, y, z) lands exactly at pixel
 // (fx x / z + cx, fy y / z + cy) with pixel centres at +0.5, the convention of ras-scene.
 // Depth testing uses reversed Z (near -> 1, far -> 0) on a Depth32Float buffer for precision,
-// but the depth the caller sees is camera-space z written to an R32Float target: that value
-// is exact (perspective-correct interpolation of an attribute linear in camera space) and
-// needs no linearisation.
+// but the depth the caller sees is camera-space z written as f32 bits to an R32Uint target:
+// that value is exact (perspective-correct interpolation of an attribute linear in camera
+// space) and needs no linearisation. Depth and normals go through integer targets
+// (bitcast) because float formats are not renderable on every backend (GL llvmpipe), while
+// 32-bit integer formats are, and the bits read back are the same.
 
 struct View {
     world_to_cam: mat4x4<f32>,
@@ -114,15 +116,15 @@ fn shade(in: VsOut) -> Shaded {
 
 struct FsOut {
     @location(0) color: vec4<f32>,
-    @location(1) depth: f32,
+    @location(1) depth: u32,
     @location(2) id: u32,
 };
 
 struct FsOutNormals {
     @location(0) color: vec4<f32>,
-    @location(1) depth: f32,
+    @location(1) depth: u32,
     @location(2) id: u32,
-    @location(3) normal: vec4<f32>,
+    @location(3) normal: vec4<u32>,
 };
 
 @fragment
@@ -130,7 +132,7 @@ fn fs_main(in: VsOut) -> FsOut {
     let s = shade(in);
     var out: FsOut;
     out.color = s.color;
-    out.depth = in.cam_z;
+    out.depth = bitcast<u32>(in.cam_z);
     out.id = object.params.x;
     return out;
 }
@@ -140,8 +142,8 @@ fn fs_main_normals(in: VsOut) -> FsOutNormals {
     let s = shade(in);
     var out: FsOutNormals;
     out.color = s.color;
-    out.depth = in.cam_z;
+    out.depth = bitcast<u32>(in.cam_z);
     out.id = object.params.x;
-    out.normal = vec4<f32>(s.normal, 0.0);
+    out.normal = bitcast<vec4<u32>>(vec4<f32>(s.normal, 0.0));
     return out;
 }
