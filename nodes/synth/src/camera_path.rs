@@ -317,7 +317,9 @@ pub fn generate_path(
         };
         let ok = |i: &usize, max_ang: f64| {
             let (d, a) = rel(&objects[*i]);
-            (0.7..6.5).contains(&d) && a < max_ang
+            // Not closer than 1.2 m: staring at a painting from arm's length fills the frame
+            // with wall and gives the geometry stage nothing to work with.
+            (1.2..6.5).contains(&d) && a < max_ang
         };
         let all: Vec<usize> = (0..objects.len()).collect();
         let revisit: Vec<usize> = looked
@@ -348,7 +350,9 @@ pub fn generate_path(
                 let dz = c[2] - eye_h;
                 (dy.atan2(dx), dz.atan2((dx * dx + dy * dy).sqrt()))
             }
-            None => (wd, -0.35),
+            // Nothing suitable ahead: look across the room (its centre), slightly down.
+            None if x.hypot(y) > 1.0 => ((-y).atan2(-x), -0.3),
+            None => (wd, -0.3),
         };
         // Unwrap so interpolation turns the short way.
         let yaw = match yaws.last() {

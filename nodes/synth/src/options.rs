@@ -122,3 +122,19 @@ impl SynthOptions {
         self.frames.unwrap_or(preset.default_frames()).max(1)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_print() {
+        for p in [Preset::Small, Preset::Medium, Preset::Hard] {
+            assert_eq!(p.to_string().parse::<Preset>().unwrap(), p);
+        }
+        assert_eq!("HARD".parse::<Preset>().unwrap(), Preset::Hard);
+        assert!("huge".parse::<Preset>().is_err());
+        assert_eq!(Preset::Small.target_objects(), 8);
+        assert!(Preset::Hard.target_objects() >= 30);
+    }
+}

@@ -263,3 +263,49 @@ fn written_glb_files_pass_the_khronos_validator() {
     eprintln!("{log}{}", String::from_utf8_lossy(&res.stderr));
     assert!(res.status.success(), "glTF validation failed:\n{log}");
 }
+
+#[test]
+fn few_frames_show_only_room_structure() {
+    // A casual video looks at things: frames where objects cover < 3% of the image (bare wall,
+    // floor or ceiling) must be rare.
+    let opts = SynthOptions {
+        width: 80,
+        height: 60,
+        vertex_spacing: 0.05,
+        progress: false,
+        ..Default::default()
+    };
+    for seed in 0..4u64 {
+        let scene = generate(seed, Preset::Small, &opts);
+        let objs: Vec<ras_render::RenderObject> = scene
+            .structure
+            .iter()
+            .map(|s| ras_render::RenderObject {
+                mesh: &s.mesh,
+                pose: ras_scene::Sim3::identity(),
+                id: s.id,
+            })
+            .chain(scene.objects.iter().map(|o| ras_render::RenderObject {
+                mesh: &o.mesh,
+                pose: o.pose,
+                id: o.id,
+            }))
+            .collect();
+        let outs = renderer()
+            .render(&objs, &scene.cameras, &ras_render::RenderOptions::default())
+            .unwrap();
+        let bare = outs
+            .iter()
+            .filter(|o| {
+                let objects = o.ids.iter().filter(|&&i| i > 0 && i < 1000).count();
+                objects * 100 < o.ids.len() * 3
+            })
+            .count();
+        assert!(
+            bare * 5 <= outs.len(),
+            "seed {seed}: {bare}/{} frames are almost bare room",
+            outs.len()
+        );
+        eprintln!("seed {seed}: {bare}/{} bare frames", outs.len());
+    }
+}
