@@ -25,6 +25,9 @@ pub enum Pattern {
     Checks { size: f32, a: Rgb, b: Rgb },
     /// Rings of a wood grain, stretched along `u`.
     Wood { base: Rgb, dark: Rgb, ring: f32 },
+    /// Floor boards: wood grain in planks of `width` along `u`, each plank a slightly
+    /// different shade, with dark seams.
+    Planks { width: f32, base: Rgb, dark: Rgb },
     /// Smooth multi-octave value noise between two colours.
     Noise { scale: f32, a: Rgb, b: Rgb },
     /// Random rectangles ("blotches") on a background: paintings, maps, book covers.
@@ -134,6 +137,14 @@ fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
     ]
 }
 
+/// Wood grain: warped rings across `v` plus fine streaks along `u`.
+fn wood(u: f32, v: f32, ring: f32, base: Rgb, dark: Rgb, seed: u32) -> Rgb {
+    let warp = fbm(u * 1.5, v * 6.0, seed) * 4.0;
+    let rings = ((v * 60.0 / ring + warp).sin() * 0.5 + 0.5).powi(3);
+    let streak = fbm(u * 2.0, v * 80.0, seed ^ 1);
+    mix(base, dark, (0.6 * rings + 0.4 * streak).min(1.0))
+}
+
 impl Texture {
     /// Colour at surface coordinates `(u, v)` (metres).
     pub fn color(&self, u: f32, v: f32) -> Rgb {
@@ -160,10 +171,20 @@ impl Texture {
                     *b
                 }
             }
-            Pattern::Wood { base, dark, ring } => {
-                let warp = fbm(u * 2.0, v * 8.0, self.seed) * 2.0;
-                let r = ((v * 6.0 + warp) / ring * 0.05).sin() * 0.5 + 0.5;
-                mix(*base, *dark, r * r * 0.8)
+            Pattern::Wood { base, dark, ring } => wood(u, v, *ring, *base, *dark, self.seed),
+            Pattern::Planks { width, base, dark } => {
+                let j = (v / width).floor();
+                let off = hash(j as i32, 17, self.seed) * 3.0;
+                let i = ((u + off) / 1.2).floor();
+                let shade = 0.75 + 0.5 * hash(i as i32, j as i32, self.seed ^ 0x9e37);
+                let seam =
+                    (v / width).rem_euclid(1.0) < 0.06 || ((u + off) / 1.2).rem_euclid(1.0) < 0.015;
+                let c = wood(u + off, v, 1.0, *base, *dark, self.seed ^ (j as u32));
+                if seam {
+                    dark.map(|x| x * 0.5)
+                } else {
+                    c.map(|x| x * shade)
+                }
             }
             Pattern::Noise { scale, a, b } => mix(*a, *b, fbm(u / scale, v / scale, self.seed)),
             Pattern::Blotches { cell, bg, palette } => {
@@ -270,10 +291,14 @@ impl Texture {
                     a: hsv(hue, 0.1, 0.75),
                     b: hsv(hue, 0.15, 0.45),
                 },
-                _ => Pattern::Wood {
-                    base: hsv(0.08, 0.5, 0.6),
+                _ => Pattern::Planks {
+                    width: rng.random_range(0.1..0.2),
+                    base: hsv(
+                        rng.random_range(0.06..0.1),
+                        0.5,
+                        rng.random_range(0.5..0.75),
+                    ),
                     dark: hsv(0.07, 0.7, 0.3),
-                    ring: 0.5,
                 },
             },
             Style::Ceiling => Pattern::Noise {

@@ -208,3 +208,24 @@ fn cameras_look_at_objects() {
         );
     }
 }
+
+/// Wide sweep (slow-ish): `cargo test -p ras-synth --test physics -- --ignored`.
+#[test]
+#[ignore]
+fn sweep_many_seeds() {
+    for seed in 0..200 {
+        check(&generate(seed, Preset::Small, &opts()));
+        check(&generate(seed, Preset::Medium, &opts()));
+        let n = generate(seed, Preset::Small, &opts()).objects.len();
+        assert!((6..=10).contains(&n), "small seed {seed}: {n}");
+    }
+    for seed in 0..60 {
+        let s = generate(seed, Preset::Hard, &opts());
+        check(&s);
+        assert!(
+            s.objects.len() >= 30,
+            "hard seed {seed}: {}",
+            s.objects.len()
+        );
+    }
+}
