@@ -10,7 +10,10 @@
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
 pub mod image_util;
+pub mod mast3r_onnx;
 pub mod matcher_classical;
+pub mod ort_runtime;
+pub mod vggt_onnx;
 pub mod video;
 pub mod vlm_json;
 pub mod vlm_openai;

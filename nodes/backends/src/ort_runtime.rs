@@ -1,0 +1,349 @@
+//! Loading ONNX Runtime and ONNX models, with errors that name the backend and the file.
+//!
+//! WHY load-dynamic: the project's machines cannot download ORT's prebuilt binaries, but the
+//! PyPI wheel `onnxruntime` ships `onnxruntime/capi/libonnxruntime.so.1.*`, which needs only
+//! libc/libstdc++. The library is located, in order, by: the backend config's `ort_dylib`, env
+//! `ORT_DYLIB_PATH`, then the installed Python package's `capi` folder. The path is checked
+//! before `ort::init_from`, because ort panics (rather than erroring) on a bad path.
+//!
+//! ORT can be initialised only once per process; later calls reuse the first library.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+use ort::session::{Session, SessionInputValue};
+use ort::value::{TensorElementType, ValueType};
+
+use crate::BackendError;
+
+static ENV: OnceLock<Result<(PathBuf, ort::environment::Environment), String>> = OnceLock::new();
+static INIT_LOCK: Mutex<()> = Mutex::new(());
+
+/// Finds `libonnxruntime.so*` in the Python package's `capi` folder.
+fn python_capi_dylib() -> Result<PathBuf, String> {
+    let out = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import onnxruntime,os;print(os.path.dirname(onnxruntime.__file__))",
+        ])
+        .output()
+        .map_err(|e| format!("cannot run python3 to locate onnxruntime ({e})"))?;
+    if !out.status.success() {
+        return Err("python3 cannot import onnxruntime (pip install onnxruntime)".into());
+    }
+    let capi = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()).join("capi");
+    let mut libs: Vec<PathBuf> = std::fs::read_dir(&capi)
+        .map_err(|e| format!("{}: {e}", capi.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let n = p
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .to_string();
+            (n.starts_with("libonnxruntime.so")
+                || n == "libonnxruntime.dylib"
+                || n == "onnxruntime.dll")
+                && !n.contains("providers")
+        })
+        .collect();
+    libs.sort();
+    libs.pop()
+        .ok_or_else(|| format!("no libonnxruntime in {}", capi.display()))
+}
+
+/// Resolves the ORT shared library path (see the module docs for the order).
+pub fn resolve_dylib(explicit: Option<&Path>) -> Result<PathBuf, String> {
+    let (p, source) = if let Some(p) = explicit {
+        (p.to_path_buf(), "config `ort_dylib`")
+    } else if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        (PathBuf::from(p), "env ORT_DYLIB_PATH")
+    } else {
+        return python_capi_dylib().map_err(|e| {
+            format!("ONNX Runtime library not found: set `ort_dylib` or ORT_DYLIB_PATH, or pip install onnxruntime ({e})")
+        });
+    };
+    if p.is_file() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "ONNX Runtime library {} (from {source}) does not exist",
+            p.display()
+        ))
+    }
+}
+
+/// The process-wide ORT environment, initialised on first use.
+pub fn environment(
+    explicit: Option<&Path>,
+) -> Result<&'static ort::environment::Environment, String> {
+    let _g = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let r = ENV.get_or_init(|| {
+        let path = resolve_dylib(explicit)?;
+        let builder =
+            ort::init_from(&path).map_err(|e| format!("loading {}: {e}", path.display()))?;
+        let env = builder
+            .with_name("ras")
+            .build()
+            .map_err(|e| format!("ORT environment: {e}"))?;
+        Ok((path, env))
+    });
+    match r {
+        Ok((path, env)) => {
+            if let Some(p) = explicit {
+                if p != path {
+                    tracing::warn!(
+                        "ONNX Runtime already loaded from {}; ignoring {}",
+                        path.display(),
+                        p.display()
+                    );
+                }
+            }
+            Ok(env)
+        }
+        Err(e) => Err(e.clone()),
+    }
+}
+
+/// An output tensor copied out of ORT, converted to f32 (bool/int outputs become numbers).
+#[derive(Clone, Debug)]
+pub struct OutTensor {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// A loaded model: the session (behind a mutex: `Session::run` needs `&mut`) plus its
+/// input/output signature for validation.
+pub struct OnnxModel {
+    pub backend: String,
+    pub file: PathBuf,
+    session: Mutex<Session>,
+    pub inputs: Vec<(String, ValueType)>,
+    pub outputs: Vec<(String, ValueType)>,
+}
+
+impl std::fmt::Debug for OnnxModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxModel")
+            .field("backend", &self.backend)
+            .field("file", &self.file)
+            .finish()
+    }
+}
+
+impl OnnxModel {
+    /// Loads `file`; `threads` = 0 leaves ORT's default intra-op thread count.
+    pub fn load(
+        backend: &str,
+        file: &Path,
+        ort_dylib: Option<&Path>,
+        threads: usize,
+    ) -> Result<Self, BackendError> {
+        let err = |message: String| BackendError::Model {
+            backend: backend.into(),
+            file: file.to_path_buf(),
+            message,
+        };
+        if !file.is_file() {
+            return Err(err("model file does not exist".into()));
+        }
+        let env = environment(ort_dylib).map_err(&err)?;
+        let mut b = Session::builder(env).map_err(|e| err(format!("session builder: {e}")))?;
+        if threads > 0 {
+            b = b
+                .with_intra_threads(threads)
+                .map_err(|e| err(format!("threads: {e}")))?;
+        }
+        let session = b
+            .commit_from_file(file)
+            .map_err(|e| err(format!("ONNX Runtime cannot load it: {e}")))?;
+        let inputs = session
+            .inputs()
+            .iter()
+            .map(|o| (o.name().to_string(), o.dtype().clone()))
+            .collect();
+        let outputs = session
+            .outputs()
+            .iter()
+            .map(|o| (o.name().to_string(), o.dtype().clone()))
+            .collect();
+        Ok(OnnxModel {
+            backend: backend.into(),
+            file: file.to_path_buf(),
+            session: Mutex::new(session),
+            inputs,
+            outputs,
+        })
+    }
+
+    pub fn err(&self, message: String) -> BackendError {
+        BackendError::Model {
+            backend: self.backend.clone(),
+            file: self.file.clone(),
+            message,
+        }
+    }
+
+    fn names(list: &[(String, ValueType)]) -> String {
+        list.iter()
+            .map(|(n, t)| format!("{n}: {t}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    pub fn has_output(&self, name: &str) -> bool {
+        self.outputs.iter().any(|(n, _)| n == name)
+    }
+
+    pub fn has_input(&self, name: &str) -> bool {
+        self.inputs.iter().any(|(n, _)| n == name)
+    }
+
+    /// Checks that input `name` exists with element type `ty` and rank `rank`, and that every
+    /// dimension given in `dims` (index, size) is either that size or dynamic. Returns the
+    /// declared shape (-1 for dynamic axes).
+    pub fn expect_input(
+        &self,
+        name: &str,
+        ty: TensorElementType,
+        rank: usize,
+        dims: &[(usize, i64)],
+    ) -> Result<Vec<i64>, BackendError> {
+        let Some((_, vt)) = self.inputs.iter().find(|(n, _)| n == name) else {
+            return Err(self.err(format!(
+                "expected an input named `{name}`; the model has inputs [{}]",
+                Self::names(&self.inputs)
+            )));
+        };
+        self.check(name, vt, ty, rank, dims)
+    }
+
+    /// As [`Self::expect_input`], for outputs.
+    pub fn expect_output(
+        &self,
+        name: &str,
+        ty: TensorElementType,
+        rank: &[usize],
+    ) -> Result<Vec<i64>, BackendError> {
+        let Some((_, vt)) = self.outputs.iter().find(|(n, _)| n == name) else {
+            return Err(self.err(format!(
+                "expected an output named `{name}`; the model has outputs [{}]",
+                Self::names(&self.outputs)
+            )));
+        };
+        let r = vt.tensor_shape().map(|s| s.len()).unwrap_or(0);
+        if !rank.contains(&r) {
+            return Err(self.err(format!("output `{name}` is {vt}; expected rank {rank:?}")));
+        }
+        self.check(name, vt, ty, r, &[])
+    }
+
+    fn check(
+        &self,
+        name: &str,
+        vt: &ValueType,
+        ty: TensorElementType,
+        rank: usize,
+        dims: &[(usize, i64)],
+    ) -> Result<Vec<i64>, BackendError> {
+        let (Some(t), Some(shape)) = (vt.tensor_type(), vt.tensor_shape()) else {
+            return Err(self.err(format!("`{name}` is {vt}, not a tensor")));
+        };
+        if t != ty || shape.len() != rank {
+            return Err(self.err(format!("`{name}` is {vt}; expected {ty} with rank {rank}")));
+        }
+        for &(i, d) in dims {
+            if shape[i] >= 0 && shape[i] != d {
+                return Err(self.err(format!(
+                    "`{name}` has size {} on axis {i}; expected {d} (shape {vt})",
+                    shape[i]
+                )));
+            }
+        }
+        Ok(shape.to_vec())
+    }
+
+    /// Runs the model and copies every output out as f32.
+    pub fn run(
+        &self,
+        inputs: Vec<(String, SessionInputValue<'_>)>,
+    ) -> Result<HashMap<String, OutTensor>, BackendError> {
+        let mut session = self.session.lock().unwrap_or_else(|e| e.into_inner());
+        let outputs = session
+            .run(inputs)
+            .map_err(|e| self.err(format!("inference failed: {e}")))?;
+        let mut out = HashMap::new();
+        for (name, value) in outputs.iter() {
+            let conv = |e: ort::Error| self.err(format!("output `{name}`: {e}"));
+            let t = if let Ok((s, d)) = value.try_extract_tensor::<f32>() {
+                OutTensor {
+                    shape: s.iter().map(|&x| x as usize).collect(),
+                    data: d.to_vec(),
+                }
+            } else if let Ok((s, d)) = value.try_extract_tensor::<bool>() {
+                OutTensor {
+                    shape: s.iter().map(|&x| x as usize).collect(),
+                    data: d.iter().map(|&b| b as u8 as f32).collect(),
+                }
+            } else if let Ok((s, d)) = value.try_extract_tensor::<i64>() {
+                OutTensor {
+                    shape: s.iter().map(|&x| x as usize).collect(),
+                    data: d.iter().map(|&b| b as f32).collect(),
+                }
+            } else {
+                let (s, d) = value.try_extract_tensor::<u8>().map_err(conv)?;
+                OutTensor {
+                    shape: s.iter().map(|&x| x as usize).collect(),
+                    data: d.iter().map(|&b| b as f32).collect(),
+                }
+            };
+            out.insert(name.to_string(), t);
+        }
+        Ok(out)
+    }
+}
+
+/// Takes output `name` from a run's outputs, or errors naming it.
+pub fn take(
+    model: &OnnxModel,
+    outs: &mut HashMap<String, OutTensor>,
+    name: &str,
+) -> Result<OutTensor, BackendError> {
+    outs.remove(name)
+        .ok_or_else(|| model.err(format!("inference produced no output `{name}`")))
+}
+
+/// Helper: an owned f32 tensor input.
+pub fn f32_input(
+    model: &OnnxModel,
+    name: &str,
+    shape: Vec<usize>,
+    data: Vec<f32>,
+) -> Result<(String, SessionInputValue<'static>), BackendError> {
+    let t = ort::value::Tensor::from_array((shape, data))
+        .map_err(|e| model.err(format!("input `{name}`: {e}")))?;
+    Ok((name.to_string(), t.into()))
+}
+
+pub fn u8_input(
+    model: &OnnxModel,
+    name: &str,
+    shape: Vec<usize>,
+    data: Vec<u8>,
+) -> Result<(String, SessionInputValue<'static>), BackendError> {
+    let t = ort::value::Tensor::from_array((shape, data))
+        .map_err(|e| model.err(format!("input `{name}`: {e}")))?;
+    Ok((name.to_string(), t.into()))
+}
+
+pub fn i64_input(
+    model: &OnnxModel,
+    name: &str,
+    shape: Vec<usize>,
+    data: Vec<i64>,
+) -> Result<(String, SessionInputValue<'static>), BackendError> {
+    let t = ort::value::Tensor::from_array((shape, data))
+        .map_err(|e| model.err(format!("input `{name}`: {e}")))?;
+    Ok((name.to_string(), t.into()))
+}

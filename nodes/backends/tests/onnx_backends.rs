@@ -1,0 +1,237 @@
+//! ONNX backends on tiny generated models (scripts/make_onnx_fixtures.py).
+//! Needs python3 with `onnx` and `onnxruntime` (pip install onnx onnxruntime).
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use ras_backends::mast3r_onnx::{Mast3rOnnx, Mast3rOnnxConfig};
+use ras_backends::vggt_onnx::{VggtOnnx, VggtOnnxConfig};
+use ras_backends::{GeometryBackend, Matcher};
+use ras_scene::Image;
+
+/// Generates the fixtures once per test binary.
+fn fixtures() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("ras-onnx-fixtures-{}", std::process::id()));
+        let script =
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/make_onnx_fixtures.py");
+        let out = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&dir)
+            .output()
+            .expect("python3 is required to generate ONNX fixtures");
+        assert!(
+            out.status.success(),
+            "make_onnx_fixtures.py failed (pip install onnx onnxruntime): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        dir
+    })
+}
+
+fn grey_frame(w: u32, h: u32, v: u8) -> Image {
+    let mut img = Image::new(w, h, 3);
+    img.data.fill(v);
+    img
+}
+
+fn vggt(
+    file: &str,
+    f: impl FnOnce(&mut VggtOnnxConfig),
+) -> Result<VggtOnnx, ras_backends::BackendError> {
+    let mut cfg = VggtOnnxConfig {
+        model: fixtures().join(file),
+        input_width: 56,
+        threads: 1,
+        ..Default::default()
+    };
+    f(&mut cfg);
+    VggtOnnx::new(cfg)
+}
+
+#[test]
+fn vggt_extrinsics_variant_decodes_cameras_depth_points() {
+    let v = vggt("vggt_extrinsics.onnx", |_| {}).unwrap();
+    // 112x84 frames -> model 56x42 (aspect kept, 42 = 3 * 14).
+    assert_eq!(v.input_size(112, 84), (56, 42));
+    let frames = [grey_frame(112, 84, 51), grey_frame(112, 84, 204)];
+    let est = v.estimate(&frames).unwrap();
+    assert_eq!(est.cameras.len(), 2);
+    let e = est.cameras[1].extrinsics_3x4();
+    let want = [
+        [0.0, -1.0, 0.0, 0.5],
+        [1.0, 0.0, 0.0, -0.25],
+        [0.0, 0.0, 1.0, 2.0],
+    ];
+    for r in 0..3 {
+        for c in 0..4 {
+            assert!((e[r][c] - want[r][c]).abs() < 1e-6, "{e:?}");
+        }
+    }
+    // K_FIXTURE (fx 50, fy 48, cx 28, cy 21 at 56x42) scaled x2 to the frame size.
+    let k = est.cameras[0].intrinsics;
+    assert_eq!((k.width, k.height), (112, 84));
+    assert!(
+        (k.fx - 100.0).abs() < 1e-6
+            && (k.fy - 96.0).abs() < 1e-6
+            && (k.cx - 56.0).abs() < 1e-6
+            && (k.cy - 42.0).abs() < 1e-6
+    );
+    // depth = 2 * mean + 1, at full frame size.
+    assert_eq!((est.depth[0].width, est.depth[0].height), (112, 84));
+    assert!((est.depth[0].get(5, 7) - (2.0 * 0.2 + 1.0)).abs() < 1e-5);
+    assert!((est.depth[1].get(100, 80) - (2.0 * 0.8 + 1.0)).abs() < 1e-5);
+    assert!((est.depth_confidence[1].get(3, 3) - 1.8).abs() < 1e-5);
+    assert_eq!(est.points[0].len(), 112 * 84);
+    assert!((est.points[1][500][2] - 0.8).abs() < 1e-5);
+}
+
+#[test]
+fn vggt_pose_enc_variant_and_chunking() {
+    let v = vggt("vggt_pose_enc.onnx", |c| {
+        c.max_frames = 3;
+        c.overlap = 1;
+    })
+    .unwrap();
+    // Gradient frames: point_map = rgb, so overlapping frames give non-degenerate point sets.
+    let frames: Vec<Image> = (0..5u32)
+        .map(|i| {
+            let mut img = Image::new(56, 42, 3);
+            for y in 0..42 {
+                for x in 0..56 {
+                    let p = ((y * 56 + x) * 3) as usize;
+                    img.data[p..p + 3].copy_from_slice(&[
+                        (4 * x) as u8,
+                        (5 * y) as u8,
+                        (40 + 30 * i) as u8,
+                    ]);
+                }
+            }
+            img
+        })
+        .collect();
+    let est = v.estimate(&frames).unwrap();
+    assert_eq!(est.cameras.len(), 5);
+    assert_eq!(est.depth.len(), 5);
+    // POSE_ENC: t = (0.1, 0.2, 0.3), q = 90 degrees about z, fov_h 0.9, fov_w 1.1.
+    let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+    for cam in &est.cameras {
+        assert!(cam.world_to_camera.rotation.angle_to(&q) < 1e-5);
+        assert!(
+            (cam.world_to_camera.translation.vector - Vector3::new(0.1, 0.2, 0.3)).norm() < 1e-5
+        );
+        let k = cam.intrinsics;
+        assert!((k.fx - 28.0 / (0.55f64).tan()).abs() < 1e-3, "{k:?}");
+        assert!((k.fy - 21.0 / (0.45f64).tan()).abs() < 1e-3);
+        assert!((k.cx - 28.0).abs() < 1e-9 && (k.cy - 21.0).abs() < 1e-9);
+    }
+    // Frame 4 came from the second chunk; its depth still follows its own pixels.
+    let want = 2.0 * ((40.0 + 50.0 + 160.0) / 3.0 / 255.0) + 1.0;
+    assert!(
+        (est.depth[4].get(10, 10) - want).abs() < 1e-4,
+        "{}",
+        est.depth[4].get(10, 10)
+    );
+}
+
+#[test]
+fn missing_file_and_wrong_names_are_clear_errors() {
+    let e = vggt("does_not_exist.onnx", |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("vggt-onnx")
+            && e.contains("does_not_exist.onnx")
+            && e.contains("does not exist"),
+        "{e}"
+    );
+    let e = vggt("wrong_names.onnx", |_| {}).err().unwrap().to_string();
+    assert!(
+        e.contains("vggt-onnx")
+            && e.contains("wrong_names.onnx")
+            && e.contains("`images`")
+            && e.contains("pixels"),
+        "{e}"
+    );
+    let e = Mast3rOnnx::new(Mast3rOnnxConfig {
+        model: fixtures().join("vggt_pose_enc.onnx"),
+        ..Default::default()
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("mast3r-onnx") && e.contains("`img1`"), "{e}");
+    // A file that is not ONNX at all: ORT's parse error, wrapped with backend and file.
+    let junk = fixtures().join("junk.onnx");
+    std::fs::write(&junk, b"definitely not protobuf").unwrap();
+    let e = vggt("junk.onnx", |_| {}).err().unwrap().to_string();
+    assert!(
+        e.contains("vggt-onnx") && e.contains("junk.onnx") && e.contains("cannot load"),
+        "{e}"
+    );
+}
+
+fn texture(w: u32, h: u32) -> Image {
+    let mut img = Image::new(w, h, 3);
+    let mut s: u64 = 99;
+    let blobs: Vec<(f32, f32, f32)> = (0..60)
+        .map(|_| {
+            let mut r = || {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (s >> 33) as f32 / (1u64 << 31) as f32
+            };
+            (r() * w as f32, r() * h as f32, r() * 2.0 - 1.0)
+        })
+        .collect();
+    for y in 0..h {
+        for x in 0..w {
+            let mut v = 0.5f32;
+            for &(bx, by, a) in &blobs {
+                v += 0.4 * a * (-((x as f32 - bx).powi(2) + (y as f32 - by).powi(2)) / 12.0).exp();
+            }
+            let v = (v.clamp(0.0, 1.0) * 255.0) as u8;
+            let i = ((y * w + x) * 3) as usize;
+            img.data[i..i + 3].copy_from_slice(&[v, 255 - v, v / 2]);
+        }
+    }
+    img
+}
+
+#[test]
+fn mast3r_reciprocal_matches_recover_a_shift() {
+    let m = Mast3rOnnx::new(Mast3rOnnxConfig {
+        model: fixtures().join("mast3r.onnx"),
+        input_width: 96,
+        threads: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    let a = texture(96, 64);
+    let mut b = Image::new(96, 64, 3);
+    b.data.fill(128);
+    for y in 0..64u32 {
+        for x in 8..96u32 {
+            let (d, s) = (((y * 96 + x) * 3) as usize, ((y * 96 + x - 8) * 3) as usize);
+            b.data[d..d + 3].copy_from_slice(&a.data[s..s + 3]);
+        }
+    }
+    let matches = m.match_pair(&a, &b, None).unwrap();
+    assert!(matches.len() >= 10, "{} matches", matches.len());
+    let good = matches
+        .iter()
+        .filter(|p| (p.b[0] - p.a[0] - 8.0).abs() < 0.5 && (p.b[1] - p.a[1]).abs() < 0.5)
+        .count();
+    assert!(
+        good as f64 > 0.8 * matches.len() as f64,
+        "{good}/{}",
+        matches.len()
+    );
+    assert!(matches
+        .iter()
+        .all(|p| p.a[0] >= 3.0 && p.a[1] >= 3.0 && p.b[0] <= 93.0 && p.b[1] <= 61.0));
+}
