@@ -34,20 +34,7 @@ fn main() {
     );
     let r = ras_render::Renderer::new().expect("renderer");
     println!("adapter: {}", r.adapter_info());
-    let objs: Vec<ras_render::RenderObject> = scene
-        .structure
-        .iter()
-        .map(|s| ras_render::RenderObject {
-            mesh: &s.mesh,
-            pose: ras_scene::Sim3::identity(),
-            id: s.id,
-        })
-        .chain(scene.objects.iter().map(|o| ras_render::RenderObject {
-            mesh: &o.mesh,
-            pose: o.pose,
-            id: o.id,
-        }))
-        .collect();
+    let objs = scene.render_objects();
     let t = Instant::now();
     for c in scene.cameras.chunks(16) {
         r.render(&objs, c, &ras_render::RenderOptions::default())

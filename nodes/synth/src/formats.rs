@@ -104,6 +104,18 @@ pub struct PoseJson {
     pub matrix: [[f64; 4]; 4],
 }
 
+impl PoseJson {
+    /// The pose as a [`ras_scene::Sim3`] (from scale, quaternion and translation).
+    pub fn to_sim3(&self) -> ras_scene::Sim3 {
+        let [x, y, z, w] = self.rotation_xyzw;
+        ras_scene::Sim3::new(
+            self.scale,
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+            nalgebra::Vector3::from(self.translation),
+        )
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectJson {
     pub id: u32,

@@ -7,6 +7,15 @@
 //! [`write_scene`] renders it as a handheld video with ground truth; [`load_scene`] reads
 //! it back for simulated model backends and metrics.
 //!
+//! Running it:
+//! - from code: [`run_synth`]`(seed, preset, out, &SynthOptions::default())` (creates a
+//!   renderer, generates, writes, shows a progress bar);
+//! - from a checkout: `cargo run -p ras-synth --example synth -- 0 small /tmp/scene0`;
+//!   `--example timing -- 0 small` breaks the time down. Rendering needs a GPU or a CPU
+//!   Vulkan driver (`apt-get install mesa-vulkan-drivers libvulkan1`).
+//!
+//! The folder layout and file encodings are documented in [`formats`].
+//!
 //! Frames: world z up, floor z = 0, metres; cameras OpenCV (x right, y down, z forward);
 //! object meshes in the asset canonical frame (y up, +z front, origin bottom-centre).
 
@@ -28,7 +37,7 @@ pub mod writer;
 
 pub use error::SynthError;
 pub use furniture::{Category, Mount};
-pub use loader::{load_scene, read_depth, read_frame, read_instances, LoadedScene};
+pub use loader::{load_scene, load_structure, read_depth, read_frame, read_instances, LoadedScene};
 pub use obb::{Aabb, Obb};
 pub use options::{Preset, SynthOptions, UnknownPreset};
 pub use room::{Room, Structure, Wall};

@@ -7,8 +7,9 @@ use crate::error::SynthError;
 use crate::formats::{
     frame_path, CamerasFile, SceneFile, CAMERAS_SCHEMA, SCENE_SCHEMA, SCHEMA_VERSION,
 };
+use crate::room::Structure;
 use ras_scene::gltf::read_glb;
-use ras_scene::{Camera, FloatMap, Image, Intrinsics, Mesh};
+use ras_scene::{Camera, FloatMap, Image, Intrinsics, Mesh, Sim3};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -27,6 +28,50 @@ impl LoadedScene {
     pub fn frame_count(&self) -> usize {
         self.cameras.len()
     }
+
+    /// Canonical -> world pose of each object, in the order of `gt.objects`.
+    pub fn poses(&self) -> Vec<Sim3> {
+        self.gt.objects.iter().map(|o| o.pose.to_sim3()).collect()
+    }
+}
+
+/// Room structure (floor, ceiling, walls; world-space meshes with their instance ids) from
+/// `gt/scene.glb`, for re-rendering ground truth with the room around it.
+pub fn load_structure(dir: &Path) -> Result<Vec<Structure>, SynthError> {
+    let p = dir.join("gt/scene.glb");
+    let bytes = std::fs::read(&p).map_err(SynthError::io(&p))?;
+    let g = read_glb(&bytes).map_err(|source| SynthError::Gltf {
+        path: p.clone(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for (i, n) in g.nodes.iter().enumerate() {
+        if n.extras["kind"] != "structure" {
+            continue;
+        }
+        let (Some(m), Some(id)) = (n.mesh, n.extras["id"].as_u64()) else {
+            return Err(SynthError::Format {
+                path: p.clone(),
+                message: format!("structure node '{}' lacks a mesh or id", n.name),
+            });
+        };
+        let mut mesh = g.meshes[m].1.clone();
+        // Structure nodes sit under the z-up -> y-up root; undo only their own transform.
+        let local = n.matrix;
+        if local != nalgebra::Matrix4::identity() {
+            return Err(SynthError::Format {
+                path: p.clone(),
+                message: format!("structure node {i} has a non-identity transform"),
+            });
+        }
+        mesh.texture = None;
+        out.push(Structure {
+            id: id as u32,
+            name: n.name.clone(),
+            mesh,
+        });
+    }
+    Ok(out)
 }
 
 fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, SynthError> {

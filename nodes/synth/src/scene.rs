@@ -85,6 +85,27 @@ pub struct SynthScene {
     pub cameras: Vec<Camera>,
 }
 
+impl SynthScene {
+    /// Everything the renderer should draw: structure (ids >= 1000, identity pose) then
+    /// objects (ids 1..N, canonical mesh + pose). This is exactly what `write_scene` renders,
+    /// so re-rendering ground truth from any camera matches the written frames.
+    pub fn render_objects(&self) -> Vec<ras_render::RenderObject<'_>> {
+        self.structure
+            .iter()
+            .map(|s| ras_render::RenderObject {
+                mesh: &s.mesh,
+                pose: Sim3::identity(),
+                id: s.id,
+            })
+            .chain(self.objects.iter().map(|o| ras_render::RenderObject {
+                mesh: &o.mesh,
+                pose: o.pose,
+                id: o.id,
+            }))
+            .collect()
+    }
+}
+
 pub(crate) fn bbox_of(mesh: &Mesh) -> Aabb {
     let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
     Aabb {

@@ -112,24 +112,34 @@ fn load_scene_round_trips_ground_truth_and_maps() {
         assert_eq!(o.mesh.indices, m.indices);
         assert_eq!(o.mesh.colors, m.colors);
     }
-    // Frame maps agree with a fresh render.
+    // Frame maps agree with a fresh render of the loaded ground truth.
+    let structure = ras_synth::load_structure(&out).unwrap();
+    assert_eq!(structure.len(), scene.structure.len());
+    let poses = loaded.poses();
+    let objs: Vec<ras_render::RenderObject> = structure
+        .iter()
+        .map(|s| ras_render::RenderObject {
+            mesh: &s.mesh,
+            pose: ras_scene::Sim3::identity(),
+            id: s.id,
+        })
+        .chain(
+            loaded
+                .meshes
+                .iter()
+                .zip(&poses)
+                .zip(&loaded.gt.objects)
+                .map(|((m, p), j)| ras_render::RenderObject {
+                    mesh: m,
+                    pose: *p,
+                    id: j.id,
+                }),
+        )
+        .collect();
     let r = renderer()
         .render(
-            &scene
-                .structure
-                .iter()
-                .map(|s| ras_render::RenderObject {
-                    mesh: &s.mesh,
-                    pose: ras_scene::Sim3::identity(),
-                    id: s.id,
-                })
-                .chain(scene.objects.iter().map(|o| ras_render::RenderObject {
-                    mesh: &o.mesh,
-                    pose: o.pose,
-                    id: o.id,
-                }))
-                .collect::<Vec<_>>(),
-            &scene.cameras[2..3],
+            &objs,
+            &loaded.cameras[2..3],
             &ras_render::RenderOptions::default(),
         )
         .unwrap();
@@ -277,20 +287,7 @@ fn few_frames_show_only_room_structure() {
     };
     for seed in 0..4u64 {
         let scene = generate(seed, Preset::Small, &opts);
-        let objs: Vec<ras_render::RenderObject> = scene
-            .structure
-            .iter()
-            .map(|s| ras_render::RenderObject {
-                mesh: &s.mesh,
-                pose: ras_scene::Sim3::identity(),
-                id: s.id,
-            })
-            .chain(scene.objects.iter().map(|o| ras_render::RenderObject {
-                mesh: &o.mesh,
-                pose: o.pose,
-                id: o.id,
-            }))
-            .collect();
+        let objs = scene.render_objects();
         let outs = renderer()
             .render(&objs, &scene.cameras, &ras_render::RenderOptions::default())
             .unwrap();
