@@ -70,7 +70,7 @@ impl MeshBuilder {
         }
     }
 
-    /// A gridded parallelogram `origin + s*a + t*b`, s,t in [0,1], facing `normal`.
+    /// A gridded parallelogram `origin + s*a + t*b`, s, t in 0..=1, facing `normal`.
     /// `uv0` offsets the texture coordinates (metres along a and b).
     pub fn quad(
         &mut self,

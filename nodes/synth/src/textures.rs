@@ -67,7 +67,7 @@ fn srgb_to_linear(c: f32) -> f32 {
     c.powf(2.2)
 }
 
-/// HSV (all in [0,1]) to linear RGB.
+/// HSV (all components in 0..=1) to linear RGB.
 pub fn hsv(h: f32, s: f32, v: f32) -> Rgb {
     let h6 = (h.rem_euclid(1.0)) * 6.0;
     let c = v * s;
