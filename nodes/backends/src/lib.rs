@@ -9,10 +9,12 @@
 
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
+pub mod clip_tokenizer;
 pub mod image_util;
 pub mod mast3r_onnx;
 pub mod matcher_classical;
 pub mod ort_runtime;
+pub mod sam3_onnx;
 pub mod vggt_onnx;
 pub mod video;
 pub mod vlm_json;

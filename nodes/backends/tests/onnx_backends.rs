@@ -235,3 +235,73 @@ fn mast3r_reciprocal_matches_recover_a_shift() {
         .iter()
         .all(|p| p.a[0] >= 3.0 && p.a[1] >= 3.0 && p.b[0] <= 93.0 && p.b[1] <= 61.0));
 }
+
+#[test]
+fn sam3_tokenizer_and_three_file_pipeline() {
+    use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
+    use ras_backends::Segmenter;
+    let dir = fixtures().join("sam3");
+    let vocab: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("tokenizer.json")).unwrap())
+            .unwrap();
+    let id = |t: &str| vocab["model"]["vocab"][t].as_i64().unwrap();
+    let s = Sam3Onnx::new(Sam3OnnxConfig {
+        dir: dir.clone(),
+        image_size: 16,
+        threads: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    let toks = s.tokenizer().encode("Red  CHAIR", 32);
+    assert_eq!(
+        &toks[..4],
+        &[
+            id("<|startoftext|>"),
+            id("red</w>"),
+            id("chair</w>"),
+            id("<|endoftext|>")
+        ]
+    );
+    assert!(toks[4..].iter().all(|&t| t == 0) && toks.len() == 32);
+
+    // Left half red: the fixture decoder's mask is "red > 0.5"; its score rises with the
+    // number of tokens, so "red" (3 tokens) is below threshold and "red chair" (4) above.
+    let mut img = Image::new(40, 30, 3);
+    for y in 0..30u32 {
+        for x in 0..40u32 {
+            let p = ((y * 40 + x) * 3) as usize;
+            img.data[p..p + 3].copy_from_slice(if x < 20 {
+                &[255, 10, 10]
+            } else {
+                &[0, 90, 200]
+            });
+        }
+    }
+    let dets = s
+        .segment(&img, &["red".into(), "red chair".into()])
+        .unwrap();
+    assert_eq!(
+        dets.len(),
+        1,
+        "{:?}",
+        dets.iter().map(|d| (&d.label, d.score)).collect::<Vec<_>>()
+    );
+    let d = &dets[0];
+    assert_eq!(d.label, "red chair");
+    assert!((d.score - 1.0 / (1.0 + (-0.5f32).exp())).abs() < 1e-5);
+    assert_eq!(d.bbox, [10.0, 7.5, 30.0, 22.5]);
+    assert_eq!((d.mask.width, d.mask.height), (40, 30));
+    assert!(d.mask.get(5, 5) && d.mask.get(18, 25) && !d.mask.get(22, 5) && !d.mask.get(39, 29));
+
+    let e = Sam3Onnx::new(Sam3OnnxConfig {
+        dir: fixtures().clone(),
+        ..Default::default()
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.contains("sam3-onnx") && e.contains("image_encoder.onnx") && e.contains("does not exist"),
+        "{e}"
+    );
+}
