@@ -479,3 +479,82 @@ pub fn build(cat: Category, rng: &mut ChaCha8Rng, spacing: f32) -> Mesh {
     }
     b.finish_canonical()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    const ALL: [Category; 22] = [
+        Category::Table,
+        Category::CoffeeTable,
+        Category::Desk,
+        Category::Chair,
+        Category::Sofa,
+        Category::Bed,
+        Category::Shelf,
+        Category::Cabinet,
+        Category::Nightstand,
+        Category::FloorLamp,
+        Category::TableLamp,
+        Category::TrashCan,
+        Category::Plant,
+        Category::Cup,
+        Category::Book,
+        Category::Box,
+        Category::Bottle,
+        Category::Painting,
+        Category::Map,
+        Category::Board,
+        Category::Door,
+        Category::Window,
+    ];
+
+    #[test]
+    fn synonyms_never_name_another_category() {
+        for a in ALL {
+            for b in ALL {
+                if a != b {
+                    assert_ne!(a.label(), b.label());
+                    assert!(
+                        !b.synonyms().contains(&a.label()),
+                        "{} in {:?}",
+                        a.label(),
+                        b
+                    );
+                    for s in a.synonyms() {
+                        assert!(!b.synonyms().contains(s), "{s} shared by {a:?} and {b:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn meshes_are_canonical_valid_and_textured() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for cat in ALL {
+            let m = build(cat, &mut rng, 0.03);
+            let (lo, hi) = m.bounds().unwrap();
+            assert_eq!(lo[1], 0.0, "{cat:?}: bottom at y = 0");
+            assert!(
+                (lo[0] + hi[0]).abs() < 1e-5 && (lo[2] + hi[2]).abs() < 1e-5,
+                "{cat:?}: centred"
+            );
+            assert!(hi[1] > 0.0 && hi[0] > 0.0 && hi[2] > 0.0);
+            assert_eq!(m.normals.len(), m.positions.len());
+            assert_eq!(m.colors.len(), m.positions.len());
+            let n = m.positions.len() as u32;
+            assert!(m.indices.iter().flatten().all(|&i| i < n));
+            // Not a flat colour: the matcher needs texture.
+            let mean: f32 = m.colors.iter().map(|c| c[0] + c[1] + c[2]).sum::<f32>() / n as f32;
+            let var: f32 = m
+                .colors
+                .iter()
+                .map(|c| (c[0] + c[1] + c[2] - mean).powi(2))
+                .sum::<f32>()
+                / n as f32;
+            assert!(var > 1e-4, "{cat:?}: colour variance {var}");
+        }
+    }
+}

@@ -64,6 +64,20 @@ impl SceneObject {
         self.obb().aabb()
     }
 
+    /// How this instance is mounted (from its relations: a plant may stand on the floor or
+    /// on a table).
+    pub fn mount(&self) -> crate::furniture::Mount {
+        use crate::furniture::Mount;
+        match self.relations.first() {
+            Some(Relation::SupportedBy {
+                target: SupportTarget::Object(_),
+            }) => Mount::Small,
+            Some(Relation::AttachedTo { .. }) => Mount::Wall,
+            Some(Relation::EmbeddedIn { .. }) => Mount::Embedded,
+            _ => Mount::Floor,
+        }
+    }
+
     /// The supporter, if the object rests on one.
     pub fn support(&self) -> Option<SupportTarget> {
         self.relations.iter().find_map(|r| match r {

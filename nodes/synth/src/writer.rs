@@ -182,7 +182,7 @@ pub fn scene_file(scene: &SynthScene) -> SceneFile {
                     .iter()
                     .map(|s| s.to_string())
                     .collect(),
-                mount: mount_name(o.category.mount()).into(),
+                mount: mount_name(o.mount()).into(),
                 mesh: format!("gt/objects/{}.glb", object_stem(o.id, o.label())),
                 pose: pose_json(&o.pose),
                 canonical_bbox: o.canonical_bbox,

@@ -32,7 +32,7 @@ fn check(scene: &SynthScene) {
                 b.id
             );
         }
-        let embedded = a.category.mount() == Mount::Embedded;
+        let embedded = a.mount() == Mount::Embedded;
         let slack = if embedded { 0.1 } else { MM };
         assert!(
             ba.min[0] >= -room.width / 2.0 - slack
