@@ -1,9 +1,11 @@
 //! `ras`: the command-line edge of the engine. Errors become `anyhow` here and nowhere else.
 
 mod cmd_cache;
+mod cmd_demo;
 mod cmd_graph;
 mod cmd_plugins;
 mod cmd_run;
+mod cmd_synth;
 mod common;
 
 use std::path::PathBuf;
@@ -32,6 +34,8 @@ HOW IT WORKS
   (`--config configs/real-models.yaml`): swapping a model never touches the graph.
 
 EXAMPLES
+  ras demo --out out/demo                    the full method on the synthetic benchmark scene
+  ras synth --seed 3 --preset hard --out scenes/hard3
   ras graph check graphs/*.yaml              validate graphs
   ras graph show graphs/replicate.yaml --dot | dot -Tpng > pipeline.png
   ras run graphs/replicate.yaml --input video=room.mp4 --out out/ --set keyframes.k=30
@@ -58,6 +62,12 @@ pub struct PluginArgs {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: synthesise the small benchmark scene and reconstruct it (no weights needed).
+    #[command(long_about = cmd_demo::LONG_ABOUT)]
+    Demo(cmd_demo::DemoArgs),
+    /// Generate a C3DR-Synth benchmark scene with full ground truth.
+    #[command(long_about = cmd_synth::LONG_ABOUT)]
+    Synth(cmd_synth::SynthArgs),
     /// Run a pipeline graph.
     #[command(long_about = cmd_run::LONG_ABOUT)]
     Run(cmd_run::RunArgs),
@@ -89,8 +99,15 @@ fn init_tracing(verbose: u8) {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    // Mesa's lavapipe complains on stderr without it; harmless, but it reads like an error.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // SAFETY: single-threaded at this point (no runtime or pool started yet).
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
+    }
     init_tracing(cli.verbose);
     let result = match cli.cmd {
+        Command::Demo(a) => cmd_demo::run(a),
+        Command::Synth(a) => cmd_synth::run(a),
         Command::Run(a) => cmd_run::run(a),
         Command::Graph(c) => cmd_graph::run(c),
         Command::Cache(c) => cmd_cache::run(c),

@@ -1,12 +1,38 @@
 //! Built-in node types, one per file, grouped by the stage of the method they belong to.
 //!
+//! | stage | node types |
+//! | --- | --- |
+//! | input | `io.load_frames` |
+//! | geometry | `geometry.estimate`, `frames.space_aware_sample` |
+//! | 1 discovery | `discovery.progressive` |
+//! | 2 deduplication | `segment.track`, `dedup.spatial` |
+//! | 3 generation | `view.select`, `asset.generate` |
+//! | 4 alignment | `align.render_match_optimize` |
+//! | 5 refinement | `refine.room_frame`, `refine.infer_relations`, `refine.apply_rules` |
+//! | export | `export.scene` |
+//!
 //! `debug.*` nodes are small arithmetic and control nodes used to test and benchmark the engine
 //! (cache behaviour, concurrency, failure handling); they are documented and stable so that users
-//! can use them to try the engine too.
+//! can use them to try the engine too. Model-backed nodes name a `backends.<section>` in their
+//! manifest; the simulated backends for C3DR-Synth live in [`sim`].
 
 use ras_engine::Registry;
 
+pub mod align;
+pub mod asset;
+pub mod backends;
+pub mod data;
 pub mod debug;
+pub mod dedup;
+pub mod discovery;
+pub mod export;
+pub mod geometry;
+pub mod io;
+pub mod refine;
+pub mod render;
+pub mod segment;
+pub mod sim;
+pub mod view;
 
 /// Identity of this build of the built-in nodes (see build.rs), part of every cache key.
 pub const BUILD_ID: &str = env!("RAS_NODES_BUILD_ID");
@@ -14,6 +40,20 @@ pub const BUILD_ID: &str = env!("RAS_NODES_BUILD_ID");
 /// Registers every built-in node type.
 pub fn register_all(reg: &mut Registry) {
     debug::register(reg);
+    let id = BUILD_ID;
+    reg.builtin(io::load_frames::LoadFrames::new(), id);
+    reg.builtin(geometry::estimate::Estimate::new(), id);
+    reg.builtin(geometry::space_aware_sample::SpaceAwareSample::new(), id);
+    reg.builtin(discovery::progressive::Progressive::new(), id);
+    reg.builtin(segment::track::Track::new(), id);
+    reg.builtin(dedup::spatial::Spatial::new(), id);
+    reg.builtin(view::select::Select::new(), id);
+    reg.builtin(asset::generate::Generate::new(), id);
+    reg.builtin(align::render_match_optimize::RenderMatchOptimize::new(), id);
+    reg.builtin(refine::room_frame::RoomFrame::new(), id);
+    reg.builtin(refine::infer_relations::InferRelations::new(), id);
+    reg.builtin(refine::apply_rules::ApplyRules::new(), id);
+    reg.builtin(export::scene::ExportScene::new(), id);
 }
 
 /// A registry with every built-in node type.

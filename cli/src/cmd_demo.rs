@@ -1,0 +1,82 @@
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use crate::{cmd_run, cmd_synth};
+
+pub const LONG_ABOUT: &str = "\
+The main job on the built-in default: generate the small C3DR-Synth scene (seed 0) unless it
+exists, then run the full method (graphs/replicate.yaml) on it with the simulated backends of
+configs/synthetic.yaml. No model weights are needed: the simulated backends read the scene's
+ground truth and add the errors real models make (they are simulations, documented as such).
+
+OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (prediction | ground truth)
+and run.json; the scene itself is written to OUT/input-scene.";
+
+#[derive(Args)]
+pub struct DemoArgs {
+    #[arg(long, short = 'o', default_value = "out/demo")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Use this scene folder instead of generating one.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// Repository root holding graphs/ and configs/ (default: found from the current folder).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+    #[arg(long, short = 'q')]
+    pub quiet: bool,
+}
+
+fn find_root(start: &Path) -> Option<PathBuf> {
+    start
+        .ancestors()
+        .find(|p| p.join("graphs/replicate.yaml").exists())
+        .map(Path::to_path_buf)
+}
+
+pub fn run(a: DemoArgs) -> Result<ExitCode> {
+    let root = match a.root.clone() {
+        Some(r) => r,
+        None => find_root(&std::env::current_dir()?)
+            .context("cannot find graphs/replicate.yaml above the current folder; pass --root")?,
+    };
+    std::fs::create_dir_all(&a.out)?;
+    let scene = match a.scene.clone() {
+        Some(s) => s,
+        None => {
+            let s = a.out.join("input-scene");
+            if !s.join("gt/scene.json").exists() {
+                let args = cmd_synth::SynthArgs {
+                    seed: a.seed,
+                    preset: "small".parse()?,
+                    out: s.clone(),
+                    frames: None,
+                    width: 640,
+                    height: 480,
+                    hfov: None,
+                    no_video: false,
+                };
+                cmd_synth::run(args)?;
+            }
+            s
+        }
+    };
+    cmd_run::run(cmd_run::RunArgs {
+        graph: root.join("graphs/replicate.yaml"),
+        inputs: vec![format!("video={}", scene.display())],
+        out: a.out.clone(),
+        config: Some(root.join("configs/synthetic.yaml")),
+        sets: vec![],
+        cache_dir: a.cache_dir.clone(),
+        no_cache: false,
+        jobs: None,
+        quiet: a.quiet,
+        plugins: Default::default(),
+    })
+}

@@ -1,0 +1,69 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+use ras_synth::options::{Preset, SynthOptions};
+
+pub const LONG_ABOUT: &str = "\
+Generate a C3DR-Synth scene: a procedural furnished room filmed by a handheld-looking camera,
+with full ground truth. It is the project's benchmark and the default input of `ras demo`.
+
+The folder holds frames/*.png (and video.mp4 when ffmpeg is installed), depth/ (16-bit PNG,
+millimetres), instances/ (16-bit PNG ids), cameras.json, and gt/ (scene.glb, objects/*.glb in
+their canonical frames, scene.json with labels, synonyms, poses and relations).
+The same seed and preset always give byte-identical files.";
+
+#[derive(Args)]
+pub struct SynthArgs {
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// small (~8 objects, 120 frames), medium, or hard (30+ objects, heavy occlusion).
+    #[arg(long, default_value = "small")]
+    pub preset: Preset,
+    /// Output folder (written atomically: it appears only when complete).
+    #[arg(long, short = 'o')]
+    pub out: PathBuf,
+    /// Number of frames (default: the preset's).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Horizontal field of view, degrees.
+    #[arg(long)]
+    pub hfov: Option<f64>,
+    /// Skip video.mp4 even when ffmpeg is installed.
+    #[arg(long)]
+    pub no_video: bool,
+}
+
+pub fn options(a: &SynthArgs, progress: bool) -> SynthOptions {
+    let mut o = SynthOptions {
+        frames: a.frames,
+        width: a.width,
+        height: a.height,
+        video: !a.no_video,
+        progress,
+        ..SynthOptions::default()
+    };
+    if let Some(h) = a.hfov {
+        o.hfov_deg = h;
+    }
+    o
+}
+
+pub fn run(a: SynthArgs) -> Result<ExitCode> {
+    let s = ras_synth::run::run_synth(a.seed, a.preset, &a.out, &options(&a, true))?;
+    println!(
+        "wrote {} ({} frames, {} objects{}) in {:.1} s",
+        s.out.display(),
+        s.frames,
+        s.objects,
+        if s.video { ", video.mp4" } else { "" },
+        s.seconds
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,2 @@
+//! Stage 4: iterative visual-spatial alignment, and its ablations.
+pub mod render_match_optimize;

@@ -1,0 +1,274 @@
+//! `align.render_match_optimize`: refine T0 by rendering, matching and solving Umeyama
+//! (paper Stage 4).
+//!
+//! Views V = {k*-r .. k*+r} (frames with geometry where the instance was observed). Iteration i
+//! renders the asset at T(i-1) in every view, matches real against rendered images, lifts the
+//! real pixels with the real depth and the rendered pixels with the rendered depth, and solves
+//! the similarity that maps rendered points onto real ones (robust Umeyama over all views), so
+//! T(i) = ΔT ∘ T(i-1). The iterate with the best mean mask IoU over V wins (T0 included, so
+//! alignment never makes a pose worse by its own measure).
+//!
+//! `method: icp` (ablation) registers asset surface samples to the instance's lifted points from
+//! the same T0; `method: none` (ablation) keeps T0.
+
+use nalgebra::{Point3, Vector3};
+use ras_backends::PixelMatch;
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+    ResourceClass,
+};
+use ras_geometry::icp::{icp, IcpMethod, IcpParams};
+use ras_geometry::robust::{robust_umeyama, RobustParams};
+use ras_render::{RenderOptions, Renderer};
+use ras_scene::{Mesh, Sim3};
+
+use crate::backends::{backend_name, parse};
+use crate::data::{input, Asset, Frames, Geometry, Instance, Object, PortData, View};
+use crate::sim;
+use crate::sim::matcher::SimMatcherConfig;
+
+pub struct RenderMatchOptimize(NodeManifest);
+
+impl RenderMatchOptimize {
+    pub fn new() -> Self {
+        RenderMatchOptimize(
+            NodeManifest::new("align.render_match_optimize", "1", "Aligns the asset to the scene by render-match-optimise iterations with Umeyama (Stage 4); ICP and no-alignment ablations.")
+                .input("asset", PortType::Asset, "mesh and T0")
+                .input("view", PortType::View, "the optimal view k*")
+                .input("instance", PortType::Instance, "real masks of the instance")
+                .input("frames", PortType::Frames, "the video")
+                .input("geometry", PortType::Geometry, "depth and cameras")
+                .output("object", PortType::Object, "the aligned object")
+                .param("method", ParamKind::Enum { choices: vec!["visual".into(), "icp".into(), "none".into()] }, Some(serde_json::json!("visual")), "alignment method")
+                .param("iterations", ParamKind::Int { min: Some(0), max: Some(100) }, Some(serde_json::json!(5)), "K")
+                .param("radius", ParamKind::Int { min: Some(0), max: Some(50) }, Some(serde_json::json!(3)), "r: views k*-r..k*+r")
+                .param("view_step", ParamKind::Int { min: Some(1), max: None }, Some(serde_json::json!(2)), "frame spacing of the views (consecutive frames barely differ)")
+                .param("inlier_fraction", ParamKind::Float { min: Some(0.0), max: None }, Some(serde_json::json!(0.03)), "RANSAC inlier threshold as a fraction of the object's size")
+                .backend("match")
+                .resource(ResourceClass::Gpu),
+        )
+    }
+}
+
+impl Default for RenderMatchOptimize {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One alignment view: geometry slot, frame, real mask.
+struct AlignView {
+    slot: usize,
+    frame: usize,
+    mask: ras_scene::Mask,
+}
+
+fn diag(mesh: &Mesh, pose: &Sim3) -> f64 {
+    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    let d =
+        ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt() as f64;
+    d * pose.scale
+}
+
+fn mean_iou(
+    r: &Renderer,
+    handle: &ras_render::MeshHandle,
+    pose: &Sim3,
+    views: &[AlignView],
+    g: &Geometry,
+) -> Result<(f64, Vec<ras_render::RenderOutput>), NodeError> {
+    let cams: Vec<_> = views.iter().map(|v| g.cameras[v.slot]).collect();
+    let opts = RenderOptions {
+        want_rgb: false,
+        ..RenderOptions::default()
+    };
+    let outs = r
+        .render_handles(&[(handle.clone(), *pose, 1)], &cams, &opts)
+        .map_err(|e| NodeError::failed(format!("render: {e}")))?;
+    let iou = outs
+        .iter()
+        .zip(views)
+        .map(|(o, v)| o.mask(1).iou(&v.mask))
+        .sum::<f64>()
+        / views.len().max(1) as f64;
+    Ok((iou, outs))
+}
+
+impl Node for RenderMatchOptimize {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let asset: Asset = input(inputs, "asset")?;
+        let view: View = input(inputs, "view")?;
+        let inst: Instance = input(inputs, "instance")?;
+        let frames: Frames = input(inputs, "frames")?;
+        let g: Geometry = input(inputs, "geometry")?;
+        let method = ctx.params.str("method")?.to_string();
+        let radius = ctx.params.i64("radius")?;
+        let step = ctx.params.i64("view_step")?;
+        let mut views = Vec::new();
+        for k in -radius..=radius {
+            let f = view.frame as i64 + k * step;
+            if f < 0 {
+                continue;
+            }
+            let f = f as usize;
+            if let (Some(slot), Some(obs)) =
+                (g.slot(f), inst.observations.iter().find(|o| o.frame == f))
+            {
+                views.push(AlignView {
+                    slot,
+                    frame: f,
+                    mask: obs.mask.to_mask(),
+                });
+            }
+        }
+        if views.is_empty() {
+            return Err(NodeError::input(
+                "view",
+                "no alignment view has both geometry and a mask of the instance",
+            ));
+        }
+        let r = crate::render::renderer()?;
+        let handle = r
+            .upload(&asset.mesh)
+            .map_err(|e| NodeError::failed(format!("upload: {e}")))?;
+        let t0 = asset.initial_pose;
+        let (iou0, first) = mean_iou(&r, &handle, &t0, &views, &g)?;
+        let mut poses = vec![t0];
+        let mut ious = vec![iou0];
+        match method.as_str() {
+            "none" => {}
+            "icp" => {
+                let (src, _) = ras_geometry::sampling::sample_surface(&asset.mesh, 4000, 1)
+                    .map_err(|e| NodeError::failed(format!("sampling: {e}")))?;
+                let dst: Vec<Point3<f32>> = inst
+                    .points
+                    .iter()
+                    .map(|p| Point3::new(p[0], p[1], p[2]))
+                    .collect();
+                let params = IcpParams {
+                    method: IcpMethod::PointToPoint,
+                    with_scale: true,
+                    max_iterations: 30,
+                    tolerance: 1e-6,
+                    max_correspondence_distance: 0.3 * diag(&asset.mesh, &t0),
+                };
+                if let Ok(res) = icp(&src, &dst, None, &t0, &params) {
+                    let (iou, _) = mean_iou(&r, &handle, &res.transform, &views, &g)?;
+                    poses.push(res.transform);
+                    ious.push(iou);
+                }
+            }
+            _ => {
+                let backend = backend_name(ctx.backend);
+                let cfg: SimMatcherConfig = if backend == "sim" {
+                    parse("match", ctx.backend)?
+                } else {
+                    return Err(NodeError::backend(
+                        "match",
+                        None,
+                        format!("unknown matcher backend `{backend}` (available here: sim)"),
+                    ));
+                };
+                let truth =
+                    match (&frames.scene_dir, asset.source_id) {
+                        (Some(dir), Some(id)) => {
+                            let scene = sim::scene(dir)?;
+                            let o = scene
+                                .gt
+                                .objects
+                                .iter()
+                                .find(|o| o.id == id)
+                                .ok_or_else(|| NodeError::failed("unknown source object"))?;
+                            let q = o.pose.rotation_xyzw;
+                            let gt = Sim3::new(
+                                o.pose.scale,
+                                nalgebra::UnitQuaternion::from_quaternion(
+                                    nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]),
+                                ),
+                                Vector3::from(o.pose.translation),
+                            );
+                            sim::model_world(&scene).compose(&gt)
+                        }
+                        _ => return Err(NodeError::backend(
+                            "match",
+                            None,
+                            "the simulated matcher needs a simulated asset on a C3DR-Synth scene",
+                        )),
+                    };
+                let iterations = ctx.params.usize("iterations")?;
+                let mut current = t0;
+                let mut renders = first;
+                for i in 0..iterations {
+                    ctx.check_cancelled()?;
+                    let mut rng = sim::rng(i as u64, &format!("match/{}/{}", asset.id, view.frame));
+                    let (mut src, mut dst) = (Vec::new(), Vec::new());
+                    for (v, out) in views.iter().zip(&renders) {
+                        let cam = &g.cameras[v.slot];
+                        let matches: Vec<PixelMatch> = sim::matcher::simulate(
+                            &cfg,
+                            cam,
+                            &g.depth[v.slot],
+                            &out.depth,
+                            &current,
+                            &truth,
+                            &mut rng,
+                        );
+                        for m in matches {
+                            let (px, py) = (m.a[0].floor() as u32, m.a[1].floor() as u32);
+                            let (qx, qy) = (m.b[0].floor() as u32, m.b[1].floor() as u32);
+                            if px >= out.depth.width || py >= out.depth.height {
+                                continue;
+                            }
+                            let (Some(real), dq) = (g.lift(v.slot, px, py), out.depth.get(qx, qy))
+                            else {
+                                continue;
+                            };
+                            if dq <= 0.0 {
+                                continue;
+                            }
+                            src.push(cam.unproject(m.b[0] as f64, m.b[1] as f64, dq as f64));
+                            dst.push(real);
+                        }
+                    }
+                    if src.len() < 6 {
+                        break;
+                    }
+                    let params = RobustParams {
+                        inlier_threshold: ctx.params.f64("inlier_fraction")?
+                            * diag(&asset.mesh, &current),
+                        seed: i as u64,
+                        ..RobustParams::default()
+                    };
+                    let Ok(fit) = robust_umeyama(&src, &dst, &params) else {
+                        break;
+                    };
+                    current = fit.transform.compose(&current);
+                    let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g)?;
+                    poses.push(current);
+                    ious.push(iou);
+                    renders = outs;
+                }
+            }
+        }
+        let best = (0..ious.len())
+            .max_by(|&a, &b| ious[a].total_cmp(&ious[b]).then(b.cmp(&a)))
+            .unwrap_or(0);
+        let object = Object {
+            id: asset.id,
+            label: asset.label.clone(),
+            mesh: asset.mesh,
+            pose: poses[best],
+            initial_pose: t0,
+            view_frame: view.frame,
+            iou_history: ious,
+            alignment: method,
+            source_id: asset.source_id,
+        };
+        let _ = views.iter().map(|v| v.frame).count();
+        Ok(NodeOutputs::new().with("object", object.to_value()))
+    }
+}

@@ -1,0 +1,179 @@
+//! `asset.generate`: a textured mesh and initial pose T0 for an instance, from its optimal view
+//! (SAM 3D Objects or the configured asset backend).
+//!
+//! Backend `sim` (C3DR-Synth default) returns the ground-truth canonical mesh of the object the
+//! view's mask covers, with SAM3D-like layout errors: translation noise proportional to the
+//! object's size, rotation noise, log-normal scale error, and optional vertex jitter (shape
+//! degradation). A mask over nothing known fails, as a hallucinated instance should.
+
+use std::collections::HashMap;
+
+use nalgebra::Vector3;
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+    ResourceClass,
+};
+use ras_scene::Sim3;
+use serde::Deserialize;
+
+use crate::backends::{backend_name, parse};
+use crate::data::{input, Asset, Frames, Geometry, PortData, View};
+use crate::sim;
+
+pub struct Generate(NodeManifest);
+
+impl Generate {
+    pub fn new() -> Self {
+        Generate(
+            NodeManifest::new("asset.generate", "1", "Generates the object's mesh and initial pose T0 from its optimal view (SAM 3D or the configured asset backend).")
+                .input("frames", PortType::Frames, "the video")
+                .input("geometry", PortType::Geometry, "depth and cameras (the point map)")
+                .input("view", PortType::View, "the optimal view")
+                .output("asset", PortType::Asset, "canonical mesh and T0")
+                .param("seed", ParamKind::Int { min: Some(0), max: None }, Some(serde_json::json!(0)), "seed of stochastic backends")
+                .backend("asset")
+                .resource(ResourceClass::Net),
+        )
+    }
+}
+
+impl Default for Generate {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct SimAssetConfig {
+    backend: String,
+    /// Translation error, as a fraction of the object's bounding-box diagonal.
+    translation_error: f64,
+    rotation_error_deg: f64,
+    /// Standard deviation of log(scale error).
+    scale_error: f64,
+    /// Vertex jitter as a fraction of the bbox diagonal (0 = exact shape).
+    shape_noise: f64,
+}
+
+impl Default for SimAssetConfig {
+    fn default() -> Self {
+        SimAssetConfig {
+            backend: "sim".into(),
+            translation_error: 0.15,
+            rotation_error_deg: 8.0,
+            scale_error: 0.1,
+            shape_noise: 0.0,
+        }
+    }
+}
+
+impl Node for Generate {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let frames: Frames = input(inputs, "frames")?;
+        let _g: Geometry = input(inputs, "geometry")?;
+        let view: View = input(inputs, "view")?;
+        match backend_name(ctx.backend).as_str() {
+            "sim" => {}
+            other => {
+                return Err(NodeError::backend(
+                    "asset",
+                    None,
+                    format!("unknown asset backend `{other}` (available here: sim)"),
+                ))
+            }
+        }
+        let cfg: SimAssetConfig = parse("asset", ctx.backend)?;
+        let dir = sim::require_scene_dir(&frames.scene_dir, "asset")?;
+        let scene = sim::scene(&dir)?;
+        let ids = sim::instances(&scene.dir, frames.source_index[view.frame])?;
+        let mut counts: HashMap<u32, usize> = HashMap::new();
+        for (x, y) in view.mask.pixels() {
+            let id = ids[(y * view.mask.frame_width + x) as usize];
+            if id > 0 && id < 1000 {
+                *counts.entry(id).or_default() += 1;
+            }
+        }
+        let Some((&gid, &n)) = counts
+            .iter()
+            .max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id)))
+        else {
+            return Err(NodeError::backend(
+                "asset",
+                None,
+                format!(
+                    "the mask of `{}` covers no object (nothing to generate)",
+                    view.label
+                ),
+            ));
+        };
+        if n * 3 < view.mask.area() {
+            return Err(NodeError::backend(
+                "asset",
+                None,
+                format!("the mask of `{}` is mostly background", view.label),
+            ));
+        }
+        let k = scene
+            .gt
+            .objects
+            .iter()
+            .position(|o| o.id == gid)
+            .expect("ids come from the scene");
+        let gt = &scene.gt.objects[k];
+        let mut mesh = scene.meshes[k].clone();
+        let gt_pose = Sim3::new(
+            gt.pose.scale,
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                gt.pose.rotation_xyzw[3],
+                gt.pose.rotation_xyzw[0],
+                gt.pose.rotation_xyzw[1],
+                gt.pose.rotation_xyzw[2],
+            )),
+            Vector3::from(gt.pose.translation),
+        );
+        let world = sim::model_world(&scene);
+        let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+        let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2))
+            .sqrt() as f64
+            * gt.pose.scale
+            * world.scale;
+        let mut rng = sim::rng(
+            ctx.params.i64("seed")? as u64,
+            &format!("asset/{gid}/{}", view.frame),
+        );
+        if cfg.shape_noise > 0.0 {
+            let j = cfg.shape_noise * diag / (gt.pose.scale * world.scale);
+            for p in &mut mesh.positions {
+                for c in p.iter_mut() {
+                    *c += (j * sim::gaussian(&mut rng)) as f32;
+                }
+            }
+        }
+        let err = Sim3::new(
+            (cfg.scale_error * sim::gaussian(&mut rng)).exp(),
+            sim::small_rotation(&mut rng, cfg.rotation_error_deg),
+            Vector3::zeros(),
+        );
+        let mut t0 = world.compose(&gt_pose).compose(&err);
+        t0.translation += Vector3::new(
+            sim::gaussian(&mut rng),
+            sim::gaussian(&mut rng),
+            sim::gaussian(&mut rng),
+        ) * (cfg.translation_error * diag / 3f64.sqrt());
+        let asset = Asset {
+            id: view.instance,
+            label: view.label.clone(),
+            mesh,
+            initial_pose: t0,
+            view_frame: view.frame,
+            backend: "sim".into(),
+            source_id: Some(gid),
+        };
+        Ok(NodeOutputs::new().with("asset", asset.to_value()))
+    }
+}

@@ -1,0 +1,2 @@
+//! Stage 3, second half: asset generation from the optimal view.
+pub mod generate;

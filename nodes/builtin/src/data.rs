@@ -1,0 +1,569 @@
+//! The pipeline's port data: one Rust type per port type, with its conversion to and from the
+//! engine's [`Value`].
+//!
+//! Each value stores its payload as one bincode blob (fast, compact, deterministic for equal
+//! data, so cache keys are stable) and a small JSON `meta` summary that humans and `ras run`
+//! outputs can read. Element types of per-object fan-outs (`Instance`, `Asset`, `Object`) put
+//! `id` and `label` in `meta`, which is how run reports name objects.
+
+use ras_engine::{NodeError, PortType, Value};
+use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// A Rust type carried on ports of one [`PortType`].
+pub trait PortData: Serialize + DeserializeOwned {
+    const TYPE: PortType;
+
+    /// Small JSON summary stored beside the payload.
+    fn summary(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+
+    fn to_value(&self) -> Value {
+        let mut v = Value::json(Self::TYPE, self.summary());
+        v.push_blob(bincode::serialize(self).expect("port data serialises"));
+        v
+    }
+
+    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
+        if v.ty != Self::TYPE {
+            return Err(NodeError::input(
+                port,
+                format!("expected {}, got {}", Self::TYPE, v.ty),
+            ));
+        }
+        let blob = v
+            .blobs
+            .first()
+            .ok_or_else(|| NodeError::input(port, "value has no payload"))?;
+        bincode::deserialize(blob)
+            .map_err(|e| NodeError::input(port, format!("cannot decode {}: {e}", Self::TYPE)))
+    }
+}
+
+/// Reads input `port` as `T`.
+pub fn input<T: PortData>(inputs: &ras_engine::NodeInputs, port: &str) -> Result<T, NodeError> {
+    T::from_value(inputs.get(port)?, port)
+}
+
+/// Reads input `port` as a list of `T`.
+pub fn input_list<T: PortData>(
+    inputs: &ras_engine::NodeInputs,
+    port: &str,
+) -> Result<Vec<T>, NodeError> {
+    let v = inputs.get(port)?;
+    v.items
+        .iter()
+        .map(|item| T::from_value(item, port))
+        .collect()
+}
+
+pub fn list_value<T: PortData>(items: &[T]) -> Value {
+    Value::list(T::TYPE, items.iter().map(PortData::to_value).collect())
+}
+
+/// The decoded video.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Frames {
+    pub images: Vec<Image>,
+    /// Index of each frame in the source video (after subsampling).
+    pub source_index: Vec<usize>,
+    pub fps: f64,
+    /// The C3DR-Synth scene folder when the input is one: simulated backends read ground truth
+    /// from it, and evaluation scores against it. `None` for real videos.
+    pub scene_dir: Option<String>,
+}
+
+/// Bulk arrays go into raw blobs (one per frame) rather than through bincode: every
+/// per-object node reads the video and the geometry, and decoding them must cost a memcpy, not
+/// an element-by-element walk over hundreds of megabytes.
+impl PortData for Frames {
+    const TYPE: PortType = PortType::Frames;
+    fn summary(&self) -> serde_json::Value {
+        let (w, h) = self
+            .images
+            .first()
+            .map(|i| (i.width, i.height))
+            .unwrap_or((0, 0));
+        serde_json::json!({ "frames": self.images.len(), "width": w, "height": h, "scene_dir": self.scene_dir })
+    }
+
+    fn to_value(&self) -> Value {
+        let mut meta = self.summary();
+        meta["source_index"] = serde_json::json!(self.source_index);
+        meta["fps"] = serde_json::json!(self.fps);
+        meta["sizes"] = serde_json::json!(self
+            .images
+            .iter()
+            .map(|i| [i.width, i.height, i.channels as u32])
+            .collect::<Vec<_>>());
+        let mut v = Value::json(PortType::Frames, meta);
+        for img in &self.images {
+            v.push_blob(img.data.clone());
+        }
+        v
+    }
+
+    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
+        if v.ty != Self::TYPE {
+            return Err(NodeError::input(
+                port,
+                format!("expected {}, got {}", Self::TYPE, v.ty),
+            ));
+        }
+        let bad = |m: &str| NodeError::input(port, format!("malformed Frames value: {m}"));
+        let sizes: Vec<[u32; 3]> =
+            serde_json::from_value(v.meta["sizes"].clone()).map_err(|e| bad(&e.to_string()))?;
+        if sizes.len() != v.blobs.len() {
+            return Err(bad("frame count differs from blob count"));
+        }
+        let images = sizes
+            .iter()
+            .zip(&v.blobs)
+            .map(|(s, b)| Image {
+                width: s[0],
+                height: s[1],
+                channels: s[2] as u8,
+                data: b.as_ref().clone(),
+            })
+            .collect();
+        Ok(Frames {
+            images,
+            source_index: serde_json::from_value(v.meta["source_index"].clone())
+                .map_err(|e| bad(&e.to_string()))?,
+            fps: v.meta["fps"].as_f64().unwrap_or(30.0),
+            scene_dir: v.meta["scene_dir"].as_str().map(String::from),
+        })
+    }
+}
+
+fn floats_to_blob(m: &FloatMap) -> Vec<u8> {
+    let mut out = Vec::with_capacity(m.data.len() * 4);
+    for x in &m.data {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+    out
+}
+
+fn blob_to_floats(b: &[u8], w: u32, h: u32) -> Option<FloatMap> {
+    if b.len() != (w * h * 4) as usize {
+        return None;
+    }
+    Some(FloatMap {
+        width: w,
+        height: h,
+        data: b
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+    })
+}
+
+/// Cameras and depth for (a subset of) the frames, in one world frame of arbitrary scale.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Geometry {
+    /// Frame index (into [`Frames::images`]) of each entry.
+    pub frames: Vec<usize>,
+    pub cameras: Vec<Camera>,
+    pub depth: Vec<FloatMap>,
+    pub confidence: Vec<FloatMap>,
+    /// Which model produced it (provenance).
+    pub backend: String,
+}
+
+impl Geometry {
+    /// Position of frame `f` in this geometry, if it has it.
+    pub fn slot(&self, f: usize) -> Option<usize> {
+        self.frames.iter().position(|&x| x == f)
+    }
+
+    /// World point of pixel centre (x, y) in slot `s`, if its depth is valid.
+    pub fn lift(&self, s: usize, x: u32, y: u32) -> Option<nalgebra::Point3<f64>> {
+        let d = self.depth[s].get(x, y);
+        if d > 0.0 && d.is_finite() {
+            Some(self.cameras[s].unproject(x as f64 + 0.5, y as f64 + 0.5, d as f64))
+        } else {
+            None
+        }
+    }
+}
+
+impl PortData for Geometry {
+    const TYPE: PortType = PortType::Geometry;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "frames": self.frames.len(), "backend": self.backend })
+    }
+
+    fn to_value(&self) -> Value {
+        let mut meta = self.summary();
+        meta["frame_indices"] = serde_json::json!(self.frames);
+        meta["cameras"] = serde_json::to_value(&self.cameras).expect("cameras serialise");
+        let mut v = Value::json(PortType::Geometry, meta);
+        for (d, c) in self.depth.iter().zip(&self.confidence) {
+            v.push_blob(floats_to_blob(d));
+            v.push_blob(floats_to_blob(c));
+        }
+        v
+    }
+
+    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
+        if v.ty != Self::TYPE {
+            return Err(NodeError::input(
+                port,
+                format!("expected {}, got {}", Self::TYPE, v.ty),
+            ));
+        }
+        let bad = |m: &str| NodeError::input(port, format!("malformed Geometry value: {m}"));
+        let frames: Vec<usize> = serde_json::from_value(v.meta["frame_indices"].clone())
+            .map_err(|e| bad(&e.to_string()))?;
+        let cameras: Vec<Camera> =
+            serde_json::from_value(v.meta["cameras"].clone()).map_err(|e| bad(&e.to_string()))?;
+        if cameras.len() != frames.len() || v.blobs.len() != 2 * frames.len() {
+            return Err(bad("inconsistent counts"));
+        }
+        let mut depth = Vec::new();
+        let mut confidence = Vec::new();
+        for (i, c) in cameras.iter().enumerate() {
+            let (w, h) = (c.intrinsics.width, c.intrinsics.height);
+            depth.push(blob_to_floats(&v.blobs[2 * i], w, h).ok_or_else(|| bad("depth size"))?);
+            confidence.push(
+                blob_to_floats(&v.blobs[2 * i + 1], w, h).ok_or_else(|| bad("confidence size"))?,
+            );
+        }
+        Ok(Geometry {
+            frames,
+            cameras,
+            depth,
+            confidence,
+            backend: v.meta["backend"].as_str().unwrap_or_default().to_string(),
+        })
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Indices(pub Vec<usize>);
+
+impl PortData for Indices {
+    const TYPE: PortType = PortType::Indices;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!(self.0)
+    }
+}
+
+/// One registry entry: a canonical label and the synonyms that name the same concept.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Category {
+    pub label: String,
+    pub synonyms: Vec<String>,
+    /// Keyframe where it was first reported.
+    pub first_frame: usize,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Categories {
+    pub list: Vec<Category>,
+    /// VLM queries made and raw answers (for SRR/DGR in the discovery ablation).
+    pub queries: usize,
+    pub raw_answers: usize,
+}
+
+impl PortData for Categories {
+    const TYPE: PortType = PortType::Categories;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "labels": self.list.iter().map(|c| &c.label).collect::<Vec<_>>(), "queries": self.queries })
+    }
+}
+
+/// A binary mask cropped to its bounding box (full-frame masks of every track would be most of
+/// a run's memory).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MaskCrop {
+    pub frame_width: u32,
+    pub frame_height: u32,
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl MaskCrop {
+    /// Crops a full-frame mask; `None` when it is empty.
+    pub fn from_mask(m: &Mask) -> Option<MaskCrop> {
+        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+        for y in 0..m.height {
+            for x in 0..m.width {
+                if m.get(x, y) {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x);
+                    y1 = y1.max(y);
+                }
+            }
+        }
+        if x0 == u32::MAX {
+            return None;
+        }
+        let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut data = Vec::with_capacity((w * h) as usize);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                data.push(m.get(x, y) as u8);
+            }
+        }
+        Some(MaskCrop {
+            frame_width: m.width,
+            frame_height: m.height,
+            x0,
+            y0,
+            width: w,
+            height: h,
+            data,
+        })
+    }
+
+    pub fn to_mask(&self) -> Mask {
+        let mut m = Mask::new(self.frame_width, self.frame_height);
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.data[(y * self.width + x) as usize] != 0 {
+                    m.data[((self.y0 + y) * self.frame_width + self.x0 + x) as usize] = 1;
+                }
+            }
+        }
+        m
+    }
+
+    pub fn area(&self) -> usize {
+        self.data.iter().filter(|&&v| v != 0).count()
+    }
+
+    /// Pixels `(x, y)` of the mask in frame coordinates.
+    pub fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        (0..self.height).flat_map(move |y| {
+            (0..self.width).filter_map(move |x| {
+                (self.data[(y * self.width + x) as usize] != 0)
+                    .then_some((self.x0 + x, self.y0 + y))
+            })
+        })
+    }
+
+    pub fn bbox(&self) -> [f32; 4] {
+        [
+            self.x0 as f32,
+            self.y0 as f32,
+            (self.x0 + self.width) as f32,
+            (self.y0 + self.height) as f32,
+        ]
+    }
+}
+
+/// One observation of a track.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Observation {
+    pub frame: usize,
+    pub mask: MaskCrop,
+    pub score: f32,
+}
+
+/// A 2D track: one category seen over consecutive frames.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Track {
+    pub id: usize,
+    pub label: String,
+    pub observations: Vec<Observation>,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Tracks(pub Vec<Track>);
+
+impl PortData for Tracks {
+    const TYPE: PortType = PortType::Tracks;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "tracks": self.0.len() })
+    }
+}
+
+/// A deduplicated instance: the tracks that are one physical object, and its lifted points.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Instance {
+    pub id: usize,
+    pub label: String,
+    pub track_ids: Vec<usize>,
+    pub observations: Vec<Observation>,
+    /// World points (subsampled) lifted from all observations.
+    pub points: Vec<[f32; 3]>,
+}
+
+impl PortData for Instance {
+    const TYPE: PortType = PortType::Instance;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "id": self.id, "label": self.label, "tracks": self.track_ids, "observations": self.observations.len() })
+    }
+}
+
+/// The chosen view of an instance.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct View {
+    pub instance: usize,
+    pub label: String,
+    pub frame: usize,
+    pub mask: MaskCrop,
+    pub score: f64,
+    /// Frames (of the instance) ranked, with their scores, for diagnostics.
+    pub candidates: Vec<(usize, f64)>,
+}
+
+impl PortData for View {
+    const TYPE: PortType = PortType::View;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "id": self.instance, "label": self.label, "frame": self.frame, "score": self.score })
+    }
+}
+
+/// A generated asset: canonical mesh and the initial pose T0 (object -> world).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Asset {
+    pub id: usize,
+    pub label: String,
+    pub mesh: Mesh,
+    pub initial_pose: Sim3,
+    pub view_frame: usize,
+    pub backend: String,
+    /// Ground-truth object id, known only to simulated backends (the simulated matcher needs it).
+    pub source_id: Option<u32>,
+}
+
+impl PortData for Asset {
+    const TYPE: PortType = PortType::Asset;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "id": self.id, "label": self.label, "vertices": self.mesh.positions.len(), "backend": self.backend })
+    }
+}
+
+/// A reconstructed object: asset plus its final pose (object -> world).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Object {
+    pub id: usize,
+    pub label: String,
+    pub mesh: Mesh,
+    pub pose: Sim3,
+    pub initial_pose: Sim3,
+    pub view_frame: usize,
+    /// Mean mask IoU over the alignment views of every iterate (index 0 = T0).
+    pub iou_history: Vec<f64>,
+    pub alignment: String,
+    pub source_id: Option<u32>,
+}
+
+impl PortData for Object {
+    const TYPE: PortType = PortType::Object;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "id": self.id, "label": self.label, "alignment": self.alignment, "iou": self.iou_history })
+    }
+}
+
+/// One edge of the scene graph.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Relation {
+    pub object: usize,
+    /// `supported_by`, `attached_to`, `embedded_in` or `none`.
+    pub relation: String,
+    /// Object id of the other party, if it is an object.
+    pub target_object: Option<usize>,
+    /// `floor`, `wall`, an object label, or empty.
+    pub target: String,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Relations(pub Vec<Relation>);
+
+impl PortData for Relations {
+    const TYPE: PortType = PortType::Relations;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::to_value(&self.0).unwrap_or_default()
+    }
+}
+
+/// A plane `normal . p = offset` (normal pointing into the room).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plane {
+    pub normal: [f64; 3],
+    pub offset: f64,
+}
+
+/// The assembled scene, in the gravity-aligned room frame (floor z = 0, z up).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Scene {
+    pub objects: Vec<Object>,
+    pub relations: Vec<Relation>,
+    /// Maps the geometry's world frame into the room frame.
+    pub world_to_room: Sim3,
+    pub walls: Vec<Plane>,
+    /// Cameras of the geometry, in the room frame (for previews and evaluation).
+    pub cameras: Vec<Camera>,
+    pub camera_frames: Vec<usize>,
+    pub scene_dir: Option<String>,
+    pub refinement: String,
+}
+
+impl PortData for Scene {
+    const TYPE: PortType = PortType::Scene;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "objects": self.objects.iter().map(|o| serde_json::json!({"id": o.id, "label": o.label})).collect::<Vec<_>>(), "refinement": self.refinement })
+    }
+}
+
+/// Files for `ras run` to write into the output folder.
+pub struct FileSet {
+    files: Vec<(String, Vec<u8>)>,
+}
+
+impl FileSet {
+    pub fn new() -> Self {
+        FileSet { files: Vec::new() }
+    }
+
+    pub fn add(&mut self, path: impl Into<String>, bytes: Vec<u8>) {
+        self.files.push((path.into(), bytes));
+    }
+
+    pub fn into_value(self) -> Value {
+        let mut v = Value::json(PortType::Files, serde_json::Value::Null);
+        let mut list = Vec::new();
+        for (i, (path, bytes)) in self.files.into_iter().enumerate() {
+            list.push(serde_json::json!({ "path": path, "blob": i, "bytes": bytes.len() }));
+            v.push_blob(bytes);
+        }
+        v.meta = serde_json::json!({ "files": list });
+        v
+    }
+}
+
+impl Default for FileSet {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The gravity-aligned room frame estimated from geometry (a `Json` port: small, and a user
+/// may want to supply their own).
+///
+/// Schema: `{ "world_to_room": Sim3, "walls": [ {normal, offset} ], "metric_scale": f64,
+/// "floor_inliers": usize }` where `world_to_room` maps the geometry's world into a frame with
+/// the floor at z = 0, z up, walls axis-aligned, in metres when a scale source was used.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Room {
+    pub world_to_room: Sim3,
+    pub walls: Vec<Plane>,
+    pub metric_scale: f64,
+    pub floor_inliers: usize,
+}
+
+impl PortData for Room {
+    const TYPE: PortType = PortType::Json;
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({ "metric_scale": self.metric_scale, "walls": self.walls.len(), "floor_inliers": self.floor_inliers })
+    }
+}

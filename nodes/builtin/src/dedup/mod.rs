@@ -1,0 +1,2 @@
+//! Stage 2, second half: spatial-guided deduplication.
+pub mod spatial;

@@ -1,0 +1,3 @@
+//! Stage 1: progressive object discovery.
+pub mod progressive;
+pub mod registry;

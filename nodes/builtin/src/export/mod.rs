@@ -1,0 +1,2 @@
+//! Exporters: scene files that open in standard tools.
+pub mod scene;

@@ -1,0 +1,255 @@
+//! `export.scene`: `scene.glb`, `objects/*.glb`, `scene.json` and preview images.
+//!
+//! `scene.json` schema (`ras.scene/1`):
+//! ```json
+//! { "schema": "ras.scene/1",
+//!   "frame": "room: metres (if a scale source was used), z up, floor z = 0",
+//!   "objects": [ { "id": 3, "label": "desk", "file": "objects/3_desk.glb",
+//!                  "pose": { "scale": s, "rotation_xyzw": [..], "translation": [..],
+//!                            "matrix": [[..4..] x4] },
+//!                  "alignment": "visual", "iou_history": [..], "view_frame": 17 } ],
+//!   "relations": [ { "object": 7, "relation": "supported_by", "target_object": 3, "target": "desk" } ],
+//!   "walls": [ { "normal": [..], "offset": d } ],
+//!   "provenance": { "graph_hash": .., "nodes": {type: version}, "backends": {..} } }
+//! ```
+//! Object poses map the asset's canonical frame (y up, +z front) into the room frame; the same
+//! transform is each node's matrix in `scene.glb`, whose `extras` carry id, label and relations.
+
+use image::{ImageBuffer, Rgb};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+};
+use ras_render::{RenderObject, RenderOptions};
+use ras_scene::gltf::{write_glb, GltfNode, GltfScene};
+use ras_scene::{Image, Sim3};
+
+use crate::data::{input, FileSet, Scene};
+use crate::sim;
+
+pub struct ExportScene(NodeManifest);
+
+impl ExportScene {
+    pub fn new() -> Self {
+        ExportScene(
+            NodeManifest::new("export.scene", "1", "Writes scene.glb (glTF 2.0, one named node per object), objects/*.glb, scene.json and preview PNGs.")
+                .input("scene", PortType::Scene, "the scene")
+                .output("files", PortType::Files, "files for the output folder")
+                .param("previews", ParamKind::Int { min: Some(0), max: Some(16) }, Some(serde_json::json!(3)), "preview viewpoints (prediction beside ground truth when known)")
+                .param("provenance", ParamKind::Json, Some(serde_json::json!({})), "extra provenance to record in scene.json"),
+        )
+    }
+}
+
+impl Default for ExportScene {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A file-name-safe version of a model-produced label: lowercase ASCII letters, digits and
+/// `_` only, at most 48 characters, never empty, never `.` or `..`.
+pub fn sanitise(label: &str) -> String {
+    let mut s: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect::<String>()
+        .split('_')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("_");
+    s.truncate(48);
+    if s.is_empty() {
+        "object".into()
+    } else {
+        s
+    }
+}
+
+pub fn pose_json(p: &Sim3) -> serde_json::Value {
+    let q = p.rotation.coords;
+    let m = p.to_matrix();
+    let rows: Vec<Vec<f64>> = (0..4)
+        .map(|r| (0..4).map(|c| m[(r, c)]).collect())
+        .collect();
+    serde_json::json!({ "scale": p.scale, "rotation_xyzw": [q.x, q.y, q.z, q.w], "translation": [p.translation.x, p.translation.y, p.translation.z], "matrix": rows })
+}
+
+fn png(img: &Image) -> Result<Vec<u8>, NodeError> {
+    let buf: ImageBuffer<Rgb<u8>, Vec<u8>> =
+        ImageBuffer::from_raw(img.width, img.height, img.data.clone())
+            .ok_or_else(|| NodeError::failed("bad preview buffer"))?;
+    let mut out = std::io::Cursor::new(Vec::new());
+    buf.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| NodeError::failed(format!("png: {e}")))?;
+    Ok(out.into_inner())
+}
+
+/// Side-by-side concatenation of equally tall images.
+fn hconcat(images: &[Image]) -> Image {
+    let h = images[0].height;
+    let w: u32 = images.iter().map(|i| i.width).sum();
+    let mut out = Image::new(w, h, 3);
+    let mut x0 = 0;
+    for img in images {
+        for y in 0..h {
+            let src = &img.data[(y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize];
+            let dst = ((y * w + x0) * 3) as usize;
+            out.data[dst..dst + src.len()].copy_from_slice(src);
+        }
+        x0 += img.width;
+    }
+    out
+}
+
+impl Node for ExportScene {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let scene: Scene = input(inputs, "scene")?;
+        let mut files = FileSet::new();
+        let mut gl = GltfScene::default();
+        let mut objects_json = Vec::new();
+        for o in &scene.objects {
+            let stem = format!("{}_{}", o.id, sanitise(&o.label));
+            let rels: Vec<_> = scene
+                .relations
+                .iter()
+                .filter(|r| r.object == o.id)
+                .collect();
+            let mut node = GltfNode::with_pose(stem.clone(), Some(gl.meshes.len()), &o.pose);
+            node.extras = serde_json::json!({ "id": o.id, "label": o.label, "relations": rels });
+            gl.meshes.push((stem.clone(), o.mesh.clone()));
+            gl.nodes.push(node);
+            let single = GltfScene {
+                meshes: vec![(stem.clone(), o.mesh.clone())],
+                nodes: vec![GltfNode::with_pose(
+                    stem.clone(),
+                    Some(0),
+                    &Sim3::identity(),
+                )],
+            };
+            let file = format!("objects/{stem}.glb");
+            files.add(
+                file.clone(),
+                write_glb(&single).map_err(|e| NodeError::failed(format!("glb: {e}")))?,
+            );
+            objects_json.push(serde_json::json!({
+                "id": o.id, "label": o.label, "file": file, "pose": pose_json(&o.pose),
+                "initial_pose": pose_json(&o.initial_pose), "alignment": o.alignment,
+                "iou_history": o.iou_history, "view_frame": o.view_frame,
+            }));
+        }
+        files.add(
+            "scene.glb",
+            write_glb(&gl).map_err(|e| NodeError::failed(format!("glb: {e}")))?,
+        );
+        let json = serde_json::json!({
+            "schema": "ras.scene/1",
+            "frame": "room frame: metres when a scale source was used, z up, floor z = 0; poses map asset canonical axes (y up, +z front) into it",
+            "objects": objects_json,
+            "relations": scene.relations,
+            "walls": scene.walls,
+            "refinement": scene.refinement,
+            "world_to_room": pose_json(&scene.world_to_room),
+            "provenance": ctx.params.get("provenance").cloned().unwrap_or_default(),
+        });
+        files.add(
+            "scene.json",
+            serde_json::to_vec_pretty(&json).map_err(|e| NodeError::failed(e.to_string()))?,
+        );
+        // Previews: prediction (left) beside ground truth (right) when the input is synthetic.
+        let n = ctx.params.usize("previews")?;
+        if n > 0 && !scene.cameras.is_empty() && !scene.objects.is_empty() {
+            let r = crate::render::renderer()?;
+            let picks: Vec<usize> = (0..n).map(|i| i * scene.cameras.len() / n).collect();
+            let cams: Vec<_> = picks.iter().map(|&i| scene.cameras[i]).collect();
+            let objs: Vec<RenderObject> = scene
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(i, o)| RenderObject {
+                    mesh: &o.mesh,
+                    pose: o.pose,
+                    id: i as u32 + 1,
+                })
+                .collect();
+            let opts = RenderOptions {
+                background: [0.15, 0.15, 0.18],
+                ..RenderOptions::default()
+            };
+            let pred = r
+                .render(&objs, &cams, &opts)
+                .map_err(|e| NodeError::failed(format!("render: {e}")))?;
+            let gt = match &scene.scene_dir {
+                Some(dir) => {
+                    let s = sim::scene(dir)?;
+                    let gt_cams: Vec<_> = picks
+                        .iter()
+                        .map(|&i| s.cameras[scene.camera_frames[i].min(s.cameras.len() - 1)])
+                        .collect();
+                    let poses: Vec<Sim3> =
+                        s.gt.objects
+                            .iter()
+                            .map(|o| {
+                                let q = o.pose.rotation_xyzw;
+                                Sim3::new(
+                                    o.pose.scale,
+                                    nalgebra::UnitQuaternion::from_quaternion(
+                                        nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]),
+                                    ),
+                                    nalgebra::Vector3::from(o.pose.translation),
+                                )
+                            })
+                            .collect();
+                    let gobjs: Vec<RenderObject> = s
+                        .meshes
+                        .iter()
+                        .zip(&poses)
+                        .enumerate()
+                        .map(|(i, (m, p))| RenderObject {
+                            mesh: m,
+                            pose: *p,
+                            id: i as u32 + 1,
+                        })
+                        .collect();
+                    Some(
+                        r.render(&gobjs, &gt_cams, &opts)
+                            .map_err(|e| NodeError::failed(format!("render: {e}")))?,
+                    )
+                }
+                None => None,
+            };
+            for (k, p) in pred.iter().enumerate() {
+                let img = match &gt {
+                    Some(g) => hconcat(&[p.rgb.clone(), g[k].rgb.clone()]),
+                    None => p.rgb.clone(),
+                };
+                files.add(format!("previews/view{k}.png"), png(&img)?);
+            }
+        }
+        Ok(NodeOutputs::new().with("files", files.into_value()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sanitise;
+
+    #[test]
+    fn labels_become_safe_file_names() {
+        assert_eq!(sanitise("Table Lamp"), "table_lamp");
+        assert_eq!(sanitise("../../etc/passwd"), "etc_passwd");
+        assert_eq!(sanitise("a/b\\c\u{0}d"), "a_b_c_d");
+        assert_eq!(sanitise(".."), "object");
+        assert_eq!(sanitise(""), "object");
+        assert!(sanitise(&"x".repeat(100)).len() <= 48);
+    }
+}

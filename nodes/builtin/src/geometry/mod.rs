@@ -1,0 +1,3 @@
+//! Geometry estimation (VGGT and its stand-ins) and frame sampling on top of it.
+pub mod estimate;
+pub mod space_aware_sample;

@@ -1,0 +1,2 @@
+//! Input nodes.
+pub mod load_frames;

@@ -1,0 +1,313 @@
+//! `refine.apply_rules`: relation rules that make the scene physically plausible (paper Stage 5).
+//!
+//! Rules act in the asset's canonical axes (y up, +z front):
+//! - `supported_by`: rotate so the canonical up axis is gravity's up, keeping the forward axis's
+//!   heading, then move vertically until the bottom touches the supporter's top (the floor, z = 0,
+//!   or the supporter object's highest point under this object's footprint).
+//! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
+//!   the wall; `embedded_in` wall: the same, centred on the wall plane.
+//! After the rules, siblings on one supporter that interpenetrate are pushed apart along the
+//! axis of least overlap. `enabled: false` is the no-refinement ablation (objects are only
+//! expressed in the room frame).
+
+use std::collections::HashMap;
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+};
+use ras_scene::{Mesh, Sim3};
+
+use crate::data::{input, input_list, Geometry, Object, Plane, PortData, Relations, Room, Scene};
+
+pub struct ApplyRules(NodeManifest);
+
+impl ApplyRules {
+    pub fn new() -> Self {
+        ApplyRules(
+            NodeManifest::new("refine.apply_rules", "1", "Applies relation rules (gravity alignment, contact, wall snapping) and resolves interpenetration; assembles the scene in the room frame.")
+                .input("objects", PortType::list_of(PortType::Object), "aligned objects")
+                .input("relations", PortType::Relations, "the scene graph")
+                .input("room", PortType::Json, "the room frame")
+                .input("geometry", PortType::Geometry, "cameras (carried into the scene)")
+                .input("frames", PortType::Frames, "the video (provenance)")
+                .output("scene", PortType::Scene, "the assembled scene")
+                .param("enabled", ParamKind::Bool, Some(serde_json::json!(true)), "false = no-refinement ablation")
+                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart")
+                .param("align_axes", ParamKind::Bool, Some(serde_json::json!(true)), "false = scene-graph-only placement (SimRecon-style): contacts from relations, rotations left as aligned"),
+        )
+    }
+}
+
+impl Default for ApplyRules {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// World-space bounds of a posed mesh.
+pub fn posed_bounds(mesh: &Mesh, pose: &Sim3) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::MAX; 3];
+    let mut hi = [f64::MIN; 3];
+    for p in &mesh.positions {
+        let q = pose.apply(&nalgebra::Point3::new(
+            p[0] as f64,
+            p[1] as f64,
+            p[2] as f64,
+        ));
+        for k in 0..3 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    (lo, hi)
+}
+
+/// The rotation with canonical up (+y) along `up` and canonical front (+z) along `front`
+/// (made orthogonal to `up`).
+fn upright(up: Vector3<f64>, front: Vector3<f64>) -> Option<UnitQuaternion<f64>> {
+    let f = front - up * front.dot(&up);
+    if f.norm() < 1e-6 {
+        return None;
+    }
+    let f = f.normalize();
+    let right = up.cross(&f);
+    let m = Matrix3::from_columns(&[right, up, f]);
+    Some(UnitQuaternion::from_rotation_matrix(
+        &Rotation3::from_matrix_unchecked(m),
+    ))
+}
+
+/// Rotates `pose` about the object's bbox centre so it is upright with the given front.
+fn set_rotation(mesh: &Mesh, pose: &Sim3, rot: UnitQuaternion<f64>) -> Sim3 {
+    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    let c = nalgebra::Point3::new(
+        ((lo[0] + hi[0]) / 2.0) as f64,
+        ((lo[1] + hi[1]) / 2.0) as f64,
+        ((lo[2] + hi[2]) / 2.0) as f64,
+    );
+    let before = pose.apply(&c);
+    let mut p = Sim3::new(pose.scale, rot, Vector3::zeros());
+    p.translation = before.coords - (p.scale * (rot * c.coords));
+    p
+}
+
+/// Highest point of `sup` inside the xy footprint `(lo, hi)` (falls back to its top).
+fn top_under(sup: &Object, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let mut best = f64::MIN;
+    for p in &sup.mesh.positions {
+        let q = sup.pose.apply(&nalgebra::Point3::new(
+            p[0] as f64,
+            p[1] as f64,
+            p[2] as f64,
+        ));
+        if q.x >= lo[0] && q.x <= hi[0] && q.y >= lo[1] && q.y <= hi[1] {
+            best = best.max(q.z);
+        }
+    }
+    if best == f64::MIN {
+        posed_bounds(&sup.mesh, &sup.pose).1[2]
+    } else {
+        best
+    }
+}
+
+pub fn refine(
+    objects: &mut [Object],
+    relations: &Relations,
+    walls: &[Plane],
+    separate: bool,
+    align_axes: bool,
+) {
+    let rel: HashMap<usize, &crate::data::Relation> =
+        relations.0.iter().map(|r| (r.object, r)).collect();
+    let index: HashMap<usize, usize> = objects.iter().enumerate().map(|(i, o)| (o.id, i)).collect();
+    // Supporters first: depth in the support graph (cycles cut at 8 levels).
+    let depth = |mut id: usize| {
+        let mut d = 0;
+        while let Some(t) = rel.get(&id).and_then(|r| r.target_object) {
+            d += 1;
+            id = t;
+            if d > 8 {
+                break;
+            }
+        }
+        d
+    };
+    let mut order: Vec<usize> = (0..objects.len()).collect();
+    order.sort_by_key(|&i| (depth(objects[i].id), objects[i].id));
+    for &i in &order {
+        let Some(r) = rel.get(&objects[i].id) else {
+            continue;
+        };
+        let o = objects[i].clone();
+        let front = o.pose.rotation * Vector3::z();
+        match r.relation.as_str() {
+            "supported_by" => {
+                let rot = if align_axes {
+                    upright(Vector3::z(), front)
+                        .or_else(|| upright(Vector3::z(), o.pose.rotation * Vector3::y()))
+                } else {
+                    Some(o.pose.rotation)
+                };
+                let Some(rot) = rot else { continue };
+                let mut pose = set_rotation(&o.mesh, &o.pose, rot);
+                let (lo, hi) = posed_bounds(&o.mesh, &pose);
+                let top = match r.target_object.and_then(|t| index.get(&t)) {
+                    Some(&s) if s != i => top_under(&objects[s], &lo, &hi),
+                    _ => 0.0,
+                };
+                pose.translation.z += top - lo[2];
+                objects[i].pose = pose;
+            }
+            "attached_to" | "embedded_in" if !walls.is_empty() => {
+                let c = crate::refine::infer_relations::centre(&o.mesh, &o.pose);
+                let wall = walls
+                    .iter()
+                    .min_by(|a, b| {
+                        let da = (Vector3::from(a.normal).dot(&c.coords) - a.offset).abs();
+                        let db = (Vector3::from(b.normal).dot(&c.coords) - b.offset).abs();
+                        da.total_cmp(&db)
+                    })
+                    .expect("walls is not empty");
+                let n = Vector3::from(wall.normal);
+                let rot = if align_axes {
+                    upright(Vector3::z(), n)
+                } else {
+                    Some(o.pose.rotation)
+                };
+                let Some(rot) = rot else { continue };
+                let mut pose = set_rotation(&o.mesh, &o.pose, rot);
+                let along: Vec<f64> = o
+                    .mesh
+                    .positions
+                    .iter()
+                    .map(|p| {
+                        n.dot(
+                            &pose
+                                .apply(&nalgebra::Point3::new(
+                                    p[0] as f64,
+                                    p[1] as f64,
+                                    p[2] as f64,
+                                ))
+                                .coords,
+                        )
+                    })
+                    .collect();
+                let (mn, mx) = along
+                    .iter()
+                    .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(*v), b.max(*v)));
+                let target = if r.relation == "attached_to" {
+                    wall.offset - mn
+                } else {
+                    wall.offset - (mn + mx) / 2.0
+                };
+                pose.translation += n * target;
+                objects[i].pose = pose;
+            }
+            _ => {}
+        }
+    }
+    if separate {
+        separate_siblings(objects, &rel);
+    }
+}
+
+/// Pushes apart objects with the same supporter whose boxes overlap.
+fn separate_siblings(objects: &mut [Object], rel: &HashMap<usize, &crate::data::Relation>) {
+    let support = |o: &Object| {
+        rel.get(&o.id)
+            .filter(|r| r.relation == "supported_by")
+            .map(|r| r.target_object)
+    };
+    for _ in 0..10 {
+        let mut moved = false;
+        for i in 0..objects.len() {
+            for j in i + 1..objects.len() {
+                let (si, sj) = (support(&objects[i]), support(&objects[j]));
+                if si.is_none() || si != sj {
+                    continue;
+                }
+                let (a0, a1) = posed_bounds(&objects[i].mesh, &objects[i].pose);
+                let (b0, b1) = posed_bounds(&objects[j].mesh, &objects[j].pose);
+                let ox = a1[0].min(b1[0]) - a0[0].max(b0[0]);
+                let oy = a1[1].min(b1[1]) - a0[1].max(b0[1]);
+                let oz = a1[2].min(b1[2]) - a0[2].max(b0[2]);
+                if ox <= 0.0 || oy <= 0.0 || oz <= 0.0 {
+                    continue;
+                }
+                let (axis, amount) = if ox < oy { (0, ox) } else { (1, oy) };
+                let dir = if (a0[axis] + a1[axis]) < (b0[axis] + b1[axis]) {
+                    -1.0
+                } else {
+                    1.0
+                };
+                objects[i].pose.translation[axis] += dir * (amount / 2.0 + 1e-4);
+                objects[j].pose.translation[axis] -= dir * (amount / 2.0 + 1e-4);
+                moved = true;
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
+}
+
+impl Node for ApplyRules {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let mut objects: Vec<Object> = input_list(inputs, "objects")?;
+        let relations: Relations = input(inputs, "relations")?;
+        let room: Room = input(inputs, "room")?;
+        let g: Geometry = input(inputs, "geometry")?;
+        let frames: crate::data::Frames = input(inputs, "frames")?;
+        for o in &mut objects {
+            o.pose = room.world_to_room.compose(&o.pose);
+        }
+        let enabled = ctx.params.bool("enabled")?;
+        if enabled {
+            refine(
+                &mut objects,
+                &relations,
+                &room.walls,
+                ctx.params.bool("separate")?,
+                ctx.params.bool("align_axes")?,
+            );
+        }
+        let to_world = room.world_to_room.inverse();
+        let cameras = g
+            .cameras
+            .iter()
+            .map(|c| {
+                // room -> camera = (world -> camera) ∘ (room -> world), re-expressed as a rigid
+                // camera in metric room units.
+                let s = to_world.scale;
+                let rot = c.world_to_camera.rotation * to_world.rotation;
+                let t = c.world_to_camera.rotation * to_world.translation
+                    + c.world_to_camera.translation.vector;
+                ras_scene::Camera {
+                    intrinsics: c.intrinsics,
+                    world_to_camera: nalgebra::Isometry3::from_parts((t / s).into(), rot),
+                }
+            })
+            .collect();
+        let scene = Scene {
+            objects,
+            relations: relations.0,
+            world_to_room: room.world_to_room,
+            walls: room.walls,
+            cameras,
+            camera_frames: g.frames.clone(),
+            scene_dir: frames.scene_dir,
+            refinement: match (enabled, ctx.params.bool("align_axes")?) {
+                (false, _) => "none".into(),
+                (true, true) => "rules".into(),
+                (true, false) => "scene_graph_only".into(),
+            },
+        };
+        Ok(NodeOutputs::new().with("scene", scene.to_value()))
+    }
+}

@@ -1,0 +1,128 @@
+//! `refine.infer_relations`: the scene graph, from the VLM (paper Stage 5).
+//!
+//! For each object the VLM sees the object's optimal view with its mask and names its relation
+//! (supported by X, attached to a wall, embedded in a wall) and the other party. A target named
+//! by label resolves to the nearest object with that label.
+
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
+};
+use ras_scene::Mesh;
+
+use crate::backends;
+use crate::data::{input, input_list, Frames, Instance, Object, PortData, Relation, Relations};
+use crate::discovery::registry::{normalise, SYNONYMS};
+
+pub struct InferRelations(NodeManifest);
+
+impl InferRelations {
+    pub fn new() -> Self {
+        InferRelations(
+            NodeManifest::new("refine.infer_relations", "1", "Asks the VLM for each object's relation (supported by / attached to / embedded in) and builds the scene graph.")
+                .input("objects", PortType::list_of(PortType::Object), "aligned objects")
+                .input("instances", PortType::list_of(PortType::Instance), "instances (their masks)")
+                .input("frames", PortType::Frames, "the video")
+                .output("relations", PortType::Relations, "the scene graph")
+                .backend("vlm")
+                .resource(ResourceClass::Net),
+        )
+    }
+}
+
+impl Default for InferRelations {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+pub fn centre(mesh: &Mesh, pose: &ras_scene::Sim3) -> nalgebra::Point3<f64> {
+    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    pose.apply(&nalgebra::Point3::new(
+        ((lo[0] + hi[0]) / 2.0) as f64,
+        ((lo[1] + hi[1]) / 2.0) as f64,
+        ((lo[2] + hi[2]) / 2.0) as f64,
+    ))
+}
+
+fn same_label(a: &str, b: &str) -> bool {
+    let (a, b) = (normalise(a), normalise(b));
+    a == b
+        || SYNONYMS
+            .iter()
+            .any(|s| s.iter().any(|x| normalise(x) == a) && s.iter().any(|x| normalise(x) == b))
+}
+
+impl Node for InferRelations {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let objects: Vec<Object> = input_list(inputs, "objects")?;
+        let instances: Vec<Instance> = input_list(inputs, "instances")?;
+        let frames: Frames = input(inputs, "frames")?;
+        let vlm = backends::vlm(ctx.backend, &frames.scene_dir)?;
+        let labels: Vec<String> = objects.iter().map(|o| o.label.clone()).collect();
+        let mut out = Vec::new();
+        for (n, o) in objects.iter().enumerate() {
+            ctx.check_cancelled()?;
+            ctx.progress(n as u64, objects.len() as u64);
+            let Some(obs) = instances
+                .iter()
+                .find(|i| i.id == o.id)
+                .and_then(|i| i.observations.iter().find(|ob| ob.frame == o.view_frame))
+            else {
+                out.push(Relation {
+                    object: o.id,
+                    relation: "none".into(),
+                    target_object: None,
+                    target: String::new(),
+                });
+                continue;
+            };
+            let others: Vec<String> = labels.iter().filter(|l| **l != o.label).cloned().collect();
+            let ans = vlm
+                .relation(
+                    &frames.images[o.view_frame],
+                    &obs.mask.to_mask(),
+                    &o.label,
+                    &others,
+                )
+                .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
+            let target_object = if matches!(ans.target.as_str(), "floor" | "wall" | "") {
+                None
+            } else {
+                let c = centre(&o.mesh, &o.pose);
+                objects
+                    .iter()
+                    .filter(|x| x.id != o.id && same_label(&x.label, &ans.target))
+                    .min_by(|a, b| {
+                        (centre(&a.mesh, &a.pose) - c)
+                            .norm()
+                            .total_cmp(&(centre(&b.mesh, &b.pose) - c).norm())
+                    })
+                    .map(|x| x.id)
+            };
+            let relation = if ans.relation == "supported_by"
+                && target_object.is_none()
+                && ans.target != "floor"
+            {
+                "supported_by".to_string()
+            } else {
+                ans.relation.clone()
+            };
+            let target = if relation == "supported_by" && target_object.is_none() {
+                "floor".to_string()
+            } else {
+                ans.target.clone()
+            };
+            out.push(Relation {
+                object: o.id,
+                relation,
+                target_object,
+                target,
+            });
+        }
+        Ok(NodeOutputs::new().with("relations", Relations(out).to_value()))
+    }
+}

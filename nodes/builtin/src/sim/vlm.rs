@@ -1,0 +1,240 @@
+//! The simulated VLM: answers discovery and relation questions from ground-truth visibility,
+//! with configurable miss, synonym and hallucination rates.
+//!
+//! It identifies which frame it is shown by hashing the pixels (frames are lossless PNGs), so it
+//! can sit behind the real OpenAI protocol: the server decodes the request's images and calls
+//! [`SimVlm`], exactly as a real model would answer from the same request.
+
+use std::collections::{BTreeSet, HashMap};
+use std::sync::Arc;
+
+use rand::Rng;
+use ras_backends::{BackendError, RelationAnswer, Vlm};
+use ras_scene::{Image, Mask};
+use ras_synth::loader::LoadedScene;
+use serde::Deserialize;
+
+use super::{instances, rng};
+
+/// Error rates of the simulated VLM (config `backends.vlm` with `backend: sim`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimVlmConfig {
+    pub backend: String,
+    /// Probability of missing a visible object in one answer.
+    pub miss_rate: f64,
+    /// Probability of naming an object by a synonym instead of its usual label.
+    pub synonym_rate: f64,
+    /// Probability of adding one object that is not there, per answer.
+    pub hallucination_rate: f64,
+    /// Extra miss probability per 20 images in one query (context overload of global queries).
+    pub context_penalty: f64,
+    /// Probability that a relation answer is wrong (`none`).
+    pub relation_error_rate: f64,
+    /// Objects covering less than this fraction of the image are not reported.
+    pub min_visible_fraction: f64,
+    pub seed: u64,
+}
+
+impl Default for SimVlmConfig {
+    fn default() -> Self {
+        SimVlmConfig {
+            backend: "sim".into(),
+            miss_rate: 0.15,
+            synonym_rate: 0.3,
+            hallucination_rate: 0.05,
+            context_penalty: 0.3,
+            relation_error_rate: 0.05,
+            min_visible_fraction: 0.003,
+            seed: 7,
+        }
+    }
+}
+
+const HALLUCINATIONS: &[&str] = &["clock", "rug", "ceiling fan", "vase", "television"];
+
+pub struct SimVlm {
+    scene: Arc<LoadedScene>,
+    cfg: SimVlmConfig,
+    frames: HashMap<[u8; 32], usize>,
+}
+
+fn image_key(img: &Image) -> [u8; 32] {
+    let mut h = blake3::Hasher::new();
+    h.update(&img.width.to_le_bytes());
+    h.update(&img.height.to_le_bytes());
+    h.update(&img.data);
+    *h.finalize().as_bytes()
+}
+
+impl SimVlm {
+    pub fn new(scene: Arc<LoadedScene>, cfg: SimVlmConfig) -> Result<SimVlm, BackendError> {
+        let mut frames = HashMap::new();
+        for i in 0..scene.frame_count() {
+            let img =
+                ras_synth::loader::read_frame(&scene.dir, i).map_err(|e| fail(e.to_string()))?;
+            frames.insert(image_key(&img), i);
+        }
+        Ok(SimVlm { scene, cfg, frames })
+    }
+
+    fn frame_of(&self, img: &Image) -> Result<usize, BackendError> {
+        self.frames
+            .get(&image_key(img))
+            .copied()
+            .ok_or_else(|| fail("image is not a frame of the simulated scene".into()))
+    }
+
+    /// Ground-truth objects visible in frame `f` (index into `gt.objects`), by pixel count.
+    fn visible(&self, f: usize) -> Result<Vec<usize>, BackendError> {
+        let ids = instances(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
+        let mut counts: HashMap<u32, usize> = HashMap::new();
+        for id in ids.iter().filter(|&&i| i > 0 && i < 1000) {
+            *counts.entry(*id).or_default() += 1;
+        }
+        let min = (self.cfg.min_visible_fraction * ids.len() as f64) as usize;
+        let mut out: Vec<usize> = counts
+            .into_iter()
+            .filter(|(_, n)| *n >= min.max(1))
+            .filter_map(|(id, _)| self.scene.gt.objects.iter().position(|o| o.id == id))
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+
+    fn known(&self, obj: usize, registry: &[String]) -> bool {
+        let o = &self.scene.gt.objects[obj];
+        std::iter::once(&o.label)
+            .chain(&o.synonyms)
+            .any(|n| registry.iter().any(|r| r.eq_ignore_ascii_case(n)))
+    }
+
+    fn name(&self, obj: usize, rng: &mut impl Rng) -> String {
+        let o = &self.scene.gt.objects[obj];
+        if !o.synonyms.is_empty() && rng.random::<f64>() < self.cfg.synonym_rate {
+            o.synonyms[rng.random_range(0..o.synonyms.len())].clone()
+        } else {
+            o.label.clone()
+        }
+    }
+
+    fn answer(
+        &self,
+        objects: &BTreeSet<usize>,
+        registry: &[String],
+        miss: f64,
+        salt: &str,
+    ) -> Vec<String> {
+        let mut r = rng(self.cfg.seed, salt);
+        let mut out = Vec::new();
+        for &o in objects {
+            if self.known(o, registry) || r.random::<f64>() < miss {
+                continue;
+            }
+            let n = self.name(o, &mut r);
+            if !out.contains(&n) {
+                out.push(n);
+            }
+        }
+        if r.random::<f64>() < self.cfg.hallucination_rate {
+            out.push(HALLUCINATIONS[r.random_range(0..HALLUCINATIONS.len())].to_string());
+        }
+        out
+    }
+}
+
+fn fail(message: String) -> BackendError {
+    BackendError::Failed {
+        backend: "sim-vlm".into(),
+        message,
+    }
+}
+
+impl Vlm for SimVlm {
+    fn name(&self) -> &str {
+        "sim-vlm"
+    }
+
+    fn discover(&self, image: &Image, registry: &[String]) -> Result<Vec<String>, BackendError> {
+        let f = self.frame_of(image)?;
+        let vis: BTreeSet<usize> = self.visible(f)?.into_iter().collect();
+        Ok(self.answer(
+            &vis,
+            registry,
+            self.cfg.miss_rate,
+            &format!("discover/{f}/{}", registry.len()),
+        ))
+    }
+
+    fn discover_video(&self, images: &[Image]) -> Result<Vec<String>, BackendError> {
+        let mut vis = BTreeSet::new();
+        let mut frames = Vec::new();
+        for img in images {
+            let f = self.frame_of(img)?;
+            frames.push(f);
+            vis.extend(self.visible(f)?);
+        }
+        let miss =
+            (self.cfg.miss_rate + self.cfg.context_penalty * images.len() as f64 / 20.0).min(0.95);
+        Ok(self.answer(&vis, &[], miss, &format!("video/{frames:?}")))
+    }
+
+    fn relation(
+        &self,
+        image: &Image,
+        mask: &Mask,
+        _label: &str,
+        _others: &[String],
+    ) -> Result<RelationAnswer, BackendError> {
+        let f = self.frame_of(image)?;
+        let ids = instances(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
+        let mut counts: HashMap<u32, usize> = HashMap::new();
+        for (id, m) in ids.iter().zip(&mask.data) {
+            if *m != 0 && *id > 0 && *id < 1000 {
+                *counts.entry(*id).or_default() += 1;
+            }
+        }
+        let none = RelationAnswer {
+            relation: "none".into(),
+            target: String::new(),
+        };
+        let Some((&gt_id, _)) = counts
+            .iter()
+            .max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id)))
+        else {
+            return Ok(none);
+        };
+        let mut r = rng(self.cfg.seed, &format!("relation/{f}/{gt_id}"));
+        if r.random::<f64>() < self.cfg.relation_error_rate {
+            return Ok(none);
+        }
+        let o = self
+            .scene
+            .gt
+            .objects
+            .iter()
+            .find(|o| o.id == gt_id)
+            .ok_or_else(|| fail("unknown ground-truth id".into()))?;
+        let rel = serde_json::to_value(o.relations.first()).unwrap_or_default();
+        let kind = rel
+            .get("relation")
+            .and_then(|k| k.as_str())
+            .unwrap_or("none")
+            .to_string();
+        let target = match rel.get("target") {
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(t) => t
+                .get("object")
+                .and_then(|id| id.as_u64())
+                .and_then(|id| self.scene.gt.objects.iter().find(|x| x.id as u64 == id))
+                .map(|x| x.label.clone())
+                .unwrap_or_default(),
+            None if kind == "attached_to" || kind == "embedded_in" => "wall".into(),
+            None => String::new(),
+        };
+        Ok(RelationAnswer {
+            relation: kind,
+            target,
+        })
+    }
+}

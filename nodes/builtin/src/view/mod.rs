@@ -1,0 +1,2 @@
+//! Stage 3, first half: optimal-view selection.
+pub mod select;

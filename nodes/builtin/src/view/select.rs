@@ -1,0 +1,106 @@
+//! `view.select`: the observation of an instance that shows the most surface (paper Stage 3).
+//!
+//! `criterion: surface_area` (the method) lifts each candidate mask with depth, triangulates the
+//! pixel grid skipping depth discontinuities and sums triangle areas; `pixel_area` (ablation)
+//! takes the largest mask.
+
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+};
+use ras_geometry::view_select::{select_view, ViewCandidate, ViewCriterion};
+
+use crate::data::{input, Geometry, Instance, PortData, View};
+
+pub struct Select(NodeManifest);
+
+impl Select {
+    pub fn new() -> Self {
+        Select(
+            NodeManifest::new(
+                "view.select",
+                "1",
+                "Chooses the optimal view of an instance by lifted surface area (Stage 3).",
+            )
+            .input("instance", PortType::Instance, "the instance")
+            .input("geometry", PortType::Geometry, "depth and cameras")
+            .output("view", PortType::View, "the chosen view")
+            .param(
+                "criterion",
+                ParamKind::Enum {
+                    choices: vec!["surface_area".into(), "pixel_area".into()],
+                },
+                Some(serde_json::json!("surface_area")),
+                "ranking",
+            )
+            .param(
+                "max_depth_ratio",
+                ParamKind::Float {
+                    min: Some(0.0),
+                    max: None,
+                },
+                Some(serde_json::json!(0.05)),
+                "triangles whose depths differ by more than this ratio are discontinuities",
+            ),
+        )
+    }
+}
+
+impl Default for Select {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Node for Select {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let inst: Instance = input(inputs, "instance")?;
+        let g: Geometry = input(inputs, "geometry")?;
+        let obs: Vec<(usize, &crate::data::Observation)> = inst
+            .observations
+            .iter()
+            .filter_map(|o| g.slot(o.frame).map(|s| (s, o)))
+            .collect();
+        if obs.is_empty() {
+            return Err(NodeError::input(
+                "instance",
+                "no observation falls on a frame with geometry",
+            ));
+        }
+        let masks: Vec<_> = obs.iter().map(|(_, o)| o.mask.to_mask()).collect();
+        let cands: Vec<ViewCandidate> = obs
+            .iter()
+            .zip(&masks)
+            .map(|((s, _), m)| ViewCandidate {
+                mask: m,
+                depth: &g.depth[*s],
+                intrinsics: &g.cameras[*s].intrinsics,
+            })
+            .collect();
+        let criterion = match ctx.params.str("criterion")? {
+            "pixel_area" => ViewCriterion::PixelArea,
+            _ => ViewCriterion::LiftedSurfaceArea {
+                max_depth_ratio: ctx.params.f64("max_depth_ratio")?,
+            },
+        };
+        let sel = select_view(&cands, criterion)
+            .map_err(|e| NodeError::failed(format!("view selection: {e}")))?;
+        let best = obs[sel.index].1;
+        let view = View {
+            instance: inst.id,
+            label: inst.label.clone(),
+            frame: best.frame,
+            mask: best.mask.clone(),
+            score: sel.scores[sel.index],
+            candidates: obs
+                .iter()
+                .zip(&sel.scores)
+                .map(|((_, o), s)| (o.frame, *s))
+                .collect(),
+        };
+        Ok(NodeOutputs::new().with("view", view.to_value()))
+    }
+}
