@@ -1,7 +1,10 @@
 //! Constructing the configured backend of a node from its `backends.<section>` config.
 
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
+use ras_backends::vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
+use ras_backends::vlm_sim_server::{SimFaults, SimVlmServer};
 use ras_backends::Vlm;
 use ras_engine::NodeError;
 
@@ -26,24 +29,87 @@ pub fn parse<T: serde::de::DeserializeOwned + Default>(
     }
 }
 
-/// The VLM of `backends.vlm`.
+/// The VLM of `backends.vlm`:
+/// - `openai`: an OpenAI-compatible server (vLLM, SGLang, llama.cpp, Ollama) — the real path;
+/// - `sim`: the simulated VLM served on a local port over the same protocol, and queried by the
+///   same `openai` client, so the default pipeline exercises the real client end to end;
+/// - `sim-inprocess`: the simulated VLM called directly (no HTTP), for debugging.
 pub fn vlm(
     cfg: Option<&serde_json::Value>,
     scene_dir: &Option<String>,
 ) -> Result<Arc<dyn Vlm>, NodeError> {
+    let bad = |e: ras_backends::BackendError| NodeError::backend("vlm", None, e.to_string());
     match backend_name(cfg).as_str() {
-        "sim" => {
-            let c: SimVlmConfig = parse("vlm", cfg)?;
+        "openai" => {
+            let mut c = cfg.cloned().unwrap_or_default();
+            if let Some(m) = c.as_object_mut() {
+                m.remove("backend");
+            }
+            let oc: OpenAiVlmConfig = serde_json::from_value(c)
+                .map_err(|e| NodeError::backend("vlm", None, format!("bad openai config: {e}")))?;
+            Ok(Arc::new(OpenAiVlm::new(oc).map_err(bad)?))
+        }
+        name @ ("sim" | "sim-inprocess") => {
+            let mut c = cfg.cloned().unwrap_or_else(|| serde_json::json!({}));
+            let client: Option<serde_json::Value> =
+                c.as_object_mut().and_then(|m| m.remove("client"));
+            let sc: SimVlmConfig = serde_json::from_value(c)
+                .map_err(|e| NodeError::backend("vlm", None, format!("bad sim config: {e}")))?;
             let dir = sim::require_scene_dir(scene_dir, "vlm")?;
-            let scene = sim::scene(&dir)?;
-            Ok(Arc::new(SimVlm::new(scene, c).map_err(|e| {
-                NodeError::backend("vlm", None, e.to_string())
-            })?))
+            let key = format!("{dir}\n{}", serde_json::to_string(&cfg).unwrap_or_default());
+            let sim_vlm = {
+                static SIMS: OnceLock<Mutex<HashMap<String, Arc<SimVlm>>>> = OnceLock::new();
+                let mut map = SIMS
+                    .get_or_init(Default::default)
+                    .lock()
+                    .expect("sim vlm cache");
+                match map.get(&key) {
+                    Some(s) => s.clone(),
+                    None => {
+                        let s = Arc::new(SimVlm::new(sim::scene(&dir)?, sc).map_err(bad)?);
+                        map.insert(key.clone(), s.clone());
+                        s
+                    }
+                }
+            };
+            if name == "sim-inprocess" {
+                return Ok(sim_vlm);
+            }
+            // One server per scene and config for the life of the process.
+            static SERVERS: OnceLock<Mutex<HashMap<String, SimVlmServer>>> = OnceLock::new();
+            let mut servers = SERVERS
+                .get_or_init(Default::default)
+                .lock()
+                .expect("sim server cache");
+            if !servers.contains_key(&key) {
+                let server = SimVlmServer::start(sim_vlm, "sim-vlm", SimFaults::default())
+                    .map_err(|e| {
+                        NodeError::backend(
+                            "vlm",
+                            None,
+                            format!("cannot start the simulated VLM server: {e}"),
+                        )
+                    })?;
+                servers.insert(key.clone(), server);
+            }
+            let base_url = servers[&key].base_url();
+            let mut oc: OpenAiVlmConfig = match client {
+                Some(c) => serde_json::from_value(c).map_err(|e| {
+                    NodeError::backend("vlm", None, format!("bad sim client config: {e}"))
+                })?,
+                None => OpenAiVlmConfig {
+                    timeout_s: 30.0,
+                    ..OpenAiVlmConfig::default()
+                },
+            };
+            oc.base_url = base_url;
+            oc.model = "sim-vlm".into();
+            Ok(Arc::new(OpenAiVlm::new(oc).map_err(bad)?))
         }
         other => Err(NodeError::backend(
             "vlm",
             None,
-            format!("unknown vlm backend `{other}` (available: sim)"),
+            format!("unknown vlm backend `{other}` (available: openai, sim, sim-inprocess)"),
         )),
     }
 }

@@ -57,6 +57,20 @@ pub struct SimVlm {
     scene: Arc<LoadedScene>,
     cfg: SimVlmConfig,
     frames: HashMap<[u8; 32], usize>,
+    /// A fixed sparse sample of every frame's pixels: identifies a frame even when part of it
+    /// was drawn over (the relation prompt highlights the object of interest).
+    probes: Vec<Vec<u8>>,
+}
+
+/// Pixel positions probed to recognise a frame.
+const PROBES: usize = 400;
+
+fn probe_positions(w: u32, h: u32) -> impl Iterator<Item = usize> {
+    (0..PROBES).map(move |k| {
+        let x = (k as u64 * 7919 % w as u64) as u32;
+        let y = (k as u64 * 104729 / 7 % h as u64) as u32;
+        (y * w + x) as usize
+    })
 }
 
 fn image_key(img: &Image) -> [u8; 32] {
@@ -70,19 +84,83 @@ fn image_key(img: &Image) -> [u8; 32] {
 impl SimVlm {
     pub fn new(scene: Arc<LoadedScene>, cfg: SimVlmConfig) -> Result<SimVlm, BackendError> {
         let mut frames = HashMap::new();
+        let mut probes = Vec::new();
         for i in 0..scene.frame_count() {
             let img =
                 ras_synth::loader::read_frame(&scene.dir, i).map_err(|e| fail(e.to_string()))?;
             frames.insert(image_key(&img), i);
+            probes.push(
+                probe_positions(img.width, img.height)
+                    .flat_map(|p| img.data[p * 3..p * 3 + 3].to_vec())
+                    .collect(),
+            );
         }
-        Ok(SimVlm { scene, cfg, frames })
+        Ok(SimVlm {
+            scene,
+            cfg,
+            frames,
+            probes,
+        })
+    }
+
+    /// The frame an image shows, and the mask of pixels that differ from it (the highlight
+    /// a relation prompt draws over the object), recovered from a possibly edited copy.
+    pub fn recognise(&self, img: &Image) -> Result<(usize, Mask), BackendError> {
+        let f = match self.frames.get(&image_key(img)) {
+            Some(&f) => f,
+            None => {
+                let sample: Vec<u8> = probe_positions(img.width, img.height)
+                    .flat_map(|p| {
+                        img.data
+                            .get(p * 3..p * 3 + 3)
+                            .unwrap_or(&[0, 0, 0])
+                            .to_vec()
+                    })
+                    .collect();
+                let (best, same) = self
+                    .probes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, pr)| {
+                        (
+                            i,
+                            pr.chunks(3)
+                                .zip(sample.chunks(3))
+                                .filter(|(a, b)| a == b)
+                                .count(),
+                        )
+                    })
+                    .max_by_key(|(i, n)| (*n, std::cmp::Reverse(*i)))
+                    .ok_or_else(|| fail("scene has no frames".into()))?;
+                if same < PROBES / 2 {
+                    return Err(fail("image is not a frame of the simulated scene".into()));
+                }
+                best
+            }
+        };
+        let orig =
+            ras_synth::loader::read_frame(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
+        if (orig.width, orig.height) != (img.width, img.height) {
+            return Err(fail("image size differs from the scene's frames".into()));
+        }
+        let data = orig
+            .data
+            .chunks(3)
+            .zip(img.data.chunks(3))
+            .map(|(a, b)| (a != b) as u8)
+            .collect();
+        Ok((
+            f,
+            Mask {
+                width: img.width,
+                height: img.height,
+                data,
+            },
+        ))
     }
 
     fn frame_of(&self, img: &Image) -> Result<usize, BackendError> {
-        self.frames
-            .get(&image_key(img))
-            .copied()
-            .ok_or_else(|| fail("image is not a frame of the simulated scene".into()))
+        Ok(self.recognise(img)?.0)
     }
 
     /// Ground-truth objects visible in frame `f` (index into `gt.objects`), by pixel count.
@@ -187,6 +265,13 @@ impl Vlm for SimVlm {
         _others: &[String],
     ) -> Result<RelationAnswer, BackendError> {
         let f = self.frame_of(image)?;
+        self.relation_in(f, mask)
+    }
+}
+
+impl SimVlm {
+    /// The relation of the object under `mask` in frame `f`, from ground truth.
+    pub fn relation_in(&self, f: usize, mask: &Mask) -> Result<RelationAnswer, BackendError> {
         let ids = instances(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
         let mut counts: HashMap<u32, usize> = HashMap::new();
         for (id, m) in ids.iter().zip(&mask.data) {
@@ -236,5 +321,30 @@ impl Vlm for SimVlm {
             relation: kind,
             target,
         })
+    }
+}
+
+/// Serves [`SimVlm`] over the OpenAI protocol: decodes what the real client sent (prompt kind
+/// from the prompt text, frames and highlights from the images) and answers in JSON.
+impl ras_backends::vlm_sim_server::SimAnswerer for SimVlm {
+    fn answer(&self, req: &ras_backends::vlm_sim_server::SimRequest) -> Result<String, String> {
+        use ras_backends::vlm_prompts::{parse_prompt, PromptKind};
+        let kind =
+            parse_prompt(&req.text).ok_or("the simulated VLM does not understand this prompt")?;
+        let first = req.images.first().ok_or("no image in the request")?;
+        let json = match kind {
+            PromptKind::Discover { registry } => {
+                serde_json::json!({ "objects": self.discover(first, &registry).map_err(|e| e.to_string())? })
+            }
+            PromptKind::DiscoverVideo { .. } => {
+                serde_json::json!({ "objects": self.discover_video(&req.images).map_err(|e| e.to_string())? })
+            }
+            PromptKind::Relation { .. } => {
+                let (f, mask) = self.recognise(first).map_err(|e| e.to_string())?;
+                let a = self.relation_in(f, &mask).map_err(|e| e.to_string())?;
+                serde_json::json!({ "relation": a.relation, "target": a.target })
+            }
+        };
+        Ok(json.to_string())
     }
 }
