@@ -1,0 +1,1 @@
+//! C3DR evaluation (work in progress).
