@@ -113,3 +113,79 @@ pub fn vlm(
         )),
     }
 }
+
+/// A real backend's config: the section without `backend`, with relative `model`/`dir` paths
+/// resolved against the config file's folder.
+pub fn real_config<T: serde::de::DeserializeOwned>(
+    section: &str,
+    cfg: Option<&serde_json::Value>,
+    base: &std::path::Path,
+) -> Result<T, NodeError> {
+    let mut c = cfg.cloned().unwrap_or_else(|| serde_json::json!({}));
+    if let Some(m) = c.as_object_mut() {
+        m.remove("backend");
+        for key in ["model", "dir"] {
+            if let Some(serde_json::Value::String(p)) = m.get(key) {
+                let path = std::path::Path::new(p);
+                if path.is_relative() {
+                    m.insert(
+                        key.to_string(),
+                        serde_json::Value::String(base.join(path).display().to_string()),
+                    );
+                }
+            }
+        }
+    }
+    serde_json::from_value(c)
+        .map_err(|e| NodeError::backend(section, None, format!("bad config: {e}")))
+}
+
+/// Model files named by a backend section (`model:` file, `dir:` folder), for cache keys.
+pub fn model_paths(
+    cfg: Option<&serde_json::Value>,
+    base: &std::path::Path,
+) -> Vec<std::path::PathBuf> {
+    let Some(m) = cfg.and_then(|c| c.as_object()) else {
+        return Vec::new();
+    };
+    ["model", "dir"]
+        .iter()
+        .filter_map(|k| m.get(*k).and_then(|v| v.as_str()))
+        .map(|p| {
+            let path = std::path::Path::new(p);
+            if path.is_relative() {
+                base.join(path)
+            } else {
+                path.to_path_buf()
+            }
+        })
+        .collect()
+}
+
+/// The matcher of `backends.match` when it is a real one (`classical`, `mast3r-onnx`);
+/// `Ok(None)` for `sim`.
+pub fn matcher(
+    cfg: Option<&serde_json::Value>,
+    base: &std::path::Path,
+) -> Result<Option<Arc<dyn ras_backends::Matcher>>, NodeError> {
+    use ras_backends::mast3r_onnx::{Mast3rOnnx, Mast3rOnnxConfig};
+    use ras_backends::matcher_classical::{ClassicalMatcher, ClassicalMatcherConfig};
+    match backend_name(cfg).as_str() {
+        "sim" => Ok(None),
+        "classical" => {
+            let c: ClassicalMatcherConfig = real_config("match", cfg, base)?;
+            Ok(Some(Arc::new(ClassicalMatcher::new(c))))
+        }
+        "mast3r-onnx" => {
+            let c: Mast3rOnnxConfig = real_config("match", cfg, base)?;
+            Ok(Some(Arc::new(Mast3rOnnx::new(c).map_err(|e| {
+                NodeError::backend("match", None, e.to_string())
+            })?)))
+        }
+        other => Err(NodeError::backend(
+            "match",
+            None,
+            format!("unknown matcher backend `{other}` (available: sim, classical, mast3r-onnx)"),
+        )),
+    }
+}

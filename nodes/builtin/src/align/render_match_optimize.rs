@@ -22,7 +22,7 @@ use ras_geometry::robust::{robust_umeyama, RobustParams};
 use ras_render::{RenderOptions, Renderer};
 use ras_scene::{Mesh, Sim3};
 
-use crate::backends::{backend_name, parse};
+use crate::backends::parse;
 use crate::data::{input, Asset, Frames, Geometry, Instance, Object, PortData, View};
 use crate::sim;
 use crate::sim::matcher::SimMatcherConfig;
@@ -76,10 +76,11 @@ fn mean_iou(
     pose: &Sim3,
     views: &[AlignView],
     g: &Geometry,
+    want_rgb: bool,
 ) -> Result<(f64, Vec<ras_render::RenderOutput>), NodeError> {
     let cams: Vec<_> = views.iter().map(|v| g.cameras[v.slot]).collect();
     let opts = RenderOptions {
-        want_rgb: false,
+        want_rgb,
         ..RenderOptions::default()
     };
     let outs = r
@@ -136,7 +137,7 @@ impl Node for RenderMatchOptimize {
             .upload(&asset.mesh)
             .map_err(|e| NodeError::failed(format!("upload: {e}")))?;
         let t0 = asset.initial_pose;
-        let (iou0, first) = mean_iou(&r, &handle, &t0, &views, &g)?;
+        let (iou0, first) = mean_iou(&r, &handle, &t0, &views, &g, false)?;
         let mut poses = vec![t0];
         let mut ious = vec![iou0];
         match method.as_str() {
@@ -157,24 +158,17 @@ impl Node for RenderMatchOptimize {
                     max_correspondence_distance: 0.3 * diag(&asset.mesh, &t0),
                 };
                 if let Ok(res) = icp(&src, &dst, None, &t0, &params) {
-                    let (iou, _) = mean_iou(&r, &handle, &res.transform, &views, &g)?;
+                    let (iou, _) = mean_iou(&r, &handle, &res.transform, &views, &g, false)?;
                     poses.push(res.transform);
                     ious.push(iou);
                 }
             }
             _ => {
-                let backend = backend_name(ctx.backend);
-                let cfg: SimMatcherConfig = if backend == "sim" {
-                    parse("match", ctx.backend)?
-                } else {
-                    return Err(NodeError::backend(
-                        "match",
-                        None,
-                        format!("unknown matcher backend `{backend}` (available here: sim)"),
-                    ));
-                };
-                let truth =
-                    match (&frames.scene_dir, asset.source_id) {
+                // The matcher: simulated (needs ground truth) or a real one (classical, MASt3R).
+                let real = crate::backends::matcher(ctx.backend, ctx.base_dir)?;
+                let sim_setup = if real.is_none() {
+                    let cfg: SimMatcherConfig = parse("match", ctx.backend)?;
+                    let truth = match (&frames.scene_dir, asset.source_id) {
                         (Some(dir), Some(id)) => {
                             let scene = sim::scene(dir)?;
                             let o = scene
@@ -199,24 +193,39 @@ impl Node for RenderMatchOptimize {
                             "the simulated matcher needs a simulated asset on a C3DR-Synth scene",
                         )),
                     };
+                    Some((cfg, truth))
+                } else {
+                    None
+                };
+                let want_rgb = real.is_some();
+                let mut renders = if want_rgb {
+                    mean_iou(&r, &handle, &t0, &views, &g, true)?.1
+                } else {
+                    first
+                };
                 let iterations = ctx.params.usize("iterations")?;
                 let mut current = t0;
-                let mut renders = first;
                 for i in 0..iterations {
                     ctx.check_cancelled()?;
                     let mut rng = sim::rng(i as u64, &format!("match/{}/{}", asset.id, view.frame));
                     let (mut src, mut dst) = (Vec::new(), Vec::new());
                     for (v, out) in views.iter().zip(&renders) {
                         let cam = &g.cameras[v.slot];
-                        let matches: Vec<PixelMatch> = sim::matcher::simulate(
-                            &cfg,
-                            cam,
-                            &g.depth[v.slot],
-                            &out.depth,
-                            &current,
-                            &truth,
-                            &mut rng,
-                        );
+                        let matches: Vec<PixelMatch> = match (&real, &sim_setup) {
+                            (Some(mt), _) => mt
+                                .match_pair(&frames.images[v.frame], &out.rgb, Some(&out.mask(1)))
+                                .map_err(|e| NodeError::backend("match", None, e.to_string()))?,
+                            (None, Some((cfg, truth))) => sim::matcher::simulate(
+                                cfg,
+                                cam,
+                                &g.depth[v.slot],
+                                &out.depth,
+                                &current,
+                                truth,
+                                &mut rng,
+                            ),
+                            (None, None) => Vec::new(),
+                        };
                         for m in matches {
                             let (px, py) = (m.a[0].floor() as u32, m.a[1].floor() as u32);
                             let (qx, qy) = (m.b[0].floor() as u32, m.b[1].floor() as u32);
@@ -247,7 +256,7 @@ impl Node for RenderMatchOptimize {
                         break;
                     };
                     current = fit.transform.compose(&current);
-                    let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g)?;
+                    let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g, want_rgb)?;
                     poses.push(current);
                     ious.push(iou);
                     renders = outs;

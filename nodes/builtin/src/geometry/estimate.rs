@@ -74,6 +74,14 @@ impl Node for Estimate {
         &self.0
     }
 
+    fn model_files(
+        &self,
+        backend: Option<&serde_json::Value>,
+        base: &std::path::Path,
+    ) -> Vec<std::path::PathBuf> {
+        crate::backends::model_paths(backend, base)
+    }
+
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let frames: Frames = input(inputs, "frames")?;
         let chosen = select(frames.images.len(), 1, ctx.params.usize("max_frames")?);
@@ -88,8 +96,31 @@ impl Node for Estimate {
                 };
                 simulate(ctx, &frames, &chosen, &cfg)?
             }
+            "vggt-onnx" => {
+                use ras_backends::vggt_onnx::{VggtOnnx, VggtOnnxConfig};
+                use ras_backends::GeometryBackend;
+                let cfg: VggtOnnxConfig =
+                    crate::backends::real_config("geometry", ctx.backend, ctx.base_dir)?;
+                let model = VggtOnnx::new(cfg)
+                    .map_err(|e| NodeError::backend("geometry", None, e.to_string()))?;
+                let images: Vec<_> = chosen.iter().map(|&f| frames.images[f].clone()).collect();
+                let est = model
+                    .estimate(&images)
+                    .map_err(|e| NodeError::backend("geometry", None, e.to_string()))?;
+                Geometry {
+                    frames: chosen.clone(),
+                    cameras: est.cameras,
+                    depth: est.depth,
+                    confidence: est.depth_confidence,
+                    backend: "vggt-onnx".into(),
+                }
+            }
             other => {
-                return Err(NodeError::backend("geometry", None, format!("unknown geometry backend `{other}` (available here: sim; vggt-onnx arrives with the ONNX backends)")));
+                return Err(NodeError::backend(
+                    "geometry",
+                    None,
+                    format!("unknown geometry backend `{other}` (available: sim, vggt-onnx)"),
+                ));
             }
         };
         Ok(NodeOutputs::new().with("geometry", geometry.to_value()))

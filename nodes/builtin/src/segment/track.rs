@@ -70,16 +70,51 @@ impl Node for Track {
         &self.0
     }
 
+    fn model_files(
+        &self,
+        backend: Option<&serde_json::Value>,
+        base: &std::path::Path,
+    ) -> Vec<std::path::PathBuf> {
+        crate::backends::model_paths(backend, base)
+    }
+
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let frames: Frames = input(inputs, "frames")?;
         let cats: Categories = input(inputs, "categories")?;
+        let mut tracker = Tracker::new(
+            ctx.params.f64("iou_threshold")?,
+            ctx.params.usize("max_gap")? * ctx.params.usize("stride")?,
+        );
         match backend_name(ctx.backend).as_str() {
             "sim" => {}
+            "sam3-onnx" => {
+                use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
+                use ras_backends::Segmenter;
+                let cfg: Sam3OnnxConfig =
+                    crate::backends::real_config("segment", ctx.backend, ctx.base_dir)?;
+                let model = Sam3Onnx::new(cfg)
+                    .map_err(|e| NodeError::backend("segment", None, e.to_string()))?;
+                let prompts: Vec<String> = cats.list.iter().map(|c| c.label.clone()).collect();
+                let min_area = ctx.params.usize("min_area")?;
+                for f in (0..frames.images.len()).step_by(ctx.params.usize("stride")?) {
+                    ctx.check_cancelled()?;
+                    let dets = model
+                        .segment(&frames.images[f], &prompts)
+                        .map_err(|e| NodeError::backend("segment", None, e.to_string()))?;
+                    let dets = dets
+                        .into_iter()
+                        .filter(|d| d.mask.area() >= min_area)
+                        .filter_map(|d| MaskCrop::from_mask(&d.mask).map(|m| (d.label, m, d.score)))
+                        .collect();
+                    tracker.push(f, dets);
+                }
+                return Ok(NodeOutputs::new().with("tracks", Tracks(tracker.finish()).to_value()));
+            }
             other => {
                 return Err(NodeError::backend(
                     "segment",
                     None,
-                    format!("unknown segment backend `{other}` (available here: sim)"),
+                    format!("unknown segment backend `{other}` (available: sim, sam3-onnx)"),
                 ))
             }
         }
@@ -109,10 +144,6 @@ impl Node for Track {
                 (c.label.clone(), ids)
             })
             .collect();
-        let mut tracker = Tracker::new(
-            ctx.params.f64("iou_threshold")?,
-            ctx.params.usize("max_gap")? * ctx.params.usize("stride")?,
-        );
         let min_area = ctx.params.usize("min_area")?;
         let stride = ctx.params.usize("stride")?;
         let n = frames.images.len();
