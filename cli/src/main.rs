@@ -3,6 +3,7 @@
 mod cmd_cache;
 mod cmd_demo;
 mod cmd_graph;
+mod cmd_models;
 mod cmd_plugins;
 mod cmd_run;
 mod cmd_synth;
@@ -77,6 +78,9 @@ enum Command {
     /// Inspect and maintain the content-addressed cache.
     #[command(subcommand)]
     Cache(cmd_cache::CacheCmd),
+    /// Check that the model backends of a config load.
+    #[command(subcommand)]
+    Models(cmd_models::ModelsCmd),
     /// List node types (built-in and from plugins) with their ports and params.
     #[command(subcommand)]
     Plugins(cmd_plugins::PluginsCmd),
@@ -112,6 +116,7 @@ fn main() -> std::process::ExitCode {
         Command::Graph(c) => cmd_graph::run(c),
         Command::Cache(c) => cmd_cache::run(c),
         Command::Plugins(c) => cmd_plugins::run(c),
+        Command::Models(c) => cmd_models::run(c),
     };
     match result {
         Ok(code) => code,

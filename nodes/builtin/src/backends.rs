@@ -189,3 +189,47 @@ pub fn matcher(
         )),
     }
 }
+
+/// The outcome of loading one configured backend (`ras models check`).
+#[derive(Debug, Clone)]
+pub struct BackendCheck {
+    pub section: String,
+    pub backend: String,
+    pub ok: bool,
+    pub message: String,
+}
+
+/// Loads every configured backend the way the nodes would (model files opened and their
+/// tensor names checked; servers contacted), without running a pipeline.
+pub fn check_all(config: &ras_engine::Config) -> Vec<BackendCheck> {
+    use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
+    use ras_backends::vggt_onnx::{VggtOnnx, VggtOnnxConfig};
+    let base = config.base_dir.as_path();
+    let mut out = Vec::new();
+    for section in ["geometry", "segment", "match", "asset", "vlm"] {
+        let cfg = config.backend(section);
+        let backend = backend_name(cfg);
+        let result: Result<String, String> = match (section, backend.as_str()) {
+            (_, "sim") | ("vlm", "sim-inprocess") => Ok("simulated backend: runs on C3DR-Synth scene inputs only (reads their ground truth)".into()),
+            ("geometry", "vggt-onnx") => real_config::<VggtOnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| VggtOnnx::new(c).map(|_| "model loaded, tensor names match the VGGT contract".to_string()).map_err(|e| e.to_string())),
+            ("segment", "sam3-onnx") => real_config::<Sam3OnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| Sam3Onnx::new(c).map(|_| "encoders, decoder and tokenizer loaded".to_string()).map_err(|e| e.to_string())),
+            ("match", _) => matcher(cfg, base).map(|_| "matcher ready".to_string()).map_err(|e| e.to_string()),
+            ("vlm", "openai") => vlm(cfg, &None).map_err(|e| e.to_string()).and_then(|v| {
+                let img = ras_scene::Image::new(64, 48, 3);
+                v.discover(&img, &[]).map(|objs| format!("server answered a discovery prompt ({} objects in a blank image)", objs.len())).map_err(|e| e.to_string())
+            }),
+            (s, b) => Err(format!("backend `{b}` is not available for `{s}`")),
+        };
+        let (ok, message) = match result {
+            Ok(m) => (true, m),
+            Err(m) => (false, m),
+        };
+        out.push(BackendCheck {
+            section: section.into(),
+            backend,
+            ok,
+            message,
+        });
+    }
+    out
+}

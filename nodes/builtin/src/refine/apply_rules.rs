@@ -311,3 +311,185 @@ impl Node for ApplyRules {
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Relation;
+
+    fn cube(size: f32) -> Mesh {
+        // Canonical frame: y up, origin at the bottom centre.
+        let h = size / 2.0;
+        let mut positions = Vec::new();
+        for &x in &[-h, h] {
+            for &y in &[0.0, size] {
+                for &z in &[-h, h] {
+                    positions.push([x, y, z]);
+                }
+            }
+        }
+        let indices = vec![
+            [0, 1, 2],
+            [1, 3, 2],
+            [4, 6, 5],
+            [5, 6, 7],
+            [0, 4, 1],
+            [1, 4, 5],
+            [2, 3, 6],
+            [3, 7, 6],
+            [0, 2, 4],
+            [2, 6, 4],
+            [1, 5, 3],
+            [3, 5, 7],
+        ];
+        Mesh {
+            positions,
+            indices,
+            ..Mesh::default()
+        }
+    }
+
+    fn object(id: usize, mesh: Mesh, pose: Sim3) -> Object {
+        Object {
+            id,
+            label: format!("o{id}"),
+            mesh,
+            pose,
+            initial_pose: pose,
+            view_frame: 0,
+            iou_history: vec![],
+            alignment: "none".into(),
+            source_id: None,
+        }
+    }
+
+    fn y_up_to_z_up() -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)
+    }
+
+    fn rel(object: usize, relation: &str, target_object: Option<usize>, target: &str) -> Relation {
+        Relation {
+            object,
+            relation: relation.into(),
+            target_object,
+            target: target.into(),
+        }
+    }
+
+    #[test]
+    fn supported_objects_end_upright_in_contact_and_apart() {
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.08) * y_up_to_z_up();
+        // A 1 m "table" floating 10 cm up and tilted; two 10 cm "cups" sunk into it and into
+        // each other.
+        let table = object(
+            1,
+            cube(1.0),
+            Sim3::new(1.0, tilt, Vector3::new(0.0, 0.0, 0.1)),
+        );
+        let cup_a = object(
+            2,
+            cube(0.1),
+            Sim3::new(1.0, y_up_to_z_up(), Vector3::new(0.0, 0.0, 0.95)),
+        );
+        let cup_b = object(
+            3,
+            cube(0.1),
+            Sim3::new(1.0, y_up_to_z_up(), Vector3::new(0.05, 0.0, 0.93)),
+        );
+        let mut objs = vec![cup_a, table, cup_b];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "o1"),
+            rel(3, "supported_by", Some(1), "o1"),
+        ]);
+        refine(&mut objs, &relations, &[], true, true);
+        let table = objs.iter().find(|o| o.id == 1).unwrap();
+        let (tlo, thi) = posed_bounds(&table.mesh, &table.pose);
+        assert!(tlo[2].abs() < 1e-9, "table floats by {}", tlo[2]);
+        let up = table.pose.rotation * Vector3::y();
+        assert!(
+            (up - Vector3::z()).norm() < 1e-9,
+            "table is not upright: {up}"
+        );
+        for id in [2, 3] {
+            let cup = objs.iter().find(|o| o.id == id).unwrap();
+            let (lo, _) = posed_bounds(&cup.mesh, &cup.pose);
+            assert!(
+                (lo[2] - thi[2]).abs() < 1e-9,
+                "cup {id} gap {}",
+                lo[2] - thi[2]
+            );
+        }
+        let (a0, a1) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        let (b0, b1) = posed_bounds(&objs[2].mesh, &objs[2].pose);
+        let overlap_x = a1[0].min(b1[0]) - a0[0].max(b0[0]);
+        let overlap_y = a1[1].min(b1[1]) - a0[1].max(b0[1]);
+        assert!(
+            overlap_x <= 0.0 || overlap_y <= 0.0,
+            "cups still interpenetrate ({overlap_x}, {overlap_y})"
+        );
+    }
+
+    #[test]
+    fn wall_items_snap_flush_or_centred() {
+        // Wall x = -2 (inward normal +x): n·p >= -2 inside the room.
+        let walls = [Plane {
+            normal: [1.0, 0.0, 0.0],
+            offset: -2.0,
+        }];
+        let skew = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3) * y_up_to_z_up();
+        let mut objs = vec![
+            object(
+                1,
+                cube(0.5),
+                Sim3::new(1.0, skew, Vector3::new(-1.7, 0.0, 1.0)),
+            ),
+            object(
+                2,
+                cube(0.4),
+                Sim3::new(1.0, skew, Vector3::new(-1.9, 1.0, 1.0)),
+            ),
+        ];
+        let relations = Relations(vec![
+            rel(1, "attached_to", None, "wall"),
+            rel(2, "embedded_in", None, "wall"),
+        ]);
+        refine(&mut objs, &relations, &walls, false, true);
+        let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        assert!(
+            (lo[0] + 2.0).abs() < 1e-9,
+            "attached item's back is {} from the wall",
+            lo[0] + 2.0
+        );
+        let front = objs[0].pose.rotation * Vector3::z();
+        assert!(
+            (front - Vector3::x()).norm() < 1e-9,
+            "front {front} is not the wall normal"
+        );
+        let (lo, hi) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!(
+            ((lo[0] + hi[0]) / 2.0 + 2.0).abs() < 1e-9,
+            "embedded item is not centred on the wall"
+        );
+    }
+
+    #[test]
+    fn scene_graph_only_keeps_rotations() {
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.08) * y_up_to_z_up();
+        let mut objs = vec![object(
+            1,
+            cube(1.0),
+            Sim3::new(1.0, tilt, Vector3::new(0.0, 0.0, 0.3)),
+        )];
+        refine(
+            &mut objs,
+            &Relations(vec![rel(1, "supported_by", None, "floor")]),
+            &[],
+            false,
+            false,
+        );
+        assert!((objs[0].pose.rotation.angle_to(&tilt)).abs() < 1e-12);
+        let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        assert!(lo[2].abs() < 1e-9);
+    }
+}

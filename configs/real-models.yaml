@@ -1,0 +1,24 @@
+# Real foundation models. Swapping a model is a change here, never in a graph.
+# Check that everything loads with:   ras models check --config configs/real-models.yaml
+# Relative paths resolve against this file's folder (configs/), so models/ means configs/models/.
+# No weights can be downloaded by ras: export or place them yourself.
+backends:
+  # VGGT exported to ONNX: input `images` [S,3,H,518] in [0,1]; outputs `extrinsics` [S,3,4] and
+  # `intrinsics` [S,3,3] (or `pose_enc` [S,9]), `depth_map`, `depth_confidence`, `point_map`,
+  # `point_confidence`. Long videos run in chunks of max_frames, aligned by Sim3 on `overlap` frames.
+  geometry: { backend: vggt-onnx, model: models/vggt-1b.onnx, input_width: 518, max_frames: 32, overlap: 4 }
+  # SAM3 image path, three-file export + CLIP tokenizer in one folder: image_encoder.onnx
+  # (`image` uint8 [3,1008,1008]), language_encoder.onnx (`tokens` int64 [1,32]), decoder.onnx
+  # (boxes, scores, masks), tokenizer.json. Tracking across frames is ras's (mask IoU).
+  segment:  { backend: sam3-onnx, dir: models/sam3-onnx/, score_threshold: 0.5 }
+  # MASt3R exported to ONNX (`img1`, `img2` -> `desc1`, `desc2`); reciprocal NN on a stride-8 grid.
+  # `backend: classical` needs no weights (Shi-Tomasi + BRIEF + mutual check).
+  match:    { backend: mast3r-onnx, model: models/mast3r.onnx, input_width: 512, stride: 8, border_px: 3 }
+  # SAM 3D Objects runs as a Python service beside the model; its HTTP backend (sam3d-http) is
+  # not yet wired into asset.generate, so the asset stage still needs the simulated backend.
+  asset:    { backend: sim }
+  # Any OpenAI-compatible server: vLLM (`vllm serve Qwen/Qwen3-VL-8B-Instruct`), SGLang,
+  # llama.cpp server (with --mmproj), or Ollama (`base_url: http://127.0.0.1:11434/v1`).
+  vlm:      { backend: openai, base_url: "http://127.0.0.1:8000/v1", model: Qwen/Qwen3-VL-8B-Instruct, api_key_env: OPENAI_API_KEY, timeout_s: 120, max_retries: 3, max_concurrency: 4 }
+resources: { gpu: 1, net: 4 }
+objects: { concurrency: 4, on_failure: continue }
