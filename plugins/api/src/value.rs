@@ -285,6 +285,22 @@ mod tests {
         assert_eq!(a.encode(), b.encode());
     }
 
+    /// Cached values are decoded and re-hashed downstream, so decode-then-encode must give the
+    /// same bytes; float metadata is where a lossy JSON parser would break that.
+    #[test]
+    fn floats_survive_a_decode_encode_round_trip_bit_for_bit() {
+        let mut x = 0.123_456_789_f64;
+        let floats: Vec<f64> = (0..2000)
+            .map(|i| {
+                x = (x * 3.987_654_321 + i as f64 * 1e-7).fract();
+                x * 10f64.powi((i % 40) - 20)
+            })
+            .collect();
+        let v = Value::json(PortType::Json, serde_json::json!({ "f": floats }));
+        let bytes = v.encode();
+        assert_eq!(Value::decode(&bytes).unwrap().encode(), bytes);
+    }
+
     #[test]
     fn corrupt_bytes_are_rejected() {
         let bytes = sample().encode();
