@@ -24,7 +24,7 @@ fn check_with(
 }
 
 fn only_error(src: &str) -> ras_engine::graph::ValidationError {
-    let errs = check(src).err().expect("graph should be invalid");
+    let errs = check(src).expect_err("graph should be invalid");
     assert_eq!(errs.0.len(), 1, "expected one error, got: {errs}");
     errs.0.into_iter().next().unwrap()
 }

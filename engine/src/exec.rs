@@ -61,6 +61,8 @@ pub struct Failure {
 type Outputs = Arc<BTreeMap<String, Resolved>>;
 type NodeResult = Result<Outputs, Arc<Failure>>;
 type SharedNode = Shared<BoxFuture<'static, NodeResult>>;
+/// What one element of a `map` gathers, or why it could not.
+type ElementResult = Result<BTreeMap<String, Resolved>, Arc<Failure>>;
 
 /// The futures of one scope instance (the root, or one element of a map).
 struct Env {
@@ -711,44 +713,43 @@ async fn run_map(
     let items: Vec<Value> = list.value.items.clone();
     let spec = Arc::new(spec);
     use futures::stream::StreamExt;
-    let results: Vec<(usize, Result<BTreeMap<String, Resolved>, Arc<Failure>>)> =
-        futures::stream::iter(items.into_iter().enumerate())
-            .map(|(i, item)| {
-                let inner = inner.clone();
-                let spec = spec.clone();
-                let env = env.clone();
-                let inputs = inputs.clone();
-                async move {
-                    let object = object_id(&item, i, spec.object.as_deref());
-                    let child = instantiate(
-                        &inner,
-                        &spec.body,
-                        Some(env),
-                        Some(Resolved::new(item)),
-                        Some(object),
-                        &inputs,
-                    );
-                    // Wait for the whole body, not just the gathered nodes, so concurrency bounds
-                    // real work and a side branch's failure is reported.
-                    let all = futures::future::join_all(child.nodes.values().cloned()).await;
-                    if let Some(Err(f)) = all.into_iter().find(|r| r.is_err()) {
-                        return (i, Err(f));
-                    }
-                    let mut out = BTreeMap::new();
-                    for (port, r) in &spec.gather {
-                        match source_of(r, &child, &inputs).get().await {
-                            Ok(v) => {
-                                out.insert(port.clone(), v);
-                            }
-                            Err(f) => return (i, Err(f)),
-                        }
-                    }
-                    (i, Ok(out))
+    let results: Vec<(usize, ElementResult)> = futures::stream::iter(items.into_iter().enumerate())
+        .map(|(i, item)| {
+            let inner = inner.clone();
+            let spec = spec.clone();
+            let env = env.clone();
+            let inputs = inputs.clone();
+            async move {
+                let object = object_id(&item, i, spec.object.as_deref());
+                let child = instantiate(
+                    &inner,
+                    &spec.body,
+                    Some(env),
+                    Some(Resolved::new(item)),
+                    Some(object),
+                    &inputs,
+                );
+                // Wait for the whole body, not just the gathered nodes, so concurrency bounds
+                // real work and a side branch's failure is reported.
+                let all = futures::future::join_all(child.nodes.values().cloned()).await;
+                if let Some(Err(f)) = all.into_iter().find(|r| r.is_err()) {
+                    return (i, Err(f));
                 }
-            })
-            .buffered(spec.concurrency)
-            .collect()
-            .await;
+                let mut out = BTreeMap::new();
+                for (port, r) in &spec.gather {
+                    match source_of(r, &child, &inputs).get().await {
+                        Ok(v) => {
+                            out.insert(port.clone(), v);
+                        }
+                        Err(f) => return (i, Err(f)),
+                    }
+                }
+                (i, Ok(out))
+            }
+        })
+        .buffered(spec.concurrency)
+        .collect()
+        .await;
     let mut gathered: BTreeMap<String, Vec<Value>> = spec
         .outputs
         .keys()

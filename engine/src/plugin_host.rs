@@ -34,7 +34,7 @@ pub enum PluginError {
     #[error("plugin {path}: {source}")]
     Duplicate {
         path: PathBuf,
-        source: DuplicateType,
+        source: Box<DuplicateType>,
     },
 }
 
@@ -175,7 +175,7 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<PluginManifes
             )
             .map_err(|source| PluginError::Duplicate {
                 path: path.into(),
-                source,
+                source: Box::new(source),
             })?;
     }
     Ok(manifest)

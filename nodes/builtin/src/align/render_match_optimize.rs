@@ -277,7 +277,6 @@ impl Node for RenderMatchOptimize {
             alignment: method,
             source_id: asset.source_id,
         };
-        let _ = views.iter().map(|v| v.frame).count();
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }
 }

@@ -92,7 +92,7 @@ fn lift(track: &crate::data::Track, g: &Geometry, max_points: usize) -> Vec<Poin
         let Some(s) = g.slot(o.frame) else { continue };
         for (x, y) in o.mask.pixels() {
             k += 1;
-            if k % step != 0 {
+            if !k.is_multiple_of(step) {
                 continue;
             }
             if let Some(p) = g.lift(s, x, y) {

@@ -6,6 +6,7 @@
 //!   or the supporter object's highest point under this object's footprint).
 //! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
 //!   the wall; `embedded_in` wall: the same, centred on the wall plane.
+//!
 //! After the rules, siblings on one supporter that interpenetrate are pushed apart along the
 //! axis of least overlap. `enabled: false` is the no-refinement ablation (objects are only
 //! expressed in the room frame).
