@@ -1,1 +1,343 @@
-//! C3DR evaluation (work in progress).
+//! C3DR evaluation of a compositional scene (paper Section 4): textual (Rec, instance F1, SRR,
+//! DGR), geometric (MonoSDF: accuracy, completeness, Chamfer, F-score at 5 cm, normal
+//! consistency), visual (PSNR, SSIM; LPIPS/MUSIQ reported unavailable without ONNX models) and
+//! physical plausibility (floating, interpenetration, tilt, settle test).
+//!
+//! [`evaluate`] reads a prediction folder written by `ras run` (`scene.json`, `objects/*.glb`,
+//! optional `run.json` and `categories.rasv|json`) and a C3DR-Synth scene folder, and returns an
+//! [`EvalReport`] (JSON schema `ras.eval/1`, documented in [`report`]). [`markdown_table`] and
+//! [`csv_table`] lay several reports out like the paper's tables.
+//!
+//! **Alignment.** The prediction is mapped into the ground-truth world by one global
+//! similarity before geometric, visual and aligned-instance metrics (Umeyama on matched object
+//! centres, refined by ICP on surface samples; see [`align`]). Monocular reconstruction cannot
+//! observe absolute scale and the predicted room frame is only approximately the ground-truth
+//! frame, so this is the standard protocol; one transform for the whole scene still penalises
+//! every relative placement error. Unaligned numbers are reported alongside, and physical
+//! plausibility is measured in the prediction's own room frame (it needs no ground truth).
+//!
+//! Modules: [`prediction`] (inputs), [`textual`], [`sampling`], [`geometric`], [`align`],
+//! [`visual`], [`physical`], [`settle`], [`report`], [`tables`].
+
+pub mod align;
+pub mod error;
+pub mod geometric;
+pub mod options;
+pub mod physical;
+pub mod prediction;
+pub mod report;
+pub mod sampling;
+pub mod settle;
+pub mod tables;
+pub mod textual;
+pub mod visual;
+
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::Point3;
+use ras_scene::{Mesh, Sim3};
+
+pub use error::EvalError;
+pub use options::EvalOptions;
+pub use report::EvalReport;
+pub use tables::{csv_table, markdown_table};
+
+use geometric::{compare, mean_metrics, sampling_floor, ObjectGeometry, SceneGeometry};
+use physical::{PhysObject, PhysicalOptions};
+use prediction::{load_prediction, Prediction};
+use report::{GeometricReport, MatchOut, TextualReport, Timings};
+use sampling::{sample_meshes, Samples};
+use textual::{
+    category_recall, discovery, gt_categories, match_instances, GtInstance, InstanceScores,
+    PredInstance,
+};
+
+fn bounds64(m: &Mesh) -> Option<([f64; 3], [f64; 3])> {
+    m.bounds()
+        .map(|(a, b)| (a.map(f64::from), b.map(f64::from)))
+}
+
+fn centre(m: &Mesh) -> Point3<f64> {
+    match bounds64(m) {
+        Some((a, b)) => Point3::new(
+            0.5 * (a[0] + b[0]),
+            0.5 * (a[1] + b[1]),
+            0.5 * (a[2] + b[2]),
+        ),
+        None => Point3::origin(),
+    }
+}
+
+fn transformed(m: &Mesh, t: &Sim3) -> Mesh {
+    let mut m = m.clone();
+    m.transform(t);
+    m
+}
+
+/// Evaluates the prediction in `pred_dir` against the C3DR-Synth scene in `gt_dir`.
+pub fn evaluate(
+    pred_dir: &Path,
+    gt_dir: &Path,
+    opts: &EvalOptions,
+) -> Result<EvalReport, EvalError> {
+    let t0 = Instant::now();
+    opts.validate()?;
+    let pred = load_prediction(pred_dir)?;
+    let gt = ras_synth::loader::load_scene(gt_dir)?;
+    for (o, m) in gt.gt.objects.iter().zip(&gt.meshes) {
+        prediction::validate_mesh(m, &gt_dir.join(&o.mesh))?;
+    }
+    evaluate_loaded(&pred, &gt, opts, t0)
+}
+
+/// [`evaluate`] on already-loaded inputs (lets callers evaluate in-memory predictions).
+pub fn evaluate_loaded(
+    pred: &Prediction,
+    gt: &ras_synth::loader::LoadedScene,
+    opts: &EvalOptions,
+    started: Instant,
+) -> Result<EvalReport, EvalError> {
+    opts.validate()?;
+    if pred.objects.is_empty() {
+        return Err(EvalError::Empty("the prediction has no objects".into()));
+    }
+    if gt.gt.objects.is_empty() {
+        return Err(EvalError::Empty("the ground truth has no objects".into()));
+    }
+    // Meshes in their frames: prediction in its room frame, GT in the world.
+    let pred_room: Vec<Mesh> = pred.objects.iter().map(|o| o.posed_mesh()).collect();
+    let gt_poses = gt.poses();
+    let gt_world: Vec<Mesh> = gt
+        .meshes
+        .iter()
+        .zip(&gt_poses)
+        .map(|(m, p)| transformed(m, p))
+        .collect();
+
+    // Scene samples (independent seeds: see geometric.rs on the sampling floor).
+    let pred_s = sample_meshes(&pred_room, opts.scene_samples, opts.seed.wrapping_add(1))?;
+    let gt_s = sample_meshes(&gt_world, opts.scene_samples, opts.seed)?;
+    if pred_s.is_empty() || gt_s.is_empty() {
+        return Err(EvalError::Empty("a scene has zero surface area".into()));
+    }
+
+    // Instances for matching.
+    let gt_inst: Vec<GtInstance> = gt
+        .gt
+        .objects
+        .iter()
+        .zip(&gt_world)
+        .map(|(o, m)| {
+            let (a, b) = bounds64(m).unwrap_or(([0.0; 3], [0.0; 3]));
+            let diag =
+                ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+            GtInstance {
+                label: o.label.clone(),
+                synonyms: o.synonyms.clone(),
+                centre: centre(m),
+                half_diagonal: 0.5 * diag,
+            }
+        })
+        .collect();
+    let pred_inst = |meshes: &[Mesh]| -> Vec<PredInstance> {
+        pred.objects
+            .iter()
+            .zip(meshes)
+            .map(|(o, m)| PredInstance {
+                label: o.label.clone(),
+                centre: centre(m),
+            })
+            .collect()
+    };
+    let pred_inst_room = pred_inst(&pred_room);
+
+    // Alignment.
+    let (t_align, alignment) = align::align(
+        &pred_inst_room,
+        &gt_inst,
+        &pred_s,
+        &gt_s,
+        opts.match_min_distance,
+        &opts.align,
+    )?;
+    let pred_aligned: Vec<Mesh> = pred_room.iter().map(|m| transformed(m, &t_align)).collect();
+    let pred_s_aligned = pred_s.transformed(&t_align);
+
+    // Textual.
+    let cats = gt_categories(
+        gt.gt
+            .objects
+            .iter()
+            .map(|o| (o.label.as_str(), o.synonyms.as_slice())),
+    );
+    let object_labels: Vec<String> = pred.objects.iter().map(|o| o.label.clone()).collect();
+    let rec = category_recall(&object_labels, &cats);
+    let pred_inst_aligned = pred_inst(&pred_aligned);
+    let matches = match_instances(&pred_inst_aligned, &gt_inst, opts.match_min_distance)?;
+    let matches_unaligned = match_instances(&pred_inst_room, &gt_inst, opts.match_min_distance)?;
+    let (names, source, queries) = match (&opts.categories, &pred.categories) {
+        (Some(c), _) => (c.clone(), "caller".to_string(), None),
+        (None, Some(c)) => (c.labels.clone(), c.source.clone(), c.queries),
+        (None, None) => {
+            let mut distinct: Vec<String> = Vec::new();
+            for l in &object_labels {
+                if !distinct
+                    .iter()
+                    .any(|d| textual::normalise(d) == textual::normalise(l))
+                {
+                    distinct.push(l.clone());
+                }
+            }
+            (distinct, "object labels".to_string(), None)
+        }
+    };
+    let textual = TextualReport {
+        gt_categories: cats.len(),
+        category_recall: rec.recall,
+        categories_found: rec.found,
+        categories_missed: rec.missed,
+        instances: InstanceScores::new(matches.len(), pred.objects.len(), gt_inst.len()),
+        instances_unaligned: InstanceScores::new(
+            matches_unaligned.len(),
+            pred.objects.len(),
+            gt_inst.len(),
+        ),
+        matches: matches
+            .iter()
+            .map(|m| MatchOut {
+                pred_id: pred.objects[m.pred].id,
+                pred_label: pred.objects[m.pred].label.clone(),
+                gt_id: gt.gt.objects[m.gt].id,
+                gt_label: gt.gt.objects[m.gt].label.clone(),
+                distance: m.distance,
+            })
+            .collect(),
+        discovery: discovery(&names, &cats, &source, queries),
+        match_threshold: format!(
+            "aligned centre distance < max({} m, half GT bbox diagonal); label equal to the GT label or a synonym (case/separator-insensitive)",
+            opts.match_min_distance
+        ),
+    };
+
+    // Geometric.
+    let gt_area: f64 = gt_world.iter().map(Mesh::area).sum();
+    let scene = SceneGeometry {
+        aligned: compare(&pred_s_aligned, &gt_s, opts.fscore_threshold)?,
+        unaligned: compare(&pred_s, &gt_s, opts.fscore_threshold)?,
+        samples: opts.scene_samples,
+        sampling_floor: sampling_floor(gt_area, opts.scene_samples),
+        threshold: opts.fscore_threshold,
+    };
+    // Per-object samples (room frame), shared by per-object geometry and plausibility.
+    let obj_samples: Vec<Samples> = pred_room
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            sample_meshes(
+                std::slice::from_ref(m),
+                opts.object_samples,
+                opts.seed.wrapping_add(1000 + i as u64),
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    let mut per_object = Vec::new();
+    for m in &matches {
+        let p = obj_samples[m.pred].transformed(&t_align);
+        let g = sample_meshes(
+            std::slice::from_ref(&gt_world[m.gt]),
+            opts.object_samples,
+            opts.seed.wrapping_add(5000 + m.gt as u64),
+        )?;
+        if p.is_empty() || g.is_empty() {
+            continue;
+        }
+        per_object.push(ObjectGeometry {
+            pred_id: pred.objects[m.pred].id,
+            gt_id: gt.gt.objects[m.gt].id,
+            label: gt.gt.objects[m.gt].label.clone(),
+            metrics: compare(&p, &g, opts.fscore_threshold)?,
+            sampling_floor: sampling_floor(gt_world[m.gt].area(), opts.object_samples),
+        });
+    }
+    let per_object_mean = mean_metrics(&per_object.iter().map(|o| o.metrics).collect::<Vec<_>>());
+    let geometric = GeometricReport {
+        scene,
+        per_object,
+        per_object_mean,
+    };
+
+    // Visual.
+    let visual = if opts.visual {
+        let pred_pairs: Vec<(&Mesh, Sim3)> =
+            pred.objects.iter().map(|o| (&o.mesh, o.pose)).collect();
+        let gt_pairs: Vec<(&Mesh, Sim3)> = gt.meshes.iter().zip(gt_poses.iter().copied()).collect();
+        visual::evaluate_visual(&visual::VisualInputs {
+            pred: &pred_pairs,
+            alignment: t_align,
+            gt: &gt_pairs,
+            cameras: &gt.cameras,
+            stride: opts.view_stride,
+            width: opts.render_width,
+            height: opts.render_height,
+            onnx_configured: opts.lpips_onnx.is_some() || opts.musiq_onnx.is_some(),
+        })
+    } else {
+        visual::VisualReport {
+            unavailable: Some(format!(
+                "visual metrics disabled; {}",
+                visual::LPIPS_MUSIQ_NOTE
+            )),
+            ..Default::default()
+        }
+    };
+
+    // Physical (prediction room frame).
+    let phys_objects: Vec<PhysObject> = pred
+        .objects
+        .iter()
+        .zip(&pred_room)
+        .zip(obj_samples)
+        .map(|((o, m), samples)| {
+            let (cmin, cmax) = bounds64(&o.mesh).unwrap_or(([0.0; 3], [0.0; 3]));
+            let (min, max) = bounds64(m).unwrap_or(([0.0; 3], [0.0; 3]));
+            PhysObject {
+                id: o.id,
+                label: o.label.clone(),
+                pose: o.pose,
+                canonical_min: cmin,
+                canonical_max: cmax,
+                min,
+                max,
+                samples,
+                vertices: m
+                    .positions
+                    .iter()
+                    .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                    .collect(),
+            }
+        })
+        .collect();
+    let popts = PhysicalOptions {
+        settle: opts.settle,
+        settle_seconds: opts.settle_seconds,
+        ..PhysicalOptions::default()
+    };
+    let mut physical =
+        physical::evaluate_physical(&phys_objects, &pred.relations, &pred.walls, &popts);
+    physical.settle = settle::settle(&phys_objects, &pred.relations, &popts);
+
+    Ok(EvalReport {
+        schema: report::SCHEMA.into(),
+        prediction: pred.dir.display().to_string(),
+        ground_truth: gt.dir.display().to_string(),
+        options: opts.clone(),
+        textual,
+        geometric,
+        visual,
+        physical,
+        alignment,
+        timings: pred.run.as_ref().map(Timings::from),
+        eval_seconds: started.elapsed().as_secs_f64(),
+    })
+}

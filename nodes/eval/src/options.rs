@@ -1,0 +1,110 @@
+//! Evaluation settings. Defaults follow the C3DR protocol; tests shrink sample counts and
+//! render sizes so they run in seconds.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::align::AlignOptions;
+use crate::error::EvalError;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EvalOptions {
+    /// Surface samples over each whole scene (MonoSDF: 200k).
+    pub scene_samples: usize,
+    /// Surface samples per object for per-object geometry and plausibility checks.
+    pub object_samples: usize,
+    /// F-score distance threshold in metres (MonoSDF: 5 cm).
+    pub fscore_threshold: f64,
+    /// Instance match radius floor: centre distance < max(this, half GT bbox diagonal).
+    pub match_min_distance: f64,
+    pub seed: u64,
+    pub align: AlignOptions,
+    /// Render every n-th ground-truth camera for the visual metrics.
+    pub view_stride: usize,
+    /// Render size; 0 = the cameras' own intrinsics size (intrinsics are rescaled otherwise).
+    pub render_width: u32,
+    pub render_height: u32,
+    pub visual: bool,
+    /// Run the rigid-body settle test (needs the `physics` feature).
+    pub settle: bool,
+    pub settle_seconds: f64,
+    /// Category names from the caller; overrides a `categories.*` file in the prediction.
+    pub categories: Option<Vec<String>>,
+    /// Optional ONNX models for LPIPS / MUSIQ (recorded; no ONNX backend is linked yet).
+    pub lpips_onnx: Option<PathBuf>,
+    pub musiq_onnx: Option<PathBuf>,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            scene_samples: 200_000,
+            object_samples: 20_000,
+            fscore_threshold: 0.05,
+            match_min_distance: 0.5,
+            seed: 0,
+            align: AlignOptions::default(),
+            view_stride: 10,
+            render_width: 0,
+            render_height: 0,
+            visual: true,
+            settle: true,
+            settle_seconds: 2.0,
+            categories: None,
+            lpips_onnx: None,
+            musiq_onnx: None,
+        }
+    }
+}
+
+impl EvalOptions {
+    /// Small settings for tests and smoke runs (seconds, not minutes).
+    pub fn fast() -> Self {
+        EvalOptions {
+            scene_samples: 20_000,
+            object_samples: 3_000,
+            align: AlignOptions {
+                icp_samples: 5_000,
+                ..AlignOptions::default()
+            },
+            view_stride: 40,
+            render_width: 160,
+            render_height: 120,
+            settle_seconds: 1.0,
+            ..EvalOptions::default()
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), EvalError> {
+        let bad = |name, reason: &str| {
+            Err(EvalError::Option {
+                name,
+                reason: reason.into(),
+            })
+        };
+        if self.scene_samples == 0 {
+            return bad("scene_samples", "must be > 0");
+        }
+        if self.object_samples == 0 {
+            return bad("object_samples", "must be > 0");
+        }
+        if !(self.fscore_threshold.is_finite() && self.fscore_threshold > 0.0) {
+            return bad("fscore_threshold", "must be positive");
+        }
+        if !(self.match_min_distance.is_finite() && self.match_min_distance >= 0.0) {
+            return bad("match_min_distance", "must be >= 0");
+        }
+        if self.view_stride == 0 {
+            return bad("view_stride", "must be > 0");
+        }
+        if !(self.settle_seconds.is_finite() && (0.0..=60.0).contains(&self.settle_seconds)) {
+            return bad("settle_seconds", "must be in 0..=60");
+        }
+        if !(self.align.icp_max_distance.is_finite() && self.align.icp_max_distance > 0.0) {
+            return bad("align.icp_max_distance", "must be positive");
+        }
+        Ok(())
+    }
+}

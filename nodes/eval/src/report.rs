@@ -1,0 +1,169 @@
+//! The evaluation report (`ras.eval/1`) and the timing summary read from `run.json`.
+//!
+//! Schema (every length in metres of the ground-truth world unless stated; `null` where a
+//! value cannot be computed):
+//! ```json
+//! { "schema": "ras.eval/1",
+//!   "prediction": "/path/pred", "ground_truth": "/path/scene",
+//!   "options": { EvalOptions },
+//!   "textual": {
+//!     "gt_categories": 8, "category_recall": 0.875, "categories_found": [..], "categories_missed": [..],
+//!     "instances": { "matched": 6, "predicted": 8, "ground_truth": 8, "precision": .., "recall": .., "f1": .. },
+//!     "instances_unaligned": { same },
+//!     "matches": [ { "pred_id": 1, "pred_label": "work desk", "gt_id": 3, "gt_label": "desk", "distance": 0.12 } ],
+//!     "discovery": { "source": "categories.rasv", "names": 9, "distinct_concepts": 9, "recall": ..,
+//!                    "srr": 0.0, "dgr": 1.125, "queries": 20, "concepts_per_query": 0.45 },
+//!     "match_threshold": "centre distance < max(0.5, half GT bbox diagonal), label or synonym equal" },
+//!   "geometric": {
+//!     "scene": { "aligned": M, "unaligned": M, "samples": 200000, "sampling_floor": 0.0016, "threshold": 0.05 },
+//!     "per_object": [ { "pred_id": 1, "gt_id": 3, "label": "desk", "metrics": M, "sampling_floor": .. } ],
+//!     "per_object_mean": M | null }
+//!     // M = { "accuracy", "completeness", "chamfer", "precision", "recall", "fscore", "normal_consistency" }
+//!   "visual": { "available": true, "views": [0, 10, ..], "width": 160, "height": 120,
+//!               "psnr": .., "ssim": .., "psnr_unaligned": .., "ssim_unaligned": ..,
+//!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured)" },
+//!   "physical": { see physical.rs },
+//!   "alignment": { "method": "umeyama+icp", "transform": { "scale", "rotation_xyzw", "translation", "matrix" },
+//!                  "centre_matches": 6, "umeyama_accepted": true, "icp_accepted": true, "icp_iterations": 12,
+//!                  "icp_rmse": .., "chamfer_identity": .., "chamfer_final": .., "notes": [..] },
+//!   "timings": { "graph": "graphs/replicate.yaml", "status": "ok", "total_seconds": 22.3,
+//!                "per_node_type": { "asset.generate": { "runs": 8, "seconds": 3.1, "compute_seconds": 3.1 } } } | null,
+//!   "eval_seconds": 1.9 }
+//! ```
+//! `compute_seconds` counts a cached node at its original compute time (`saved_seconds`), so a
+//! warm-cache rerun still reports what the method costs.
+
+use std::collections::BTreeMap;
+
+use ras_scene::Sim3;
+use serde::Serialize;
+
+use crate::align::AlignmentReport;
+use crate::geometric::{ObjectGeometry, SceneGeometry};
+use crate::options::EvalOptions;
+use crate::physical::PhysicalReport;
+use crate::prediction::RunFile;
+use crate::textual::{DiscoveryScores, InstanceScores};
+use crate::visual::VisualReport;
+use ras_geometry::metrics::GeometryMetrics;
+
+pub const SCHEMA: &str = "ras.eval/1";
+
+/// A similarity as written in reports (same layout as `scene.json` poses).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PoseOut {
+    pub scale: f64,
+    pub rotation_xyzw: [f64; 4],
+    pub translation: [f64; 3],
+    /// Row-major 4×4.
+    pub matrix: [[f64; 4]; 4],
+}
+
+impl From<&Sim3> for PoseOut {
+    fn from(p: &Sim3) -> Self {
+        let q = p.rotation.coords;
+        let m = p.to_matrix();
+        let mut matrix = [[0.0; 4]; 4];
+        for (r, row) in matrix.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = m[(r, c)];
+            }
+        }
+        PoseOut {
+            scale: p.scale,
+            rotation_xyzw: [q.x, q.y, q.z, q.w],
+            translation: [p.translation.x, p.translation.y, p.translation.z],
+            matrix,
+        }
+    }
+}
+
+/// One accepted instance match.
+#[derive(Clone, Debug, Serialize)]
+pub struct MatchOut {
+    pub pred_id: u64,
+    pub pred_label: String,
+    pub gt_id: u32,
+    pub gt_label: String,
+    pub distance: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TextualReport {
+    pub gt_categories: usize,
+    pub category_recall: f64,
+    pub categories_found: Vec<String>,
+    pub categories_missed: Vec<String>,
+    pub instances: InstanceScores,
+    pub instances_unaligned: InstanceScores,
+    pub matches: Vec<MatchOut>,
+    pub discovery: DiscoveryScores,
+    pub match_threshold: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct GeometricReport {
+    pub scene: SceneGeometry,
+    pub per_object: Vec<ObjectGeometry>,
+    pub per_object_mean: Option<GeometryMetrics>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct NodeTypeTime {
+    pub runs: usize,
+    /// Wall seconds the run spent (cache lookups count as their lookup time).
+    pub seconds: f64,
+    /// Seconds with cached nodes counted at their original compute time.
+    pub compute_seconds: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Timings {
+    pub graph: String,
+    pub status: String,
+    pub total_seconds: f64,
+    pub per_node_type: BTreeMap<String, NodeTypeTime>,
+}
+
+impl From<&RunFile> for Timings {
+    fn from(r: &RunFile) -> Self {
+        let mut per: BTreeMap<String, NodeTypeTime> = BTreeMap::new();
+        for n in &r.nodes {
+            let e = per.entry(n.type_name.clone()).or_default();
+            e.runs += 1;
+            let s = if n.seconds.is_finite() {
+                n.seconds
+            } else {
+                0.0
+            };
+            e.seconds += s;
+            e.compute_seconds += if n.status == "cached" {
+                n.saved_seconds.filter(|v| v.is_finite()).unwrap_or(s)
+            } else {
+                s
+            };
+        }
+        Timings {
+            graph: r.graph.clone(),
+            status: r.status.clone(),
+            total_seconds: r.seconds,
+            per_node_type: per,
+        }
+    }
+}
+
+/// The whole evaluation of one prediction (serialise with `serde_json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub schema: String,
+    pub prediction: String,
+    pub ground_truth: String,
+    pub options: EvalOptions,
+    pub textual: TextualReport,
+    pub geometric: GeometricReport,
+    pub visual: VisualReport,
+    pub physical: PhysicalReport,
+    pub alignment: AlignmentReport,
+    pub timings: Option<Timings>,
+    pub eval_seconds: f64,
+}
