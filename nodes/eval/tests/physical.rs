@@ -1,0 +1,137 @@
+//! Plausibility checks on crafted scenes with known answers.
+
+use nalgebra::{Point3, Vector3};
+use ras_eval::physical::{bbox_overlap_depth, evaluate_physical, PhysObject, PhysicalOptions};
+use ras_eval::prediction::{PredRelation, Wall};
+use ras_eval::sampling::sample_meshes;
+use ras_scene::{Mesh, Sim3};
+
+/// Axis-aligned box mesh [lo, hi] with outward (counter-clockwise) winding.
+fn cuboid(lo: [f32; 3], hi: [f32; 3]) -> Mesh {
+    let p = |i: usize| {
+        [
+            if i & 1 == 0 { lo[0] } else { hi[0] },
+            if i & 2 == 0 { lo[1] } else { hi[1] },
+            if i & 4 == 0 { lo[2] } else { hi[2] },
+        ]
+    };
+    Mesh {
+        positions: (0..8).map(p).collect(),
+        indices: vec![
+            [0, 2, 1],
+            [1, 2, 3], // z-
+            [4, 5, 6],
+            [5, 7, 6], // z+
+            [0, 1, 4],
+            [1, 5, 4], // y-
+            [2, 6, 3],
+            [3, 6, 7], // y+
+            [0, 4, 2],
+            [2, 4, 6], // x-
+            [1, 3, 5],
+            [3, 7, 5], // x+
+        ],
+        ..Mesh::default()
+    }
+}
+
+fn object(id: u64, lo: [f32; 3], hi: [f32; 3]) -> PhysObject {
+    let m = cuboid(lo, hi);
+    let samples = sample_meshes(std::slice::from_ref(&m), 20_000, id).unwrap();
+    let (a, b) = m.bounds().unwrap();
+    PhysObject {
+        id,
+        label: format!("box{id}"),
+        pose: Sim3::identity(),
+        canonical_min: a.map(f64::from),
+        canonical_max: b.map(f64::from),
+        min: a.map(f64::from),
+        max: b.map(f64::from),
+        samples,
+        vertices: m
+            .positions
+            .iter()
+            .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+            .collect(),
+    }
+}
+
+fn supported(object: u64, target: Option<u64>) -> PredRelation {
+    PredRelation {
+        object,
+        relation: "supported_by".into(),
+        target_object: target,
+        target: if target.is_some() {
+            "table".into()
+        } else {
+            "floor".into()
+        },
+    }
+}
+
+#[test]
+fn crafted_floating_and_penetrating_objects() {
+    // Table 1 m³ on the floor; box 2 floats 0.1 m above the table; box 3 on the floor
+    // penetrates the table by 0.2 m along x; box 4 sinks 0.05 m through the floor and 0.3 m
+    // through the wall x >= -2.
+    let objs = vec![
+        object(1, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]),
+        object(2, [0.2, 0.2, 1.1], [0.6, 0.6, 1.3]),
+        object(3, [0.8, 0.0, 0.0], [1.8, 1.0, 1.0]),
+        object(4, [-2.3, 0.0, -0.05], [-1.5, 0.5, 0.5]),
+    ];
+    let rel = vec![
+        supported(1, None),
+        supported(2, Some(1)),
+        supported(3, None),
+        supported(4, None),
+    ];
+    let walls = vec![Wall {
+        normal: [1.0, 0.0, 0.0],
+        offset: -2.0,
+    }];
+    let r = evaluate_physical(&objs, &rel, &walls, &PhysicalOptions::default());
+    assert!(
+        (r.floating_gap.max - 0.1).abs() < 1e-6,
+        "{:?}",
+        r.support_gaps
+    );
+    assert!((r.floating_gap.mean - 0.1 / 4.0).abs() < 1e-6);
+    assert!((r.sinking_depth.max - 0.05).abs() < 1e-6);
+    assert!((r.floor_penetration.max - 0.05).abs() < 1e-6);
+    assert!((r.wall_penetration.max - 0.3).abs() < 1e-6);
+    // Identity poses leave canonical up (+y) horizontal: 90° from gravity.
+    assert!((r.tilt_degrees.max - 90.0).abs() < 1e-6);
+    // One penetrating pair (1, 3): depth 0.2 m, up to one sample spacing (~1 cm) of noise.
+    assert_eq!(r.penetrating_pairs.len(), 1, "{:?}", r.penetrating_pairs);
+    let p = &r.penetrating_pairs[0];
+    assert_eq!((p.a, p.b), (1, 3));
+    assert!((p.depth - 0.2).abs() < 0.02, "{p:?}");
+    assert!((bbox_overlap_depth(&objs[0], &objs[2]) - 0.2).abs() < 1e-6);
+    // Resting contact (box 2 on the table would be 0 gap) is not penetration.
+    let touching = vec![objs[0].clone(), object(5, [0.2, 0.2, 1.0], [0.6, 0.6, 1.2])];
+    let r = evaluate_physical(
+        &touching,
+        &[supported(5, Some(1))],
+        &[],
+        &PhysicalOptions::default(),
+    );
+    assert!(r.penetrating_pairs.is_empty(), "{:?}", r.penetrating_pairs);
+    assert!(r.floating_gap.max.abs() < 1e-6);
+}
+
+#[test]
+fn tilt_of_a_rotated_upright_object() {
+    let mut o = object(1, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+    // Canonical up is +y; a pose mapping y to z is upright, 10° more is tilted by 10°.
+    let upright = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 90f64.to_radians());
+    let extra = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 10f64.to_radians());
+    o.pose = Sim3::new(1.0, extra * upright, Vector3::zeros());
+    let r = evaluate_physical(
+        &[o],
+        &[supported(1, None)],
+        &[],
+        &PhysicalOptions::default(),
+    );
+    assert!((r.tilt_degrees.max - 10.0).abs() < 1e-6, "{:?}", r.tilts);
+}
