@@ -57,10 +57,10 @@ impl Default for RenderMatchOptimize {
 }
 
 /// One alignment view: geometry slot, frame, real mask.
-struct AlignView {
-    slot: usize,
-    frame: usize,
-    mask: ras_scene::Mask,
+pub struct AlignView {
+    pub slot: usize,
+    pub frame: usize,
+    pub mask: ras_scene::Mask,
 }
 
 fn diag(mesh: &Mesh, pose: &Sim3) -> f64 {
@@ -70,7 +70,8 @@ fn diag(mesh: &Mesh, pose: &Sim3) -> f64 {
     d * pose.scale
 }
 
-fn mean_iou(
+/// Renders the asset at `pose` in every view; mean mask IoU against the real masks.
+pub fn mean_iou(
     r: &Renderer,
     handle: &ras_render::MeshHandle,
     pose: &Sim3,
@@ -226,36 +227,11 @@ impl Node for RenderMatchOptimize {
                             ),
                             (None, None) => Vec::new(),
                         };
-                        for m in matches {
-                            let (px, py) = (m.a[0].floor() as u32, m.a[1].floor() as u32);
-                            let (qx, qy) = (m.b[0].floor() as u32, m.b[1].floor() as u32);
-                            if px >= out.depth.width || py >= out.depth.height {
-                                continue;
-                            }
-                            let (Some(real), dq) = (g.lift(v.slot, px, py), out.depth.get(qx, qy))
-                            else {
-                                continue;
-                            };
-                            if dq <= 0.0 {
-                                continue;
-                            }
-                            src.push(cam.unproject(m.b[0] as f64, m.b[1] as f64, dq as f64));
-                            dst.push(real);
-                        }
+                        lift_matches(cam, &g.depth[v.slot], &out.depth, &matches, &mut src, &mut dst);
                     }
-                    if src.len() < 6 {
-                        break;
-                    }
-                    let params = RobustParams {
-                        inlier_threshold: ctx.params.f64("inlier_fraction")?
-                            * diag(&asset.mesh, &current),
-                        seed: i as u64,
-                        ..RobustParams::default()
-                    };
-                    let Ok(fit) = robust_umeyama(&src, &dst, &params) else {
-                        break;
-                    };
-                    current = fit.transform.compose(&current);
+                    let threshold = ctx.params.f64("inlier_fraction")? * diag(&asset.mesh, &current);
+                    let Some(next) = solve_update(&src, &dst, &current, threshold, i as u64) else { break };
+                    current = next;
                     let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g, want_rgb)?;
                     poses.push(current);
                     ious.push(iou);
@@ -279,4 +255,40 @@ impl Node for RenderMatchOptimize {
         };
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }
+}
+
+/// Lifts matches to 3D pairs: the real pixel with the real depth (`src` gets the rendered side,
+/// `dst` the real side), both through the view's camera into world space. Matches whose depth
+/// is missing on either side are dropped.
+pub fn lift_matches(
+    cam: &ras_scene::Camera,
+    real_depth: &ras_scene::FloatMap,
+    rendered_depth: &ras_scene::FloatMap,
+    matches: &[PixelMatch],
+    src: &mut Vec<nalgebra::Point3<f64>>,
+    dst: &mut Vec<nalgebra::Point3<f64>>,
+) {
+    for m in matches {
+        let (px, py) = (m.a[0].floor() as u32, m.a[1].floor() as u32);
+        let (qx, qy) = (m.b[0].floor() as u32, m.b[1].floor() as u32);
+        if px >= real_depth.width || py >= real_depth.height || qx >= rendered_depth.width || qy >= rendered_depth.height {
+            continue;
+        }
+        let (dp, dq) = (real_depth.get(px, py), rendered_depth.get(qx, qy));
+        if !(dp > 0.0 && dp.is_finite() && dq > 0.0) {
+            continue;
+        }
+        src.push(cam.unproject(m.b[0] as f64, m.b[1] as f64, dq as f64));
+        dst.push(cam.unproject(px as f64 + 0.5, py as f64 + 0.5, dp as f64));
+    }
+}
+
+/// One Umeyama step: the similarity taking rendered points onto real ones (robust to outlier
+/// matches), composed onto the current pose. `None` when too few matches survive.
+pub fn solve_update(src: &[nalgebra::Point3<f64>], dst: &[nalgebra::Point3<f64>], current: &Sim3, threshold: f64, seed: u64) -> Option<Sim3> {
+    if src.len() < 6 {
+        return None;
+    }
+    let params = RobustParams { inlier_threshold: threshold, seed, ..RobustParams::default() };
+    robust_umeyama(src, dst, &params).ok().map(|fit| fit.transform.compose(current))
 }
