@@ -135,3 +135,24 @@ fn tilt_of_a_rotated_upright_object() {
     );
     assert!((r.tilt_degrees.max - 10.0).abs() < 1e-6, "{:?}", r.tilts);
 }
+
+#[cfg(feature = "physics")]
+#[test]
+fn settle_test_moves_a_floating_box_by_its_gap() {
+    use ras_eval::settle::settle;
+    // Canonical y-up box pose: rotate +y to +z so the bbox is the posed box.
+    let upright = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 90f64.to_radians());
+    let mut resting = object(1, [-0.25, 0.0, -0.25], [0.25, 0.5, 0.25]);
+    resting.pose = Sim3::new(1.0, upright, Vector3::new(0.0, 0.0, 0.0));
+    let mut floating = resting.clone();
+    floating.id = 2;
+    floating.pose = Sim3::new(1.0, upright, Vector3::new(3.0, 0.0, 0.4));
+    let opts = PhysicalOptions {
+        settle_seconds: 1.5,
+        ..PhysicalOptions::default()
+    };
+    let r = settle(&[resting.clone()], &[], &opts);
+    assert!(r.available && r.displacement.max < 0.01, "{r:?}");
+    let r = settle(&[resting, floating], &[], &opts);
+    assert!((r.displacement.max - 0.4).abs() < 0.03, "{r:?}");
+}
