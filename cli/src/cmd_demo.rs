@@ -13,7 +13,8 @@ configs/synthetic.yaml. No model weights are needed: the simulated backends read
 ground truth and add the errors real models make (they are simulations, documented as such).
 
 OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (prediction | ground truth)
-and run.json; the scene itself is written to OUT/input-scene.";
+run.json and report.json (the C3DR metrics against the scene's ground truth, schema
+ras.eval/1); the scene itself is written to OUT/input-scene.";
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -67,7 +68,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             s
         }
     };
-    cmd_run::run(cmd_run::RunArgs {
+    let code = cmd_run::run(cmd_run::RunArgs {
         graph: root.join("graphs/replicate.yaml"),
         inputs: vec![format!("video={}", scene.display())],
         out: a.out.clone(),
@@ -78,5 +79,20 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         jobs: None,
         quiet: a.quiet,
         plugins: Default::default(),
-    })
+    })?;
+    // The C3DR metrics of this run against the scene's ground truth.
+    let report = ras_eval::evaluate(&a.out, &scene, &ras_eval::EvalOptions::default())
+        .context("evaluating the demo reconstruction")?;
+    crate::cmd_eval::write_report(&report, &a.out.join("report.json"))?;
+    if !a.quiet {
+        eprint!(
+            "{}",
+            ras_eval::markdown_table(&[("replicate".to_string(), report)])
+        );
+        eprintln!(
+            "wrote {}/{{scene.glb, scene.json, objects/, previews/, report.json, run.json}}",
+            a.out.display()
+        );
+    }
+    Ok(code)
 }

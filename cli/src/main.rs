@@ -2,6 +2,7 @@
 
 mod cmd_cache;
 mod cmd_demo;
+mod cmd_eval;
 mod cmd_graph;
 mod cmd_models;
 mod cmd_plugins;
@@ -69,6 +70,12 @@ enum Command {
     /// Generate a C3DR-Synth benchmark scene with full ground truth.
     #[command(long_about = cmd_synth::LONG_ABOUT)]
     Synth(cmd_synth::SynthArgs),
+    /// Score a reconstruction against C3DR-Synth ground truth.
+    #[command(long_about = cmd_eval::EVAL_ABOUT)]
+    Eval(cmd_eval::EvalArgs),
+    /// Full-vs-ablation tables on synthetic scenes.
+    #[command(subcommand)]
+    Bench(cmd_eval::BenchCmd),
     /// Run a pipeline graph.
     #[command(long_about = cmd_run::LONG_ABOUT)]
     Run(cmd_run::RunArgs),
@@ -112,6 +119,8 @@ fn main() -> std::process::ExitCode {
     let result = match cli.cmd {
         Command::Demo(a) => cmd_demo::run(a),
         Command::Synth(a) => cmd_synth::run(a),
+        Command::Eval(a) => cmd_eval::run(a),
+        Command::Bench(c) => cmd_eval::bench(c),
         Command::Run(a) => cmd_run::run(a),
         Command::Graph(c) => cmd_graph::run(c),
         Command::Cache(c) => cmd_cache::run(c),
