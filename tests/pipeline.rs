@@ -133,6 +133,17 @@ fn full_graph_reconstructs_most_objects_with_valid_exports() {
         .iter()
         .any(|r| r["relation"] == "supported_by"));
     assert!(f.full.join("previews/view0.png").exists());
+    let prov = &pred["provenance"];
+    assert_eq!(
+        prov["graph_hash"].as_str().map(str::len),
+        Some(64),
+        "{prov}"
+    );
+    assert_eq!(prov["nodes"]["align.render_match_optimize"]["version"], "1");
+    assert_eq!(
+        prov["backends"]["vlm"]["backend"], "sim",
+        "provenance names the (simulated) backends"
+    );
     // glTF 2.0 that validates (Khronos validator, installed by scripts/setup).
     let dir = std::env::var("GLTF_VALIDATOR_DIR").unwrap_or_else(|_| {
         root()

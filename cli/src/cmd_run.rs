@@ -69,8 +69,17 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         cfg.resources.cpu = j.max(1);
     }
     let reg = common::registry(&a.plugins, &cfg)?;
-    let ov = common::overrides(&cfg, &a.sets)?;
+    let mut ov = common::overrides(&cfg, &a.sets)?;
     let plan = common::graph(&a.graph, &reg, &ov)?;
+    // Exporters record provenance (graph hash, node versions, backends) through their
+    // `provenance` param, so it is part of their cache key like any other input.
+    let plan = match provenance_overrides(&plan, &cfg) {
+        extra if extra.is_empty() => plan,
+        extra => {
+            ov.0.extend(extra);
+            common::graph(&a.graph, &reg, &ov)?
+        }
+    };
     let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
@@ -138,6 +147,40 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         RunStatus::Failed => ExitCode::from(2),
         RunStatus::Interrupted => ExitCode::from(130),
     })
+}
+
+/// `--set`-style overrides giving every root-level `export.*` node with a `provenance` param
+/// the run's provenance.
+fn provenance_overrides(
+    plan: &ras_engine::Plan,
+    cfg: &ras_engine::Config,
+) -> BTreeMap<String, serde_json::Value> {
+    use ras_engine::graph::{PlanKind, Scope};
+    fn collect(s: &Scope, out: &mut BTreeMap<String, serde_json::Value>) {
+        for n in &s.nodes {
+            match &n.kind {
+                PlanKind::Task { type_name, reg, .. } => {
+                    out.insert(type_name.clone(), serde_json::json!({ "version": reg.manifest().version, "build": reg.build_id }));
+                }
+                PlanKind::Map { scope, .. } => collect(scope, out),
+            }
+        }
+    }
+    let mut nodes = BTreeMap::new();
+    collect(&plan.root, &mut nodes);
+    let provenance = serde_json::json!({
+        "graph": plan.file.display().to_string(),
+        "graph_hash": plan.graph_hash.to_hex(),
+        "ras_version": env!("CARGO_PKG_VERSION"),
+        "nodes": nodes,
+        "backends": cfg.backends,
+    });
+    plan.root
+        .nodes
+        .iter()
+        .filter(|n| matches!(&n.kind, PlanKind::Task { reg, .. } if reg.manifest().params.iter().any(|p| p.name == "provenance") && reg.manifest().type_name.starts_with("export.")))
+        .map(|n| (format!("{}.provenance", n.id), provenance.clone()))
+        .collect()
 }
 
 /// Binds `--input` arguments to the graph's declared inputs.

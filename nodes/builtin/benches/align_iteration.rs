@@ -14,13 +14,23 @@ use ras_scene::Sim3;
 
 fn bench(c: &mut Criterion) {
     let r = Renderer::new().expect("renderer (set XDG_RUNTIME_DIR and install lavapipe)");
-    let mesh = ras_render::demo::subdivided_box([-0.4, -0.3, 0.0], [0.4, 0.3, 0.9], 12, [0.6, 0.5, 0.4]);
+    let mesh =
+        ras_render::demo::subdivided_box([-0.4, -0.3, 0.0], [0.4, 0.3, 0.9], 12, [0.6, 0.5, 0.4]);
     let cams = ras_render::demo::orbit_cameras(7, 518, 518);
     let truth = Sim3::new(1.0, UnitQuaternion::identity(), Vector3::new(0.0, 0.0, 0.2));
-    let current = Sim3::new(1.08, UnitQuaternion::from_euler_angles(0.05, -0.04, 0.12), Vector3::new(0.06, -0.05, 0.22));
+    let current = Sim3::new(
+        1.08,
+        UnitQuaternion::from_euler_angles(0.05, -0.04, 0.12),
+        Vector3::new(0.06, -0.05, 0.22),
+    );
     let handle = r.upload(&mesh).unwrap();
-    let opts = RenderOptions { want_rgb: false, ..RenderOptions::default() };
-    let real = r.render_handles(&[(handle.clone(), truth, 1)], &cams, &opts).unwrap();
+    let opts = RenderOptions {
+        want_rgb: false,
+        ..RenderOptions::default()
+    };
+    let real = r
+        .render_handles(&[(handle.clone(), truth, 1)], &cams, &opts)
+        .unwrap();
     let g = Geometry {
         frames: (0..7).collect(),
         cameras: cams.clone(),
@@ -28,13 +38,38 @@ fn bench(c: &mut Criterion) {
         confidence: real.iter().map(|o| o.depth.clone()).collect(),
         backend: "bench".into(),
     };
-    let views: Vec<AlignView> = real.iter().enumerate().map(|(i, o)| AlignView { slot: i, frame: i, mask: o.mask(1) }).collect();
-    let rendered = r.render_handles(&[(handle.clone(), current, 1)], &cams, &opts).unwrap();
+    let views: Vec<AlignView> = real
+        .iter()
+        .enumerate()
+        .map(|(i, o)| AlignView {
+            slot: i,
+            frame: i,
+            mask: o.mask(1),
+        })
+        .collect();
+    let rendered = r
+        .render_handles(&[(handle.clone(), current, 1)], &cams, &opts)
+        .unwrap();
     let mut rng = ras_nodes::sim::rng(0, "bench");
     let cfg = SimMatcherConfig::default();
-    let matches: Vec<_> = (0..7).map(|i| simulate(&cfg, &cams[i], &g.depth[i], &rendered[i].depth, &current, &truth, &mut rng)).collect();
+    let matches: Vec<_> = (0..7)
+        .map(|i| {
+            simulate(
+                &cfg,
+                &cams[i],
+                &g.depth[i],
+                &rendered[i].depth,
+                &current,
+                &truth,
+                &mut rng,
+            )
+        })
+        .collect();
     let n: usize = matches.iter().map(Vec::len).sum();
-    eprintln!("align_iteration: {n} matches over 7 views on {}", r.adapter_info());
+    eprintln!(
+        "align_iteration: {n} matches over 7 views on {}",
+        r.adapter_info()
+    );
     let mut group = c.benchmark_group("align");
     group.sample_size(20);
     group.bench_function("iteration_7_views_518", |b| {
@@ -42,7 +77,14 @@ fn bench(c: &mut Criterion) {
             let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g, false).unwrap();
             let (mut src, mut dst) = (Vec::new(), Vec::new());
             for (i, out) in outs.iter().enumerate() {
-                lift_matches(&cams[i], &g.depth[i], &out.depth, &matches[i], &mut src, &mut dst);
+                lift_matches(
+                    &cams[i],
+                    &g.depth[i],
+                    &out.depth,
+                    &matches[i],
+                    &mut src,
+                    &mut dst,
+                );
             }
             let next = solve_update(&src, &dst, &current, 0.03, 0).expect("enough matches");
             (iou, next)

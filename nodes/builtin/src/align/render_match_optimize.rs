@@ -227,10 +227,20 @@ impl Node for RenderMatchOptimize {
                             ),
                             (None, None) => Vec::new(),
                         };
-                        lift_matches(cam, &g.depth[v.slot], &out.depth, &matches, &mut src, &mut dst);
+                        lift_matches(
+                            cam,
+                            &g.depth[v.slot],
+                            &out.depth,
+                            &matches,
+                            &mut src,
+                            &mut dst,
+                        );
                     }
-                    let threshold = ctx.params.f64("inlier_fraction")? * diag(&asset.mesh, &current);
-                    let Some(next) = solve_update(&src, &dst, &current, threshold, i as u64) else { break };
+                    let threshold =
+                        ctx.params.f64("inlier_fraction")? * diag(&asset.mesh, &current);
+                    let Some(next) = solve_update(&src, &dst, &current, threshold, i as u64) else {
+                        break;
+                    };
                     current = next;
                     let (iou, outs) = mean_iou(&r, &handle, &current, &views, &g, want_rgb)?;
                     poses.push(current);
@@ -271,7 +281,11 @@ pub fn lift_matches(
     for m in matches {
         let (px, py) = (m.a[0].floor() as u32, m.a[1].floor() as u32);
         let (qx, qy) = (m.b[0].floor() as u32, m.b[1].floor() as u32);
-        if px >= real_depth.width || py >= real_depth.height || qx >= rendered_depth.width || qy >= rendered_depth.height {
+        if px >= real_depth.width
+            || py >= real_depth.height
+            || qx >= rendered_depth.width
+            || qy >= rendered_depth.height
+        {
             continue;
         }
         let (dp, dq) = (real_depth.get(px, py), rendered_depth.get(qx, qy));
@@ -285,10 +299,22 @@ pub fn lift_matches(
 
 /// One Umeyama step: the similarity taking rendered points onto real ones (robust to outlier
 /// matches), composed onto the current pose. `None` when too few matches survive.
-pub fn solve_update(src: &[nalgebra::Point3<f64>], dst: &[nalgebra::Point3<f64>], current: &Sim3, threshold: f64, seed: u64) -> Option<Sim3> {
+pub fn solve_update(
+    src: &[nalgebra::Point3<f64>],
+    dst: &[nalgebra::Point3<f64>],
+    current: &Sim3,
+    threshold: f64,
+    seed: u64,
+) -> Option<Sim3> {
     if src.len() < 6 {
         return None;
     }
-    let params = RobustParams { inlier_threshold: threshold, seed, ..RobustParams::default() };
-    robust_umeyama(src, dst, &params).ok().map(|fit| fit.transform.compose(current))
+    let params = RobustParams {
+        inlier_threshold: threshold,
+        seed,
+        ..RobustParams::default()
+    };
+    robust_umeyama(src, dst, &params)
+        .ok()
+        .map(|fit| fit.transform.compose(current))
 }

@@ -4,7 +4,8 @@
 //! Backend `sim` (C3DR-Synth default) returns the ground-truth canonical mesh of the object the
 //! view's mask covers, with SAM3D-like layout errors: translation noise proportional to the
 //! object's size, rotation noise, log-normal scale error, and optional vertex jitter (shape
-//! degradation). A mask over nothing known fails, as a hallucinated instance should.
+//! degradation), all growing as the conditioning view shows less of the object. A mask over
+//! nothing known fails, as a hallucinated instance should.
 
 use std::collections::HashMap;
 
@@ -54,6 +55,9 @@ struct SimAssetConfig {
     scale_error: f64,
     /// Vertex jitter as a fraction of the bbox diagonal (0 = exact shape).
     shape_noise: f64,
+    /// How strongly errors grow as the view shows less of the object: all errors are scaled
+    /// by `1 + view_sensitivity * (0.5 - f)`, f = lifted visible area / half the surface area.
+    view_sensitivity: f64,
 }
 
 impl Default for SimAssetConfig {
@@ -64,6 +68,7 @@ impl Default for SimAssetConfig {
             rotation_error_deg: 8.0,
             scale_error: 0.1,
             shape_noise: 0.0,
+            view_sensitivity: 1.0,
         }
     }
 }
@@ -75,7 +80,7 @@ impl Node for Generate {
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let frames: Frames = input(inputs, "frames")?;
-        let _g: Geometry = input(inputs, "geometry")?;
+        let g: Geometry = input(inputs, "geometry")?;
         let view: View = input(inputs, "view")?;
         match backend_name(ctx.backend).as_str() {
             "sim" => {}
@@ -146,8 +151,30 @@ impl Node for Generate {
             ctx.params.i64("seed")? as u64,
             &format!("asset/{gid}/{}", view.frame),
         );
+        // Single-view generators do better the more of the object they see: errors scale
+        // with how much of the surface the conditioning view lifts (half the surface = a
+        // fully informative view).
+        let seen = g
+            .slot(view.frame)
+            .and_then(|s| {
+                ras_geometry::view_select::lifted_surface_area(
+                    &view.mask.to_mask(),
+                    &g.depth[s],
+                    &g.cameras[s].intrinsics,
+                    0.05,
+                )
+                .ok()
+            })
+            .unwrap_or(0.0);
+        let surface = scene.meshes[k].area() * (gt.pose.scale * world.scale).powi(2);
+        let fraction = if surface > 0.0 {
+            (seen / (0.5 * surface)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let m = (1.0 + cfg.view_sensitivity * (0.5 - fraction)).max(0.0);
         if cfg.shape_noise > 0.0 {
-            let j = cfg.shape_noise * diag / (gt.pose.scale * world.scale);
+            let j = m * cfg.shape_noise * diag / (gt.pose.scale * world.scale);
             for p in &mut mesh.positions {
                 for c in p.iter_mut() {
                     *c += (j * sim::gaussian(&mut rng)) as f32;
@@ -155,8 +182,8 @@ impl Node for Generate {
             }
         }
         let err = Sim3::new(
-            (cfg.scale_error * sim::gaussian(&mut rng)).exp(),
-            sim::small_rotation(&mut rng, cfg.rotation_error_deg),
+            (m * cfg.scale_error * sim::gaussian(&mut rng)).exp(),
+            sim::small_rotation(&mut rng, m * cfg.rotation_error_deg),
             Vector3::zeros(),
         );
         let mut t0 = world.compose(&gt_pose).compose(&err);
@@ -164,7 +191,7 @@ impl Node for Generate {
             sim::gaussian(&mut rng),
             sim::gaussian(&mut rng),
             sim::gaussian(&mut rng),
-        ) * (cfg.translation_error * diag / 3f64.sqrt());
+        ) * (m * cfg.translation_error * diag / 3f64.sqrt());
         let asset = Asset {
             id: view.instance,
             label: view.label.clone(),

@@ -7,8 +7,9 @@
 //! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
 //!   the wall; `embedded_in` wall: the same, centred on the wall plane.
 //!
-//! After the rules, siblings on one supporter that interpenetrate are pushed apart along the
-//! axis of least overlap. `enabled: false` is the no-refinement ablation (objects are only
+//! After the rules, items resting on the same object whose boxes interpenetrate are pushed
+//! apart along the axis of least overlap (floor furniture is left to alignment: its boxes are
+//! poor proxies for concave shapes). `enabled: false` is the no-refinement ablation (objects are only
 //! expressed in the room frame).
 
 use std::collections::HashMap;
@@ -214,7 +215,7 @@ pub fn refine(
     }
 }
 
-/// Pushes apart objects with the same supporter whose boxes overlap.
+/// Pushes apart objects resting on the same supporting object whose boxes overlap.
 fn separate_siblings(objects: &mut [Object], rel: &HashMap<usize, &crate::data::Relation>) {
     let support = |o: &Object| {
         rel.get(&o.id)
@@ -226,7 +227,11 @@ fn separate_siblings(objects: &mut [Object], rel: &HashMap<usize, &crate::data::
         for i in 0..objects.len() {
             for j in i + 1..objects.len() {
                 let (si, sj) = (support(&objects[i]), support(&objects[j]));
-                if si.is_none() || si != sj {
+                // Only items resting on another object (cups, books on a desk): for those a box
+                // is a fair stand-in for the solid. Floor furniture is concave (a chair tucked
+                // under a desk overlaps its box without touching it), so boxes would push
+                // correctly aligned furniture apart.
+                if si.is_none() || si != sj || si == Some(None) {
                     continue;
                 }
                 let (a0, a1) = posed_bounds(&objects[i].mesh, &objects[i].pose);

@@ -42,6 +42,28 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
+/// Positions of the two walls along one axis. An extreme percentile alone is biased outwards
+/// by depth noise (the noisiest wall points are the most extreme), so each wall is the median of
+/// the points in a band just inside that percentile: the wall's own slab of points.
+fn wall_pair(v: &mut [f64]) -> (f64, f64) {
+    let lo = percentile(v, 0.01);
+    let hi = percentile(v, 0.99);
+    let band = 0.04 * (hi - lo);
+    let mut near_lo: Vec<f64> = v.iter().copied().filter(|x| *x <= lo + band).collect();
+    let mut near_hi: Vec<f64> = v.iter().copied().filter(|x| *x >= hi - band).collect();
+    let a = if near_lo.is_empty() {
+        lo
+    } else {
+        percentile(&mut near_lo, 0.5)
+    };
+    let b = if near_hi.is_empty() {
+        hi
+    } else {
+        percentile(&mut near_hi, 0.5)
+    };
+    (a, b)
+}
+
 pub fn estimate(g: &Geometry, stride: u32, camera_height: f64) -> Result<Room, NodeError> {
     let mut pts: Vec<Point3<f64>> = Vec::new();
     for s in 0..g.frames.len() {
@@ -136,8 +158,8 @@ pub fn estimate(g: &Geometry, stride: u32, camera_height: f64) -> Result<Room, N
     ));
     let mut xs: Vec<f64> = pts.iter().map(|p| p.coords.dot(&ax)).collect();
     let mut ys: Vec<f64> = pts.iter().map(|p| p.coords.dot(&ay)).collect();
-    let (x0, x1) = (percentile(&mut xs, 0.01), percentile(&mut xs.clone(), 0.99));
-    let (y0, y1) = (percentile(&mut ys, 0.01), percentile(&mut ys.clone(), 0.99));
+    let (x0, x1) = wall_pair(&mut xs);
+    let (y0, y1) = wall_pair(&mut ys);
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let mut cam_h: Vec<f64> = g
         .cameras

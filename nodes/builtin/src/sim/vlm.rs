@@ -117,22 +117,29 @@ impl SimVlm {
                             .to_vec()
                     })
                     .collect();
-                let (best, same) = self
+                let mut scores: Vec<(usize, usize)> = self
                     .probes
                     .iter()
                     .enumerate()
                     .map(|(i, pr)| {
                         (
-                            i,
                             pr.chunks(3)
                                 .zip(sample.chunks(3))
                                 .filter(|(a, b)| a == b)
                                 .count(),
+                            i,
                         )
                     })
-                    .max_by_key(|(i, n)| (*n, std::cmp::Reverse(*i)))
+                    .collect();
+                scores.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+                let (same, best) = *scores
+                    .first()
                     .ok_or_else(|| fail("scene has no frames".into()))?;
-                if same < PROBES / 2 {
+                let runner_up = scores.get(1).map(|s| s.0).unwrap_or(0);
+                // A highlight may cover most of the image (a close-up of a large object), so
+                // the test is relative: the frame must explain clearly more probes than any
+                // other frame does.
+                if same < PROBES / 20 || same * 2 < runner_up * 3 {
                     return Err(fail("image is not a frame of the simulated scene".into()));
                 }
                 best

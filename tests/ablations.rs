@@ -1,0 +1,185 @@
+//! The paper's ablations on a small C3DR-Synth scene (fixed seeds, simulated backends): the full
+//! graph beats each ablation on the metric the paper says that ablation hurts (Stage 3's
+//! view-selection gain is the exception, see below).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value as Json;
+
+fn ras() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ras"));
+    c.env_remove("RAS_PLUGIN_PATH").env_remove("RUST_LOG");
+    c
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn ok(out: Output) -> Output {
+    assert!(
+        out.status.success(),
+        "ras failed: {}\n{}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn f(r: &Json, path: &[&str]) -> f64 {
+    let mut v = r;
+    for p in path {
+        v = &v[*p];
+    }
+    v.as_f64()
+        .unwrap_or_else(|| panic!("{path:?} is not a number in the report"))
+}
+
+#[test]
+fn full_method_beats_each_ablation_where_the_paper_says_it_should() {
+    let t = tempfile::tempdir().unwrap();
+    let scene = t.path().join("scene");
+    ok(ras()
+        .args([
+            "synth",
+            "--seed",
+            "2",
+            "--frames",
+            "90",
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--no-video",
+            "--out",
+        ])
+        .arg(&scene)
+        .output()
+        .unwrap());
+    let cache = t.path().join("cache");
+    let mut reports: BTreeMap<String, Json> = BTreeMap::new();
+    let graphs = [
+        "replicate",
+        "single-frame-merge",
+        "global-video",
+        "no-dedup",
+        "max-pixel-view",
+        "no-align",
+        "icp-align",
+        "no-refine",
+        "sg-only-refine",
+    ];
+    for g in graphs {
+        let file = if g == "replicate" {
+            root().join("graphs/replicate.yaml")
+        } else {
+            root().join(format!("graphs/ablations/{g}.yaml"))
+        };
+        let out = t.path().join(g);
+        ok(ras()
+            .arg("run")
+            .arg(&file)
+            .arg("-i")
+            .arg(format!("video={}", scene.display()))
+            .arg("--config")
+            .arg(root().join("configs/synthetic.yaml"))
+            .arg("--cache-dir")
+            .arg(&cache)
+            .arg("-o")
+            .arg(&out)
+            .arg("-q")
+            .output()
+            .unwrap());
+        let report = out.join("report.json");
+        ok(ras()
+            .args(["eval", "--fast", "--pred"])
+            .arg(&out)
+            .arg("--gt")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&report)
+            .output()
+            .unwrap());
+        reports.insert(
+            g.to_string(),
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap(),
+        );
+    }
+    let full = &reports["replicate"];
+    let cd = |r: &Json| f(r, &["geometric", "scene", "aligned", "chamfer"]);
+    let table: Vec<String> = graphs
+        .iter()
+        .map(|g| {
+            let r = &reports[*g];
+            format!(
+                "{g}: rec {:.3} f1 {:.3} srr {:.3} cd {:.4} psnr {:.2} gap {:.4} tilt {:.2}",
+                f(r, &["textual", "category_recall"]),
+                f(r, &["textual", "instances", "f1"]),
+                f(r, &["textual", "discovery", "srr"]),
+                cd(r),
+                f(r, &["visual", "psnr"]),
+                f(r, &["physical", "floating_gap", "max"]),
+                f(r, &["physical", "tilt_degrees", "max"])
+            )
+        })
+        .collect();
+    let table = table.join("\n");
+    // Stage 1: global video inference misses categories; single-frame merging repeats synonyms.
+    assert!(
+        f(&reports["global-video"], &["textual", "category_recall"])
+            < f(full, &["textual", "category_recall"]),
+        "{table}"
+    );
+    assert!(
+        f(
+            &reports["single-frame-merge"],
+            &["textual", "discovery", "srr"]
+        ) > f(full, &["textual", "discovery", "srr"]),
+        "{table}"
+    );
+    // Stage 2: without deduplication, fragments become duplicate instances.
+    assert!(
+        f(&reports["no-dedup"], &["textual", "instances", "f1"])
+            < f(full, &["textual", "instances", "f1"]),
+        "{table}"
+    );
+    // Stage 4: no alignment, or ICP instead of visual alignment, leaves worse geometry.
+    for g in ["no-align", "icp-align"] {
+        assert!(cd(&reports[g]) > cd(full), "{g}\n{table}");
+    }
+    assert!(
+        f(&reports["no-align"], &["visual", "psnr"]) < f(full, &["visual", "psnr"]),
+        "{table}"
+    );
+    // Stage 3 (max-pixel-view) is not asserted: in the simulation the view changes only the
+    // size of the asset generator's pose error, and on this scene the alignment stage absorbs
+    // the difference (see the issue notes for measured tables).
+    // Stage 5: without rules objects float and tilt; scene-graph-only placement keeps tilts.
+    assert!(
+        f(full, &["physical", "floating_gap", "max"]) < 1e-6,
+        "{table}"
+    );
+    assert!(
+        f(full, &["physical", "tilt_degrees", "max"]) < 1e-6,
+        "{table}"
+    );
+    assert!(
+        f(&reports["no-refine"], &["physical", "floating_gap", "max"]) > 1e-4,
+        "{table}"
+    );
+    assert!(
+        f(&reports["no-refine"], &["physical", "tilt_degrees", "max"]) > 0.1,
+        "{table}"
+    );
+    assert!(
+        f(
+            &reports["sg-only-refine"],
+            &["physical", "tilt_degrees", "max"]
+        ) > 0.1,
+        "{table}"
+    );
+    eprintln!("{table}");
+}
