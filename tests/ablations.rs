@@ -2,32 +2,13 @@
 //! graph beats each ablation on the metric the paper says that ablation hurts (Stage 3's
 //! view-selection gain is the exception, see below).
 
+mod common;
+
+use common::{ok, ras, root};
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value as Json;
-
-fn ras() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ras"));
-    c.env_remove("RAS_PLUGIN_PATH").env_remove("RUST_LOG");
-    c
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "ras failed: {}\n{}{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 fn f(r: &Json, path: &[&str]) -> f64 {
     let mut v = r;

@@ -1,32 +1,15 @@
 //! The `ras` binary end to end: runs, resumption after SIGKILL, graph checks, plugins, cache
 //! maintenance.
 
+mod common;
+
+use common::{ok, ras, root};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value as Json;
-
-fn ras() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ras"));
-    c.env_remove("RAS_PLUGIN_PATH").env_remove("RUST_LOG");
-    c
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "ras failed: {}\nstdout:\n{}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 fn run_json(out_dir: &Path) -> Json {
     serde_json::from_slice(&std::fs::read(out_dir.join("run.json")).unwrap()).unwrap()

@@ -2,32 +2,15 @@
 //! graph and two ablations run, export files open in standard tools, alignment improves poses,
 //! refinement leaves supported objects in contact, and reruns are fully cached.
 
+mod common;
+
+use common::{ok, ras, root};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::OnceLock;
 
 use serde_json::Value as Json;
-
-fn ras() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ras"));
-    c.env_remove("RAS_PLUGIN_PATH").env_remove("RUST_LOG");
-    c
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "ras failed: {}\nstdout:\n{}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 struct Fixture {
     _dir: tempfile::TempDir,

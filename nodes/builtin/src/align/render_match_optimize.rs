@@ -11,7 +11,7 @@
 //! `method: icp` (ablation) registers asset surface samples to the instance's lifted points from
 //! the same T0; `method: none` (ablation) keeps T0.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 use ras_backends::PixelMatch;
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
@@ -178,15 +178,7 @@ impl Node for RenderMatchOptimize {
                                 .iter()
                                 .find(|o| o.id == id)
                                 .ok_or_else(|| NodeError::failed("unknown source object"))?;
-                            let q = o.pose.rotation_xyzw;
-                            let gt = Sim3::new(
-                                o.pose.scale,
-                                nalgebra::UnitQuaternion::from_quaternion(
-                                    nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]),
-                                ),
-                                Vector3::from(o.pose.translation),
-                            );
-                            sim::model_world(&scene).compose(&gt)
+                            sim::model_world(&scene).compose(&o.pose.to_sim3())
                         }
                         _ => return Err(NodeError::backend(
                             "match",

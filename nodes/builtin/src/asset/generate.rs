@@ -131,16 +131,7 @@ impl Node for Generate {
             .expect("ids come from the scene");
         let gt = &scene.gt.objects[k];
         let mut mesh = scene.meshes[k].clone();
-        let gt_pose = Sim3::new(
-            gt.pose.scale,
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                gt.pose.rotation_xyzw[3],
-                gt.pose.rotation_xyzw[0],
-                gt.pose.rotation_xyzw[1],
-                gt.pose.rotation_xyzw[2],
-            )),
-            Vector3::from(gt.pose.translation),
-        );
+        let gt_pose = gt.pose.to_sim3();
         let world = sim::model_world(&scene);
         let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
         let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2))

@@ -195,20 +195,7 @@ impl Node for ExportScene {
                         .iter()
                         .map(|&i| s.cameras[scene.camera_frames[i].min(s.cameras.len() - 1)])
                         .collect();
-                    let poses: Vec<Sim3> =
-                        s.gt.objects
-                            .iter()
-                            .map(|o| {
-                                let q = o.pose.rotation_xyzw;
-                                Sim3::new(
-                                    o.pose.scale,
-                                    nalgebra::UnitQuaternion::from_quaternion(
-                                        nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]),
-                                    ),
-                                    nalgebra::Vector3::from(o.pose.translation),
-                                )
-                            })
-                            .collect();
+                    let poses: Vec<Sim3> = s.poses();
                     let gobjs: Vec<RenderObject> = s
                         .meshes
                         .iter()
