@@ -211,7 +211,7 @@ fn cameras_look_at_objects() {
 
 /// Wide sweep (slow-ish): `cargo test -p ras-synth --test physics -- --ignored`.
 #[test]
-#[ignore]
+#[ignore = "wide sweep over 200 seeds per preset, minutes on 2 cores; the default suite checks a sample of seeds; run with --ignored"]
 fn sweep_many_seeds() {
     for seed in 0..200 {
         check(&generate(seed, Preset::Small, &opts()));
