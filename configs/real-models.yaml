@@ -14,9 +14,10 @@ backends:
   # MASt3R exported to ONNX (`img1`, `img2` -> `desc1`, `desc2`); reciprocal NN on a stride-8 grid.
   # `backend: classical` needs no weights (Shi-Tomasi + BRIEF + mutual check).
   match:    { backend: mast3r-onnx, model: models/mast3r.onnx, input_width: 512, stride: 8, border_px: 3 }
-  # SAM 3D Objects runs as a Python service beside the model; its HTTP backend (sam3d-http) is
-  # not yet wired into asset.generate, so the asset stage still needs the simulated backend.
-  asset:    { backend: sim }
+  # SAM 3D Objects runs as a Python service beside its weights:
+  #   python3 scripts/sam3d_service.py --port 8765 --adapter my_sam3d_adapter:generate
+  # (the adapter calls your SAM 3D Objects install; see the script's docstring for the contract).
+  asset:    { backend: sam3d-http, url: "http://127.0.0.1:8765", timeout_s: 600 }
   # Any OpenAI-compatible server: vLLM (`vllm serve Qwen/Qwen3-VL-8B-Instruct`), SGLang,
   # llama.cpp server (with --mmproj), or Ollama (`base_url: http://127.0.0.1:11434/v1`).
   vlm:      { backend: openai, base_url: "http://127.0.0.1:8000/v1", model: Qwen/Qwen3-VL-8B-Instruct, api_key_env: OPENAI_API_KEY, timeout_s: 120, max_retries: 3, max_concurrency: 4 }

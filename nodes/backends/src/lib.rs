@@ -9,6 +9,7 @@
 
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
+pub mod asset_http;
 pub mod clip_tokenizer;
 pub mod image_util;
 pub mod mast3r_onnx;

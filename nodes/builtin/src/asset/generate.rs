@@ -84,12 +84,13 @@ impl Node for Generate {
         let view: View = input(inputs, "view")?;
         match backend_name(ctx.backend).as_str() {
             "sim" => {}
+            "sam3d-http" => return generate_http(ctx, &frames, &g, &view),
             other => {
                 return Err(NodeError::backend(
                     "asset",
                     None,
-                    format!("unknown asset backend `{other}` (available here: sim)"),
-                ))
+                    format!("unknown asset backend `{other}` (available: sim, sam3d-http)"),
+                ));
             }
         }
         let cfg: SimAssetConfig = parse("asset", ctx.backend)?;
@@ -194,4 +195,58 @@ impl Node for Generate {
         };
         Ok(NodeOutputs::new().with("asset", asset.to_value()))
     }
+}
+
+/// SAM 3D Objects through its HTTP service: the view's image, mask and camera-frame point map
+/// in; the layout (object -> camera) composed with the view's camera gives T0 in world space.
+fn generate_http(
+    ctx: &NodeContext<'_>,
+    frames: &Frames,
+    g: &Geometry,
+    view: &View,
+) -> Result<NodeOutputs, NodeError> {
+    use ras_backends::asset_http::{Sam3dHttp, Sam3dHttpConfig};
+    use ras_backends::AssetGenerator;
+    let cfg: Sam3dHttpConfig = crate::backends::real_config("asset", ctx.backend, ctx.base_dir)?;
+    let client = Sam3dHttp::new(cfg);
+    let s = g
+        .slot(view.frame)
+        .ok_or_else(|| NodeError::input("view", "the view's frame has no geometry"))?;
+    let cam = &g.cameras[s];
+    let k = &cam.intrinsics;
+    let depth = &g.depth[s];
+    let points: Vec<[f32; 3]> = (0..depth.height)
+        .flat_map(|y| (0..depth.width).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let z = depth.get(x, y) as f64;
+            if z > 0.0 {
+                [
+                    ((x as f64 + 0.5 - k.cx) / k.fx * z) as f32,
+                    ((y as f64 + 0.5 - k.cy) / k.fy * z) as f32,
+                    z as f32,
+                ]
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect();
+    let gen = client
+        .generate(
+            &frames.images[view.frame],
+            &view.mask.to_mask(),
+            Some(&points),
+        )
+        .map_err(|e| NodeError::backend("asset", None, e.to_string()))?;
+    let inv = cam.world_to_camera.inverse();
+    let camera_to_world = Sim3::new(1.0, inv.rotation, inv.translation.vector);
+    let asset = Asset {
+        id: view.instance,
+        label: view.label.clone(),
+        mesh: gen.mesh,
+        initial_pose: camera_to_world.compose(&gen.object_to_camera),
+        view_frame: view.frame,
+        backend: "sam3d-http".into(),
+        source_id: None,
+    };
+    Ok(NodeOutputs::new().with("asset", asset.to_value()))
 }
