@@ -207,6 +207,23 @@ def wrong_names(path):
     save(helper.make_graph([helper.make_node("Identity", ["pixels"], ["depth"])], "wrong", [x], [y]), path)
 
 
+def wrong_shape(path):
+    """Right tensor name, wrong rank and dtype: `images` as int64 [S, 3, H]."""
+    x = helper.make_tensor_value_info("images", TensorProto.INT64, ["S", 3, "H"])
+    y = helper.make_tensor_value_info("depth_map", TensorProto.INT64, ["S", 3, "H"])
+    save(helper.make_graph([helper.make_node("Identity", ["images"], ["depth_map"])], "wrong_shape", [x], [y]), path)
+
+
+def future_opset(path):
+    """A model claiming an operator-set version no ONNX Runtime supports."""
+    x = helper.make_tensor_value_info("images", TensorProto.FLOAT, ["S", 3, "H", "W"])
+    y = helper.make_tensor_value_info("depth_map", TensorProto.FLOAT, ["S", 3, "H", "W"])
+    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["depth_map"])], "future", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 999)], producer_name="ras-fixtures")
+    model.ir_version = 8
+    onnx.save(model, path)  # unchecked on purpose: the checker rejects it too
+
+
 def main():
     if len(sys.argv) != 2:
         sys.stderr.write(__doc__)
@@ -218,6 +235,8 @@ def main():
     sam3(os.path.join(out, "sam3"))
     mast3r(os.path.join(out, "mast3r.onnx"))
     wrong_names(os.path.join(out, "wrong_names.onnx"))
+    wrong_shape(os.path.join(out, "wrong_shape.onnx"))
+    future_opset(os.path.join(out, "future_opset.onnx"))
     print(out)
 
 

@@ -164,6 +164,20 @@ fn missing_file_and_wrong_names_are_clear_errors() {
     .unwrap()
     .to_string();
     assert!(e.contains("mast3r-onnx") && e.contains("`img1`"), "{e}");
+    // Right names, wrong rank and dtype.
+    let e = vggt("wrong_shape.onnx", |_| {}).err().unwrap().to_string();
+    assert!(
+        e.contains("vggt-onnx") && e.contains("wrong_shape.onnx") && e.contains("`images`"),
+        "{e}"
+    );
+    // An operator set no runtime supports: ORT's refusal, wrapped with backend and file.
+    let e = vggt("future_opset.onnx", |_| {}).err().unwrap().to_string();
+    assert!(
+        e.contains("vggt-onnx")
+            && e.contains("future_opset.onnx")
+            && e.to_lowercase().contains("opset"),
+        "{e}"
+    );
     // A file that is not ONNX at all: ORT's parse error, wrapped with backend and file.
     let junk = fixtures().join("junk.onnx");
     std::fs::write(&junk, b"definitely not protobuf").unwrap();
