@@ -163,14 +163,21 @@ pub fn model_paths(
 }
 
 /// The matcher of `backends.match` when it is a real one (`classical`, `mast3r-onnx`);
-/// `Ok(None)` for `sim`.
+/// `Ok(None)` for `sim`. Unconfigured means `classical`.
 pub fn matcher(
     cfg: Option<&serde_json::Value>,
     base: &std::path::Path,
 ) -> Result<Option<Arc<dyn ras_backends::Matcher>>, NodeError> {
     use ras_backends::mast3r_onnx::{Mast3rOnnx, Mast3rOnnxConfig};
     use ras_backends::matcher_classical::{ClassicalMatcher, ClassicalMatcherConfig};
-    match backend_name(cfg).as_str() {
+    // With no `backends.match` section the weight-free classical matcher is used: it is the one
+    // matcher that works on any input without a model file or ground truth.
+    let name = if cfg.is_none() {
+        "classical".to_string()
+    } else {
+        backend_name(cfg)
+    };
+    match name.as_str() {
         "sim" => Ok(None),
         "classical" => {
             let c: ClassicalMatcherConfig = real_config("match", cfg, base)?;
@@ -208,7 +215,11 @@ pub fn check_all(config: &ras_engine::Config) -> Vec<BackendCheck> {
     let mut out = Vec::new();
     for section in ["geometry", "segment", "match", "asset", "vlm"] {
         let cfg = config.backend(section);
-        let backend = backend_name(cfg);
+        let backend = if section == "match" && cfg.is_none() {
+            "classical".to_string()
+        } else {
+            backend_name(cfg)
+        };
         let result: Result<String, String> = match (section, backend.as_str()) {
             (_, "sim") | ("vlm", "sim-inprocess") => Ok("simulated backend: runs on C3DR-Synth scene inputs only (reads their ground truth)".into()),
             ("geometry", "vggt-onnx") => real_config::<VggtOnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| VggtOnnx::new(c).map(|_| "model loaded, tensor names match the VGGT contract".to_string()).map_err(|e| e.to_string())),
