@@ -30,7 +30,7 @@ pub use config::Config;
 pub use graph::{Plan, ValidationError};
 pub use node::{Node, NodeContext, NodeError, NodeInputs, NodeOutputs};
 pub use ras_plugin_api::abi::{NodeManifest, ParamKind, ParamSpec, PortSpec, ResourceClass};
-pub use ras_plugin_api::{PortType, Value};
+pub use ras_plugin_api::{bytes_to_f32s, f32s_to_bytes, PortType, Value};
 pub use registry::Registry;
 
 /// Bumped whenever the meaning of a cache key or entry changes; old entries then simply miss.

@@ -139,11 +139,7 @@ impl PortData for Frames {
 }
 
 fn floats_to_blob(m: &FloatMap) -> Vec<u8> {
-    let mut out = Vec::with_capacity(m.data.len() * 4);
-    for x in &m.data {
-        out.extend_from_slice(&x.to_le_bytes());
-    }
-    out
+    ras_engine::f32s_to_bytes(&m.data)
 }
 
 fn blob_to_floats(b: &[u8], w: u32, h: u32) -> Option<FloatMap> {
@@ -153,10 +149,7 @@ fn blob_to_floats(b: &[u8], w: u32, h: u32) -> Option<FloatMap> {
     Some(FloatMap {
         width: w,
         height: h,
-        data: b
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect(),
+        data: ras_engine::bytes_to_f32s(b)?,
     })
 }
 

@@ -61,6 +61,23 @@ impl Mesh {
         Some((lo, hi))
     }
 
+    /// Centre of the axis-aligned bounds (the origin for an empty mesh): the pivot that
+    /// rotations about "the object" use.
+    pub fn bbox_center(&self) -> Point3<f64> {
+        let (lo, hi) = self.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+        Point3::new(
+            ((lo[0] + hi[0]) / 2.0) as f64,
+            ((lo[1] + hi[1]) / 2.0) as f64,
+            ((lo[2] + hi[2]) / 2.0) as f64,
+        )
+    }
+
+    /// Length of the bounds' diagonal (0 for an empty mesh): the object's size, in mesh units.
+    pub fn bbox_diagonal(&self) -> f64 {
+        let (lo, hi) = self.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+        ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt() as f64
+    }
+
     /// Applies a similarity transform to positions and normals in place.
     pub fn transform(&mut self, t: &Sim3) {
         let r = t.rotation.to_rotation_matrix();

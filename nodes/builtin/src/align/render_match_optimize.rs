@@ -64,10 +64,7 @@ pub struct AlignView {
 }
 
 fn diag(mesh: &Mesh, pose: &Sim3) -> f64 {
-    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
-    let d =
-        ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt() as f64;
-    d * pose.scale
+    mesh.bbox_diagonal() * pose.scale
 }
 
 /// Renders the asset at `pose` in every view; mean mask IoU against the real masks.

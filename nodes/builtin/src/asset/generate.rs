@@ -134,11 +134,7 @@ impl Node for Generate {
         let mut mesh = scene.meshes[k].clone();
         let gt_pose = gt.pose.to_sim3();
         let world = sim::model_world(&scene);
-        let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
-        let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2))
-            .sqrt() as f64
-            * gt.pose.scale
-            * world.scale;
+        let diag = mesh.bbox_diagonal() * gt.pose.scale * world.scale;
         let mut rng = sim::rng(
             ctx.params.i64("seed")? as u64,
             &format!("asset/{gid}/{}", view.frame),

@@ -35,7 +35,8 @@ pub fn normalise(s: &str) -> String {
         .to_string()
 }
 
-fn same_concept(a: &str, b: &str) -> bool {
+/// Whether two names denote one concept: equal after normalisation, or in one synonym set.
+pub fn same_concept(a: &str, b: &str) -> bool {
     let (na, nb) = (normalise(a), normalise(b));
     if na == nb {
         return true;

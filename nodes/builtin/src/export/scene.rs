@@ -15,7 +15,6 @@
 //! Object poses map the asset's canonical frame (y up, +z front) into the room frame; the same
 //! transform is each node's matrix in `scene.glb`, whose `extras` carry id, label and relations.
 
-use image::{ImageBuffer, Rgb};
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
@@ -78,16 +77,6 @@ pub fn pose_json(p: &Sim3) -> serde_json::Value {
         .map(|r| (0..4).map(|c| m[(r, c)]).collect())
         .collect();
     serde_json::json!({ "scale": p.scale, "rotation_xyzw": [q.x, q.y, q.z, q.w], "translation": [p.translation.x, p.translation.y, p.translation.z], "matrix": rows })
-}
-
-fn png(img: &Image) -> Result<Vec<u8>, NodeError> {
-    let buf: ImageBuffer<Rgb<u8>, Vec<u8>> =
-        ImageBuffer::from_raw(img.width, img.height, img.data.clone())
-            .ok_or_else(|| NodeError::failed("bad preview buffer"))?;
-    let mut out = std::io::Cursor::new(Vec::new());
-    buf.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| NodeError::failed(format!("png: {e}")))?;
-    Ok(out.into_inner())
 }
 
 /// Side-by-side concatenation of equally tall images.
@@ -219,7 +208,10 @@ impl Node for ExportScene {
                     Some(g) => hconcat(&[p.rgb.clone(), g[k].rgb.clone()]),
                     None => p.rgb.clone(),
                 };
-                files.add(format!("previews/view{k}.png"), png(&img)?);
+                files.add(
+                    format!("previews/view{k}.png"),
+                    ras_backends::image_util::encode_png(&img).map_err(NodeError::failed)?,
+                );
             }
         }
         Ok(NodeOutputs::new().with("files", files.into_value()))

@@ -13,6 +13,7 @@ use ras_engine::{
 use ras_scene::{Camera, FloatMap};
 use serde::Deserialize;
 
+use crate::backends::{backend_name, parse};
 use crate::data::{input, Frames, Geometry, PortData};
 use crate::io::load_frames::select;
 use crate::sim;
@@ -62,13 +63,6 @@ impl Default for SimGeometryConfig {
     }
 }
 
-fn backend_name(cfg: Option<&serde_json::Value>) -> String {
-    cfg.and_then(|c| c.get("backend"))
-        .and_then(|b| b.as_str())
-        .unwrap_or("sim")
-        .to_string()
-}
-
 impl Node for Estimate {
     fn manifest(&self) -> &NodeManifest {
         &self.0
@@ -88,12 +82,7 @@ impl Node for Estimate {
         let backend = backend_name(ctx.backend);
         let geometry = match backend.as_str() {
             "sim" => {
-                let cfg: SimGeometryConfig = match ctx.backend {
-                    Some(v) => serde_json::from_value(v.clone()).map_err(|e| {
-                        NodeError::backend("geometry", None, format!("bad sim config: {e}"))
-                    })?,
-                    None => SimGeometryConfig::default(),
-                };
+                let cfg: SimGeometryConfig = parse("geometry", ctx.backend)?;
                 simulate(ctx, &frames, &chosen, &cfg)?
             }
             "vggt-onnx" => {

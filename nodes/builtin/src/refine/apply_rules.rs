@@ -82,12 +82,7 @@ fn upright(up: Vector3<f64>, front: Vector3<f64>) -> Option<UnitQuaternion<f64>>
 
 /// Rotates `pose` about the object's bbox centre so it is upright with the given front.
 fn set_rotation(mesh: &Mesh, pose: &Sim3, rot: UnitQuaternion<f64>) -> Sim3 {
-    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
-    let c = nalgebra::Point3::new(
-        ((lo[0] + hi[0]) / 2.0) as f64,
-        ((lo[1] + hi[1]) / 2.0) as f64,
-        ((lo[2] + hi[2]) / 2.0) as f64,
-    );
+    let c = mesh.bbox_center();
     let before = pose.apply(&c);
     let mut p = Sim3::new(pose.scale, rot, Vector3::zeros());
     p.translation = before.coords - (p.scale * (rot * c.coords));

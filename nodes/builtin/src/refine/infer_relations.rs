@@ -11,7 +11,7 @@ use ras_scene::Mesh;
 
 use crate::backends;
 use crate::data::{input, input_list, Frames, Instance, Object, PortData, Relation, Relations};
-use crate::discovery::registry::{normalise, SYNONYMS};
+use crate::discovery::registry::same_concept;
 
 pub struct InferRelations(NodeManifest);
 
@@ -36,20 +36,7 @@ impl Default for InferRelations {
 }
 
 pub fn centre(mesh: &Mesh, pose: &ras_scene::Sim3) -> nalgebra::Point3<f64> {
-    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
-    pose.apply(&nalgebra::Point3::new(
-        ((lo[0] + hi[0]) / 2.0) as f64,
-        ((lo[1] + hi[1]) / 2.0) as f64,
-        ((lo[2] + hi[2]) / 2.0) as f64,
-    ))
-}
-
-fn same_label(a: &str, b: &str) -> bool {
-    let (a, b) = (normalise(a), normalise(b));
-    a == b
-        || SYNONYMS
-            .iter()
-            .any(|s| s.iter().any(|x| normalise(x) == a) && s.iter().any(|x| normalise(x) == b))
+    pose.apply(&mesh.bbox_center())
 }
 
 impl Node for InferRelations {
@@ -95,7 +82,7 @@ impl Node for InferRelations {
                 let c = centre(&o.mesh, &o.pose);
                 objects
                     .iter()
-                    .filter(|x| x.id != o.id && same_label(&x.label, &ans.target))
+                    .filter(|x| x.id != o.id && same_concept(&x.label, &ans.target))
                     .min_by(|a, b| {
                         (centre(&a.mesh, &a.pose) - c)
                             .norm()
