@@ -68,18 +68,14 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             s
         }
     };
-    let code = cmd_run::run(cmd_run::RunArgs {
-        graph: root.join("graphs/replicate.yaml"),
-        inputs: vec![format!("video={}", scene.display())],
-        out: a.out.clone(),
-        config: Some(root.join("configs/synthetic.yaml")),
-        sets: vec![],
-        cache_dir: a.cache_dir.clone(),
-        no_cache: false,
-        jobs: None,
-        quiet: a.quiet,
-        plugins: Default::default(),
-    })?;
+    let code = cmd_run::run(cmd_run::RunArgs::on_input(
+        root.join("graphs/replicate.yaml"),
+        &scene,
+        a.out.clone(),
+        root.join("configs/synthetic.yaml"),
+        a.cache_dir.clone(),
+        a.quiet,
+    ))?;
     // The C3DR metrics of this run against the scene's ground truth.
     let report = ras_eval::evaluate(&a.out, &scene, &ras_eval::EvalOptions::default())
         .context("evaluating the demo reconstruction")?;

@@ -44,9 +44,7 @@ fn options(fast: bool) -> EvalOptions {
 }
 
 pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
-    let tmp = out.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_vec_pretty(report)?)?;
-    std::fs::rename(&tmp, out)?;
+    cmd_run::write_atomic(out, &serde_json::to_vec_pretty(report)?)?;
     Ok(())
 }
 
@@ -113,18 +111,14 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
                 .unwrap_or("graph")
                 .to_string();
             let out = a.out.join(format!("runs/{name}-{seed}"));
-            cmd_run::run(cmd_run::RunArgs {
-                graph: g.clone(),
-                inputs: vec![format!("video={}", scene.display())],
-                out: out.clone(),
-                config: Some(a.config.clone()),
-                sets: vec![],
-                cache_dir: a.cache_dir.clone(),
-                no_cache: false,
-                jobs: None,
-                quiet: true,
-                plugins: Default::default(),
-            })?;
+            cmd_run::run(cmd_run::RunArgs::on_input(
+                g.clone(),
+                &scene,
+                out.clone(),
+                a.config.clone(),
+                a.cache_dir.clone(),
+                true,
+            ))?;
             let r = evaluate(&out, &scene, &options(a.fast))?;
             write_report(&r, &out.join("report.json"))?;
             if let Some(t) = &r.timings {
@@ -143,9 +137,12 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         }
     }
     let md = ras_eval::markdown_table(&rows);
-    std::fs::write(a.out.join("table.md"), &md)?;
-    std::fs::write(a.out.join("table.csv"), ras_eval::csv_table(&rows))?;
-    std::fs::write(a.out.join("timings.csv"), timings)?;
+    cmd_run::write_atomic(&a.out.join("table.md"), md.as_bytes())?;
+    cmd_run::write_atomic(
+        &a.out.join("table.csv"),
+        ras_eval::csv_table(&rows).as_bytes(),
+    )?;
+    cmd_run::write_atomic(&a.out.join("timings.csv"), timings.as_bytes())?;
     print!("{md}");
     Ok(ExitCode::SUCCESS)
 }

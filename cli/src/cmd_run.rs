@@ -63,6 +63,31 @@ pub struct RunArgs {
     pub plugins: PluginArgs,
 }
 
+impl RunArgs {
+    /// A run of `graph` on one input folder with default settings (what `demo` and `bench` do).
+    pub fn on_input(
+        graph: PathBuf,
+        input: &Path,
+        out: PathBuf,
+        config: PathBuf,
+        cache_dir: Option<PathBuf>,
+        quiet: bool,
+    ) -> RunArgs {
+        RunArgs {
+            graph,
+            inputs: vec![format!("video={}", input.display())],
+            out,
+            config: Some(config),
+            sets: vec![],
+            cache_dir,
+            no_cache: false,
+            jobs: None,
+            quiet,
+            plugins: Default::default(),
+        }
+    }
+}
+
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let mut cfg = common::config(a.config.as_deref())?;
     if let Some(j) = a.jobs {
@@ -232,7 +257,7 @@ fn safe_relative(p: &str) -> Option<PathBuf> {
     }
 }
 
-fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
+pub fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(parent) = dest.parent() {
         std::fs::create_dir_all(parent)?;
     }
