@@ -13,18 +13,19 @@
 //! Same-category pairs with `ov(i→j) > overlap` or `ov(j→i) > overlap` are merged; union-find
 //! closes the relation transitively and yields dense global instance ids.
 //!
-//! Performance notes (200 fragments × 50k points in well under a second on 2 cores):
+//! Performance notes (200 fragments × 50k points in about a second on 2 cores; see
+//! BENCHMARKS.md):
 //! - `r_i` is estimated on a deterministic, evenly strided subsample of at most
 //!   [`DedupParams::radius_samples`] query points (each queried against the *full* cloud, so the
 //!   estimate is unbiased; the default 2048 samples give a relative standard error of about 1%).
-//!   Set it to 0 to use every point.
+//!   Set it to 0 to use every point. It is computed right after each tree is built, while the
+//!   tree is in cache.
 //! - Pairs whose bounding boxes are farther apart than `max(tau_i, tau_j)` cannot overlap and are
 //!   skipped without touching their points.
-//! - The overlap fractions themselves are **exact**. Points of `P_i` are visited in k-d tree
-//!   order (spatially coherent), and two exact shortcuts avoid most tree searches: if the
-//!   previous point's witness `q ∈ P_j` is also within `tau_i` of the current point, it counts;
-//!   if the previous point's exact nearest distance `D` satisfies `D - |p - p_prev| ≥ tau_i`, the
-//!   triangle inequality proves the current point does not count.
+//! - The overlap fractions themselves are **exact**, counted by a dual-tree traversal
+//!   ([`KdTree::count_with_neighbor_within`]): parts of `P_i` far from `P_j` are discarded a
+//!   subtree at a time, and the rest scan only the nearby leaves of `P_j`.
+//! - `ov(j→i)` is skipped when `ov(i→j)` alone already merges the pair (reported as `None`).
 //! - Trees, radii and pairs are processed in parallel with rayon.
 //!
 //! Categories are compared as exact strings: synonym folding (sofa/couch) belongs to the
@@ -84,8 +85,10 @@ pub struct PairOverlap {
     pub j: usize,
     /// `ov(i→j)`.
     pub ov_ij: f64,
-    /// `ov(j→i)`.
-    pub ov_ji: f64,
+    /// `ov(j→i)`; `None` when it was not needed because `ov(i→j)` alone already exceeds the
+    /// threshold (the merge decision is the same either way; skipping it saves about a fifth
+    /// of the work on typical fragment sets).
+    pub ov_ji: Option<f64>,
     /// Whether this pair alone triggers a merge.
     pub merged: bool,
 }
@@ -124,14 +127,18 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
             reason: "must be in [0, 1]",
         });
     }
-    let trees: Vec<KdTree> = fragments
+    // `r_i` is computed right after its tree is built, while the tree is still in cache: done
+    // as a separate pass over all 200 trees, it was bound by memory latency.
+    let (trees, radii): (Vec<KdTree>, Vec<f64>) = fragments
         .par_iter()
-        .map(|f| KdTree::new(&f.points))
-        .collect::<Result<_>>()?;
-    let radii: Vec<f64> = trees
-        .par_iter()
-        .map(|t| mean_nn_distance(t, params.radius_samples))
-        .collect();
+        .map(|f| {
+            let t = KdTree::new(&f.points)?;
+            let r = mean_nn_distance(&t, params.radius_samples);
+            Ok((t, r))
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .unzip();
     let taus: Vec<f64> = radii.iter().map(|r| r * params.tau_scale).collect();
 
     let mut pairs = Vec::new();
@@ -152,22 +159,23 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
             }
         }
     }
-    // Directed tasks give rayon finer, better balanced work units than pairs.
-    let directed: Vec<f64> = pairs
+    let ovs: Vec<(f64, Option<f64>)> = pairs
         .par_iter()
-        .flat_map_iter(|&(i, j)| [(i, j), (j, i)])
-        .map(|(a, b)| {
-            directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples)
+        .map(|&(i, j)| {
+            let ov = |a: usize, b: usize| {
+                directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples)
+            };
+            let ov_ij = ov(i, j);
+            (ov_ij, (ov_ij <= params.overlap).then(|| ov(j, i)))
         })
         .collect();
 
     let mut uf = UnionFind::new(fragments.len());
     let overlaps: Vec<PairOverlap> = pairs
         .iter()
-        .enumerate()
-        .map(|(k, &(i, j))| {
-            let (ov_ij, ov_ji) = (directed[2 * k], directed[2 * k + 1]);
-            let merged = ov_ij > params.overlap || ov_ji > params.overlap;
+        .zip(ovs)
+        .map(|(&(i, j), (ov_ij, ov_ji))| {
+            let merged = ov_ij > params.overlap || ov_ji.is_some_and(|o| o > params.overlap);
             if merged {
                 uf.union(i, j);
             }
@@ -199,12 +207,11 @@ pub fn mean_nn_distance(tree: &KdTree, samples: usize) -> f64 {
         return 0.0;
     }
     let m = if samples == 0 { n } else { samples.min(n) };
-    let pts = tree.points();
     let mut sum = 0.0f64;
     for k in 0..m {
         // Tree order is spatially sorted, so a stride over it samples the whole cloud evenly.
         let pos = ((k as u128 * n as u128) / m as u128) as usize;
-        if let Some(nn) = tree.nearest_excluding(&pts[pos], tree.original_index(pos)) {
+        if let Some(nn) = tree.nearest_other_at(pos) {
             sum += f64::from(nn.distance());
         }
     }
@@ -219,6 +226,9 @@ pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32, samples: usize) ->
     if n == 0 || tau.is_nan() || tau <= 0.0 {
         return 0.0;
     }
+    if samples == 0 || samples >= n {
+        return src.count_with_neighbor_within(dst, tau) as f64 / n as f64;
+    }
     let tau2 = tau * tau;
     // Safety margin on the lower-bound shortcut so f32 rounding never flips a decision.
     let tau_lb = tau * (1.0 + 1e-5);
@@ -229,13 +239,9 @@ pub fn directed_overlap(src: &KdTree, dst: &KdTree, tau: f32, samples: usize) ->
     let mut last_miss: Option<(Point3<f32>, f32)> = None;
     let mut count = 0usize;
     let all = src.points();
-    let m = if samples == 0 { n } else { samples.min(n) };
+    let m = samples;
     for k in 0..m {
-        let p = if m == n {
-            &all[k]
-        } else {
-            &all[((k as u128 * n as u128) / m as u128) as usize]
-        };
+        let p = &all[((k as u128 * n as u128) / m as u128) as usize];
         if point_box_dist_sq(p, &bd) >= tau2 {
             continue;
         }
@@ -412,7 +418,10 @@ mod tests {
         let res = deduplicate(&frags, &DedupParams::default()).unwrap();
         assert_eq!(res.instance_ids, vec![0, 1, 0, 0]);
         let ac = res.overlaps.iter().find(|p| (p.i, p.j) == (0, 3)).unwrap();
-        assert!(!ac.merged && ac.ov_ij < 0.5 && ac.ov_ji < 0.5, "{ac:?}");
+        assert!(
+            !ac.merged && ac.ov_ij < 0.5 && ac.ov_ji.unwrap() < 0.5,
+            "{ac:?}"
+        );
     }
 
     #[test]

@@ -22,6 +22,10 @@ const NO_CHILD: u32 = u32::MAX;
 /// Beyond this depth, splits switch to the median so depth is at most ~MAX_MIDPOINT_DEPTH + log2 n.
 const MAX_MIDPOINT_DEPTH: usize = 48;
 const STACK: usize = 128;
+/// Subtrees of at most this many points end the dual traversal and are scanned point by
+/// point against their candidate leaves: fewer, larger blocks cost less traversal than the
+/// longer candidate lists they bring (measured: 64 is about 12% faster than leaf size 16).
+const DUAL_BLOCK: u32 = 64;
 
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -137,6 +141,41 @@ impl KdTree {
         let ex = u32::try_from(exclude).unwrap_or(NO_CHILD);
         self.search_nearest(q, ex, f32::NEG_INFINITY, f32::INFINITY)
             .map(|(pos, d)| self.neighbor(pos, d))
+    }
+
+    /// The closest point to the tree's own point at tree position `pos` (see
+    /// [`KdTree::points`]), other than that point itself; same answer as
+    /// [`KdTree::nearest_excluding`] on it.
+    ///
+    /// Why: the sampling density `r` of a cloud averages this over many points. Starting from
+    /// the best candidate of the point's own leaf bounds the search from the first step, so
+    /// few other nodes are opened (about 3x faster than a search from the root).
+    pub fn nearest_other_at(&self, pos: usize) -> Option<Neighbor> {
+        if pos >= self.points.len() {
+            return None;
+        }
+        let mut id = 0usize;
+        while self.nodes[id].left != NO_CHILD {
+            let left = self.nodes[id].left as usize;
+            id = if pos < self.nodes[left].end as usize {
+                left
+            } else {
+                self.nodes[id].right as usize
+            };
+        }
+        let q = &self.points[pos];
+        let leaf = &self.nodes[id];
+        let mut seed: Option<(usize, f32)> = None;
+        for other in leaf.start as usize..leaf.end as usize {
+            let d = (self.points[other] - q).norm_squared();
+            if other != pos && seed.is_none_or(|(_, b)| d < b) {
+                seed = Some((other, d));
+            }
+        }
+        let limit = seed.map_or(f32::INFINITY, |(_, d)| d);
+        self.search_nearest(q, self.original[pos], f32::NEG_INFINITY, limit)
+            .or(seed)
+            .map(|(p, d)| self.neighbor(p, d))
     }
 
     /// The closest point within `radius` (strictly closer), if any.
@@ -320,6 +359,153 @@ impl KdTree {
     }
 }
 
+impl KdTree {
+    /// How many points of `self` have a point of `other` strictly within `radius`. Exact.
+    ///
+    /// Why a dual-tree traversal rather than one query per point: deduplication asks this for
+    /// every same-category fragment pair, millions of points each time. Descending both trees
+    /// together discards whole subtrees of `self` that are farther than `radius` from all of
+    /// `other` (most of a partly overlapping fragment) with one box test, and each leaf of
+    /// `self` then scans only the few leaves of `other` near it instead of descending from the
+    /// root for each point.
+    ///
+    /// Pruning compares box-to-box distances with the same float expression as point
+    /// distances; rounding is monotonic, so a box distance never exceeds the distance of two
+    /// points inside the boxes and no neighbour is lost.
+    pub fn count_with_neighbor_within(&self, other: &KdTree, radius: f32) -> usize {
+        if self.nodes.is_empty() || other.nodes.is_empty() || radius.is_nan() || radius <= 0.0 {
+            return 0;
+        }
+        let r2 = radius * radius;
+        let mut cands = vec![0u32];
+        let mut scratch = DualScratch::default();
+        self.dual_count(other, 0, &mut cands, 0, r2, &mut scratch)
+    }
+
+    /// Counts for the subtree `s` of `self`; `cands[from..]` are the parent's candidate nodes
+    /// of `other`, and this level appends (then drops) its own filtered list after them.
+    fn dual_count(
+        &self,
+        other: &KdTree,
+        s: u32,
+        cands: &mut Vec<u32>,
+        from: usize,
+        r2: f32,
+        scratch: &mut DualScratch,
+    ) -> usize {
+        let sn = self.nodes[s as usize];
+        let start = cands.len();
+        let size = sn.end - sn.start;
+        for k in from..start {
+            let d = cands[k];
+            let dn = &other.nodes[d as usize];
+            if box_box_dist_sq(&sn, dn) >= r2 {
+                continue;
+            }
+            // Keep candidates no larger than this node, so lists stay short as both descend.
+            if dn.left != NO_CHILD && dn.end - dn.start > size {
+                for c in [dn.left, dn.right] {
+                    if box_box_dist_sq(&sn, &other.nodes[c as usize]) < r2 {
+                        cands.push(c);
+                    }
+                }
+            } else {
+                cands.push(d);
+            }
+        }
+        let end = cands.len();
+        let count = if start == end {
+            0
+        } else if sn.left == NO_CHILD || size <= DUAL_BLOCK {
+            self.block_count(other, &sn, &cands[start..end], r2, scratch)
+        } else {
+            self.dual_count(other, sn.left, cands, start, r2, scratch)
+                + self.dual_count(other, sn.right, cands, start, r2, scratch)
+        };
+        cands.truncate(start);
+        count
+    }
+
+    fn block_count(
+        &self,
+        other: &KdTree,
+        sn: &Node,
+        cands: &[u32],
+        r2: f32,
+        scratch: &mut DualScratch,
+    ) -> usize {
+        // Expand the candidates to leaves of `other` near this leaf.
+        scratch.stack.clear();
+        scratch.leaves.clear();
+        scratch.stack.extend_from_slice(cands);
+        while let Some(d) = scratch.stack.pop() {
+            let dn = &other.nodes[d as usize];
+            if box_box_dist_sq(sn, dn) >= r2 {
+                continue;
+            }
+            if dn.left == NO_CHILD {
+                scratch.leaves.push(d);
+            } else {
+                scratch.stack.push(dn.left);
+                scratch.stack.push(dn.right);
+            }
+        }
+        let mut count = 0;
+        let mut witness: Option<[f32; 3]> = None;
+        for p in &self.points[sn.start as usize..sn.end as usize] {
+            let q = [p.x, p.y, p.z];
+            if let Some(w) = witness {
+                if dist_sq(&w, &q) < r2 {
+                    count += 1;
+                    continue;
+                }
+            }
+            'leaves: for &l in &scratch.leaves {
+                let ln = &other.nodes[l as usize];
+                if box_dist_sq(ln, &q) >= r2 {
+                    continue;
+                }
+                for o in &other.points[ln.start as usize..ln.end as usize] {
+                    let w = [o.x, o.y, o.z];
+                    if dist_sq(&w, &q) < r2 {
+                        count += 1;
+                        witness = Some(w);
+                        break 'leaves;
+                    }
+                }
+            }
+        }
+        count
+    }
+}
+
+/// Reused buffers of [`KdTree::count_with_neighbor_within`] (no allocation per leaf).
+#[derive(Default)]
+struct DualScratch {
+    stack: Vec<u32>,
+    leaves: Vec<u32>,
+}
+
+/// Squared distance, summed in x, y, z order like [`box_dist_sq`] and [`box_box_dist_sq`] (the
+/// pruning argument relies on the same expression).
+#[inline]
+fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let dx = a[0] - b[0];
+    let dy = a[1] - b[1];
+    let dz = a[2] - b[2];
+    dx * dx + dy * dy + dz * dz
+}
+
+#[inline]
+fn box_box_dist_sq(a: &Node, b: &Node) -> f32 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let v = (b.lo[k] - a.hi[k]).max(a.lo[k] - b.hi[k]).max(0.0);
+        d += v * v;
+    }
+    d
+}
+
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     p: [f32; 3],
@@ -386,15 +572,18 @@ fn partition(e: &mut [Entry], axis: usize, split: f32) -> usize {
 }
 
 fn bbox(entries: &[Entry]) -> ([f32; 3], [f32; 3]) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
+    // Comparisons rather than `f32::min`: coordinates are finite (checked in `new`), and this
+    // form compiles to plain SIMD min/max, which matters because it runs at every level.
+    let mut lo = [f32::INFINITY; 4];
+    let mut hi = [f32::NEG_INFINITY; 4];
     for e in entries {
-        for k in 0..3 {
-            lo[k] = lo[k].min(e.p[k]);
-            hi[k] = hi[k].max(e.p[k]);
+        let v = [e.p[0], e.p[1], e.p[2], 0.0];
+        for k in 0..4 {
+            lo[k] = if v[k] < lo[k] { v[k] } else { lo[k] };
+            hi[k] = if v[k] > hi[k] { v[k] } else { hi[k] };
         }
     }
-    (lo, hi)
+    ([lo[0], lo[1], lo[2]], [hi[0], hi[1], hi[2]])
 }
 
 #[inline]
@@ -473,6 +662,53 @@ mod tests {
             let d: Vec<f32> = knn.iter().map(|n| n.distance_sq).collect();
             assert_eq!(d, all[..7].to_vec());
         }
+    }
+
+    #[test]
+    fn dual_count_matches_brute_force() {
+        let a = cloud(5, 2500);
+        let mut b = cloud(6, 1800);
+        for p in &mut b {
+            p.x += 0.7;
+        }
+        let (ta, tb) = (KdTree::new(&a).unwrap(), KdTree::new(&b).unwrap());
+        for r in [0.005f32, 0.03, 0.1, 0.5, 3.0] {
+            let brute = a
+                .iter()
+                .filter(|p| b.iter().any(|q| (*p - q).norm_squared() < r * r))
+                .count();
+            assert_eq!(ta.count_with_neighbor_within(&tb, r), brute, "r {r}");
+        }
+        // Very different sizes on both sides exercise the candidate splitting.
+        let small = KdTree::new(&a[..40]).unwrap();
+        let brute = b
+            .iter()
+            .filter(|p| a[..40].iter().any(|q| (*p - q).norm_squared() < 0.04))
+            .count();
+        assert_eq!(tb.count_with_neighbor_within(&small, 0.2), brute);
+        assert_eq!(
+            KdTree::new(&[])
+                .unwrap()
+                .count_with_neighbor_within(&tb, 1.0),
+            0
+        );
+        assert_eq!(ta.count_with_neighbor_within(&tb, 0.0), 0);
+    }
+
+    #[test]
+    fn nearest_other_at_matches_nearest_excluding() {
+        let pts = cloud(7, 4000);
+        let tree = KdTree::new(&pts).unwrap();
+        for pos in (0..pts.len()).step_by(13) {
+            let a = tree.nearest_other_at(pos).unwrap();
+            let b = tree
+                .nearest_excluding(&tree.points()[pos], tree.original_index(pos))
+                .unwrap();
+            assert_eq!(a.distance_sq, b.distance_sq);
+        }
+        assert!(tree.nearest_other_at(pts.len()).is_none());
+        let one = KdTree::new(&pts[..1]).unwrap();
+        assert!(one.nearest_other_at(0).is_none());
     }
 
     #[test]
