@@ -27,6 +27,11 @@ sam3/                  image_encoder.onnx  image u8 [3,H,W] -> vision_features f
                            few merges that build "red</w>" and "chair</w>")
 mast3r.onnx            img1, img2 f32 [1,3,H,W] -> desc1, desc2 [1,H,W,16]: the same fixed random
                        5x5 convolution applied to each image, channels-last.
+lpips.onnx             in0, in1 f32 [N,3,H,W] -> distance [N,1,1,1] = mean over pixels of
+                       (in0 - in1)^2 on the red channel only (so channel order and the [-1, 1]
+                       scaling are both checked).
+musiq.onnx             image f32 [1,3,32,32] (static, so callers must resize) -> score [1] =
+                       100 * mean(red) (red in [0, 1]).
 wrong_names.onnx       input `pixels` [S,3,H,W] -> output `depth` (names match no contract).
 """
 import json
@@ -201,6 +206,32 @@ def mast3r(path):
     save(helper.make_graph(nodes, "mast3r_fixture", ins, outs), path)
 
 
+def lpips(path):
+    ins = [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["N", 3, "H", "W"]) for n in ("in0", "in1")]
+    out = helper.make_tensor_value_info("distance", TensorProto.FLOAT, ["N", 1, 1, 1])
+    nodes = [
+        const("w", np.array([3.0, 0.0, 0.0], np.float32).reshape(1, 3, 1, 1)),
+        helper.make_node("Sub", ["in0", "in1"], ["d"]),
+        helper.make_node("Mul", ["d", "d"], ["d2"]),
+        helper.make_node("Mul", ["d2", "w"], ["wd2"]),
+        helper.make_node("ReduceMean", ["wd2"], ["distance"], keepdims=1),
+    ]
+    save(helper.make_graph(nodes, "lpips_fixture", ins, [out]), path)
+
+
+def musiq(path):
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 32, 32])
+    y = helper.make_tensor_value_info("score", TensorProto.FLOAT, [1])
+    nodes = [
+        const("w", np.array([300.0, 0.0, 0.0], np.float32).reshape(1, 3, 1, 1)),
+        helper.make_node("Mul", ["image", "w"], ["wx"]),
+        helper.make_node("ReduceMean", ["wx"], ["m"], keepdims=0),
+        ints("shape", [1]),
+        helper.make_node("Reshape", ["m", "shape"], ["score"]),
+    ]
+    save(helper.make_graph(nodes, "musiq_fixture", [x], [y]), path)
+
+
 def wrong_names(path):
     x = helper.make_tensor_value_info("pixels", TensorProto.FLOAT, ["S", 3, "H", "W"])
     y = helper.make_tensor_value_info("depth", TensorProto.FLOAT, ["S", 3, "H", "W"])
@@ -234,6 +265,8 @@ def main():
     vggt(os.path.join(out, "vggt_pose_enc.onnx"), pose_enc=True)
     sam3(os.path.join(out, "sam3"))
     mast3r(os.path.join(out, "mast3r.onnx"))
+    lpips(os.path.join(out, "lpips.onnx"))
+    musiq(os.path.join(out, "musiq.onnx"))
     wrong_names(os.path.join(out, "wrong_names.onnx"))
     wrong_shape(os.path.join(out, "wrong_shape.onnx"))
     future_opset(os.path.join(out, "future_opset.onnx"))

@@ -41,7 +41,25 @@ fn find_root(start: &Path) -> Option<PathBuf> {
         .map(Path::to_path_buf)
 }
 
+/// Wall time of each phase of one demo run (seconds), for `ras bench demo`.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct DemoTimings {
+    /// Scene generation (0 when the scene already existed).
+    pub synth: f64,
+    /// The graph run (`ras run`).
+    pub pipeline: f64,
+    /// C3DR evaluation (report.json).
+    pub eval: f64,
+    pub total: f64,
+}
+
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
+    run_timed(a).map(|(code, _)| code)
+}
+
+pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
+    let t0 = std::time::Instant::now();
+    let mut t = DemoTimings::default();
     let root = match a.root.clone() {
         Some(r) => r,
         None => find_root(&std::env::current_dir()?)
@@ -68,6 +86,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             s
         }
     };
+    t.synth = t0.elapsed().as_secs_f64();
     let code = cmd_run::run(cmd_run::RunArgs::on_input(
         root.join("graphs/replicate.yaml"),
         &scene,
@@ -76,10 +95,13 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         a.cache_dir.clone(),
         a.quiet,
     ))?;
+    t.pipeline = t0.elapsed().as_secs_f64() - t.synth;
     // The C3DR metrics of this run against the scene's ground truth.
     let report = ras_eval::evaluate(&a.out, &scene, &ras_eval::EvalOptions::default())
         .context("evaluating the demo reconstruction")?;
     crate::cmd_eval::write_report(&report, &a.out.join("report.json"))?;
+    t.total = t0.elapsed().as_secs_f64();
+    t.eval = t.total - t.synth - t.pipeline;
     if !a.quiet {
         eprint!(
             "{}",
@@ -90,5 +112,5 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             a.out.display()
         );
     }
-    Ok(code)
+    Ok((code, t))
 }

@@ -14,7 +14,8 @@ Textual: category recall, instance precision/recall/F1 (Hungarian matching on la
 centre distance), SRR and DGR. Geometric (MonoSDF protocol, 200k samples): accuracy,
 completeness, Chamfer, precision/recall/F at 5 cm, normal consistency, for the scene and per
 object. Visual: PSNR and SSIM of prediction vs ground truth rendered from held-out cameras with
-the same renderer and lighting (LPIPS/MUSIQ are reported unavailable without their ONNX models).
+the same renderer and lighting; LPIPS and MUSIQ through ONNX exports given with --lpips-onnx /
+--musiq-onnx (contracts in nodes/backends/src/perceptual_onnx.rs), else reported unavailable.
 Physical: floating gaps, interpenetration, tilt. The prediction is aligned to the ground truth
 by one similarity first (monocular scale is unobservable); unaligned figures are reported too.
 The report's schema (ras.eval/1) is documented in nodes/eval/src/report.rs.";
@@ -30,17 +31,33 @@ pub struct EvalArgs {
     /// Report file (JSON).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub metrics: MetricArgs,
+}
+
+/// Evaluation settings shared by `ras eval` and `ras bench run`.
+#[derive(Args, Clone, Default)]
+pub struct MetricArgs {
     /// Fewer samples and views (quick look; figures are noisier).
     #[arg(long)]
     pub fast: bool,
+    /// LPIPS ONNX export (inputs in0/in1 [N,3,H,W] in [-1,1], output distance).
+    #[arg(long, value_name = "FILE")]
+    pub lpips_onnx: Option<PathBuf>,
+    /// MUSIQ ONNX export (input image [N,3,H,W] in [0,1], output score).
+    #[arg(long, value_name = "FILE")]
+    pub musiq_onnx: Option<PathBuf>,
 }
 
-fn options(fast: bool) -> EvalOptions {
-    if fast {
+pub fn options(m: &MetricArgs) -> EvalOptions {
+    let mut o = if m.fast {
         EvalOptions::fast()
     } else {
         EvalOptions::default()
-    }
+    };
+    o.lpips_onnx = m.lpips_onnx.clone();
+    o.musiq_onnx = m.musiq_onnx.clone();
+    o
 }
 
 pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
@@ -49,7 +66,7 @@ pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
-    let r = evaluate(&a.pred, &a.gt, &options(a.fast))
+    let r = evaluate(&a.pred, &a.gt, &options(&a.metrics))
         .with_context(|| format!("evaluating {} against {}", a.pred.display(), a.gt.display()))?;
     write_report(&r, &a.out)?;
     print!(
@@ -62,7 +79,110 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
 #[derive(Subcommand)]
 pub enum BenchCmd {
     /// Run graphs on synthetic scenes and tabulate the C3DR metrics like the paper's tables.
+    #[command(long_about = BENCH_RUN_ABOUT)]
     Run(BenchArgs),
+    /// Time the default main job (`ras demo`) from a cold cache, several times, plus a warm
+    /// rerun; prints min / median / max per phase and writes bench-demo.json.
+    Demo(BenchDemoArgs),
+}
+
+const BENCH_RUN_ABOUT: &str = "\
+Run graphs on synthetic scenes and tabulate the C3DR metrics like the paper's tables.
+
+Scenes are seeds 0..N of --preset. Every graph runs on every scene through one shared cache,
+so nodes that graphs share upstream (frames, geometry, discovery, ...) are computed once.
+OUT receives table.md / table.csv (one row per graph, the mean over the scenes, as the paper
+reports), table-per-scene.md / .csv (one row per graph and scene), timings.csv (per node type)
+and runs/GRAPH-SEED/ (each run's outputs and report.json).
+
+Example: ras bench run --scenes 3 --graphs graphs/replicate.yaml graphs/ablations/*.yaml -o out/bench";
+
+#[derive(Args)]
+pub struct BenchDemoArgs {
+    /// Cold runs (each with a fresh scene folder and an empty cache).
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    #[arg(long, short = 'o', default_value = "out/bench-demo")]
+    pub out: PathBuf,
+    /// Repository root holding graphs/ and configs/ (default: found from the current folder).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+}
+
+/// min, median, max.
+fn spread(mut v: Vec<f64>) -> [f64; 3] {
+    v.sort_by(f64::total_cmp);
+    [v[0], v[v.len() / 2], v[v.len() - 1]]
+}
+
+fn bench_demo(a: BenchDemoArgs) -> Result<ExitCode> {
+    anyhow::ensure!(a.runs > 0, "--runs must be at least 1");
+    std::fs::create_dir_all(&a.out)?;
+    let demo = |i: usize, warm: bool| -> Result<crate::cmd_demo::DemoTimings> {
+        let (out, cache) = (
+            a.out.join(format!("run-{i}")),
+            a.out.join(format!("cache-{i}")),
+        );
+        if !warm {
+            for d in [&out, &cache] {
+                if d.exists() {
+                    std::fs::remove_dir_all(d)
+                        .with_context(|| format!("clearing {}", d.display()))?;
+                }
+            }
+        }
+        let (code, t) = crate::cmd_demo::run_timed(crate::cmd_demo::DemoArgs {
+            out,
+            seed: 0,
+            scene: None,
+            cache_dir: Some(cache),
+            root: a.root.clone(),
+            quiet: true,
+        })?;
+        anyhow::ensure!(code == ExitCode::SUCCESS, "demo run {i} failed");
+        Ok(t)
+    };
+    let mut cold = Vec::new();
+    for i in 0..a.runs {
+        let t = demo(i, false)?;
+        eprintln!("cold run {}: {:.1} s", i + 1, t.total);
+        cold.push(t);
+    }
+    let warm = demo(0, true)?;
+    let phase = |f: fn(&crate::cmd_demo::DemoTimings) -> f64| spread(cold.iter().map(f).collect());
+    let rows = [
+        ("synth", phase(|t| t.synth)),
+        ("pipeline", phase(|t| t.pipeline)),
+        ("eval", phase(|t| t.eval)),
+        ("total", phase(|t| t.total)),
+    ];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut text = format!(
+        "ras demo (small scene, seed 0): {} cold runs (fresh scene, empty cache), {threads} CPU threads\n\
+         | phase | min (s) | median (s) | max (s) |\n| --- | --- | --- | --- |\n",
+        a.runs
+    );
+    for (name, [lo, med, hi]) in &rows {
+        text.push_str(&format!("| {name} | {lo:.1} | {med:.1} | {hi:.1} |\n"));
+    }
+    text.push_str(&format!(
+        "warm rerun (scene and cache kept): pipeline {:.1} s, eval {:.1} s, total {:.1} s\n\
+         target: total under 120 s on 2 cores from a warm build\n",
+        warm.pipeline, warm.eval, warm.total
+    ));
+    let json = serde_json::json!({
+        "schema": "ras.bench-demo/1",
+        "threads": threads,
+        "cold": cold,
+        "warm": warm,
+        "median_total_seconds": rows[3].1[1],
+    });
+    cmd_run::write_atomic(
+        &a.out.join("bench-demo.json"),
+        &serde_json::to_vec_pretty(&json)?,
+    )?;
+    print!("{text}");
+    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(Args)]
@@ -72,6 +192,14 @@ pub struct BenchArgs {
     /// Number of scenes (seeds 0..N).
     #[arg(long, default_value_t = 1)]
     pub scenes: u64,
+    /// Frames per scene (default: the preset's).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Frame size of the generated scenes.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
     /// Graphs to compare (the first is the reference row).
     #[arg(long, num_args = 1.., required = true)]
     pub graphs: Vec<PathBuf>,
@@ -81,14 +209,18 @@ pub struct BenchArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
-    #[arg(long)]
-    pub fast: bool,
+    #[command(flatten)]
+    pub metrics: MetricArgs,
 }
 
 pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
-    let BenchCmd::Run(a) = cmd;
+    let a = match cmd {
+        BenchCmd::Run(a) => a,
+        BenchCmd::Demo(d) => return bench_demo(d),
+    };
     std::fs::create_dir_all(&a.out)?;
     let mut rows = Vec::new();
+    let mut groups: Vec<(String, Vec<EvalReport>)> = Vec::new();
     let mut timings = String::from("graph,scene,node_type,runs,seconds\n");
     for seed in 0..a.scenes {
         let scene = a.out.join(format!("scenes/{}-{seed}", a.preset));
@@ -97,9 +229,9 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
                 seed,
                 preset: a.preset.parse()?,
                 out: scene.clone(),
-                frames: None,
-                width: 640,
-                height: 480,
+                frames: a.frames,
+                width: a.width,
+                height: a.height,
                 hfov: None,
                 no_video: true,
             })?;
@@ -119,27 +251,38 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
                 a.cache_dir.clone(),
                 true,
             ))?;
-            let r = evaluate(&out, &scene, &options(a.fast))?;
+            let r = evaluate(&out, &scene, &options(&a.metrics))?;
             write_report(&r, &out.join("report.json"))?;
             if let Some(t) = &r.timings {
                 for (ty, v) in &t.per_node_type {
                     timings.push_str(&format!("{name},{seed},{ty},{},{:.3}\n", v.runs, v.seconds));
                 }
             }
-            rows.push((
-                if a.scenes > 1 {
-                    format!("{name} (scene {seed})")
-                } else {
-                    name
-                },
-                r,
-            ));
+            match groups.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, g)) => g.push(r.clone()),
+                None => groups.push((name.clone(), vec![r.clone()])),
+            }
+            rows.push((format!("{name} (scene {seed})"), r));
         }
     }
-    let md = ras_eval::markdown_table(&rows);
+    let md = format!(
+        "Mean over {} {} scene(s) (seeds 0..{}):\n\n{}",
+        a.scenes,
+        a.preset,
+        a.scenes,
+        ras_eval::markdown_table_mean(&groups)
+    );
     cmd_run::write_atomic(&a.out.join("table.md"), md.as_bytes())?;
     cmd_run::write_atomic(
         &a.out.join("table.csv"),
+        ras_eval::csv_table_mean(&groups).as_bytes(),
+    )?;
+    cmd_run::write_atomic(
+        &a.out.join("table-per-scene.md"),
+        ras_eval::markdown_table(&rows).as_bytes(),
+    )?;
+    cmd_run::write_atomic(
+        &a.out.join("table-per-scene.csv"),
         ras_eval::csv_table(&rows).as_bytes(),
     )?;
     cmd_run::write_atomic(&a.out.join("timings.csv"), timings.as_bytes())?;

@@ -15,6 +15,7 @@ pub mod image_util;
 pub mod mast3r_onnx;
 pub mod matcher_classical;
 pub mod ort_runtime;
+pub mod perceptual_onnx;
 pub mod sam3_onnx;
 pub mod vggt_onnx;
 pub mod video;

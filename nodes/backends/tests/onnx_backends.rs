@@ -319,3 +319,59 @@ fn sam3_tokenizer_and_three_file_pipeline() {
         "{e}"
     );
 }
+
+fn rgb_frame(w: u32, h: u32, rgb: [u8; 3]) -> Image {
+    let mut img = Image::new(w, h, 3);
+    for px in img.data.chunks_mut(3) {
+        px.copy_from_slice(&rgb);
+    }
+    img
+}
+
+#[test]
+fn lpips_onnx_scales_to_minus_one_one_and_keeps_channel_order() {
+    use ras_backends::perceptual_onnx::LpipsOnnx;
+    let m = LpipsOnnx::new(&fixtures().join("lpips.onnx"), None).unwrap();
+    let a = rgb_frame(20, 12, [51, 10, 200]);
+    assert_eq!(m.distance(&a, &a).unwrap(), 0.0);
+    // The fixture measures the red channel only: green/blue differences must not count, and the
+    // red difference is (204 - 51) / 127.5 = 1.2 in LPIPS's [-1, 1] scale.
+    let b = rgb_frame(20, 12, [204, 250, 0]);
+    let d = m.distance(&a, &b).unwrap();
+    assert!((d - 1.44).abs() < 1e-5, "{d}");
+    let err = m
+        .distance(&a, &rgb_frame(10, 12, [0; 3]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("lpips-onnx") && err.contains("differ in size"),
+        "{err}"
+    );
+}
+
+#[test]
+fn musiq_onnx_resizes_to_a_static_input_and_scales_to_unit_range() {
+    use ras_backends::perceptual_onnx::MusiqOnnx;
+    let m = MusiqOnnx::new(&fixtures().join("musiq.onnx"), None).unwrap();
+    // 64x48 is resized to the export's static 32x32; a uniform image keeps its mean.
+    let s = m.score(&rgb_frame(64, 48, [51, 255, 255])).unwrap();
+    assert!((s - 20.0).abs() < 1e-3, "{s}");
+}
+
+#[test]
+fn perceptual_backends_name_themselves_and_the_file_on_a_wrong_model() {
+    use ras_backends::perceptual_onnx::{LpipsOnnx, MusiqOnnx};
+    let f = fixtures().join("wrong_names.onnx");
+    let e = LpipsOnnx::new(&f, None).err().unwrap().to_string();
+    assert!(
+        e.contains("lpips-onnx") && e.contains("wrong_names.onnx") && e.contains("in0"),
+        "{e}"
+    );
+    let e = MusiqOnnx::new(&f, None).err().unwrap().to_string();
+    assert!(e.contains("musiq-onnx") && e.contains("image"), "{e}");
+    let e = MusiqOnnx::new(&fixtures().join("absent.onnx"), None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("does not exist"), "{e}");
+}

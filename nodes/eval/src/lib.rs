@@ -1,6 +1,6 @@
 //! C3DR evaluation of a compositional scene (paper Section 4): textual (Rec, instance F1, SRR,
 //! DGR), geometric (MonoSDF: accuracy, completeness, Chamfer, F-score at 5 cm, normal
-//! consistency), visual (PSNR, SSIM; LPIPS/MUSIQ reported unavailable without ONNX models) and
+//! consistency), visual (PSNR, SSIM; LPIPS/MUSIQ through ONNX models when configured) and
 //! physical plausibility (floating, interpenetration, tilt, settle test).
 //!
 //! [`evaluate`] reads a prediction folder written by `ras run` (`scene.json`, `objects/*.glb`,
@@ -41,7 +41,7 @@ use ras_scene::{Mesh, Sim3};
 pub use error::EvalError;
 pub use options::EvalOptions;
 pub use report::EvalReport;
-pub use tables::{csv_table, markdown_table};
+pub use tables::{csv_table, csv_table_mean, markdown_table, markdown_table_mean};
 
 use geometric::{compare, mean_metrics, sampling_floor, ObjectGeometry, SceneGeometry};
 use physical::{PhysObject, PhysicalOptions};
@@ -280,7 +280,8 @@ pub fn evaluate_loaded(
             stride: opts.view_stride,
             width: opts.render_width,
             height: opts.render_height,
-            onnx_configured: opts.lpips_onnx.is_some() || opts.musiq_onnx.is_some(),
+            lpips_onnx: opts.lpips_onnx.as_deref(),
+            musiq_onnx: opts.musiq_onnx.as_deref(),
         })
     } else {
         visual::VisualReport {

@@ -32,7 +32,7 @@ pub struct EvalOptions {
     pub settle_seconds: f64,
     /// Category names from the caller; overrides a `categories.*` file in the prediction.
     pub categories: Option<Vec<String>>,
-    /// Optional ONNX models for LPIPS / MUSIQ (recorded; no ONNX backend is linked yet).
+    /// Optional ONNX exports for LPIPS / MUSIQ (contracts in `ras_backends::perceptual_onnx`).
     pub lpips_onnx: Option<PathBuf>,
     pub musiq_onnx: Option<PathBuf>,
 }

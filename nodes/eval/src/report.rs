@@ -21,7 +21,7 @@
 //!     // M = { "accuracy", "completeness", "chamfer", "precision", "recall", "fscore", "normal_consistency" }
 //!   "visual": { "available": true, "views": [0, 10, ..], "width": 160, "height": 120,
 //!               "psnr": .., "ssim": .., "psnr_unaligned": .., "ssim_unaligned": ..,
-//!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured)" },
+//!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)" },
 //!   "physical": { see physical.rs },
 //!   "alignment": { "method": "umeyama+icp", "transform": { "scale", "rotation_xyzw", "translation", "matrix" },
 //!                  "centre_matches": 6, "umeyama_accepted": true, "icp_accepted": true, "icp_iterations": 12,

@@ -2,9 +2,9 @@
 //! measure how far objects move. A plausible scene is already at rest, so large displacements
 //! reveal floating, unsupported or interpenetrating objects that static checks may miss.
 //!
-//! The feature is **off by default**: rapier3d 0.22 adds about 3 minutes to a cold build on 2
-//! cores and a second nalgebra (0.33). Enable with `cargo test -p ras-eval --features physics`.
-//! Without it the report says so (`available: false` with a note).
+//! The feature is on by default (rapier3d 0.22 adds about 3 minutes to a cold build on 2 cores
+//! and a second nalgebra, 0.33). Built with `--no-default-features`, the report says the test
+//! did not run (`available: false` with a note).
 
 use crate::physical::{PhysObject, PhysicalOptions, SettleReport};
 use crate::prediction::PredRelation;

@@ -11,33 +11,59 @@ const HEADER: [&str; 13] = [
     "Time (s)",
 ];
 
-fn cells(r: &EvalReport) -> [Option<String>; 12] {
-    let pct = |v: f64| Some(format!("{:.2}", 100.0 * v));
-    let f = |v: Option<f64>, d: usize| v.map(|x| format!("{x:.d$}"));
+/// Decimal places per column (Rec..Time).
+const DECIMALS: [usize; 12] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1];
+
+/// The numbers of one report's row, in table units (percentages as 0–100).
+fn values(r: &EvalReport) -> [Option<f64>; 12] {
+    let pct = |v: f64| Some(100.0 * v);
     let g = &r.geometric.scene.aligned;
     [
         pct(r.textual.category_recall),
         pct(r.textual.instances.f1),
-        f(r.visual.psnr, 2),
-        f(r.visual.ssim, 3),
-        f(r.visual.lpips, 3),
-        f(r.visual.musiq, 2),
-        f(Some(g.chamfer), 3),
+        r.visual.psnr,
+        r.visual.ssim,
+        r.visual.lpips,
+        r.visual.musiq,
+        Some(g.chamfer),
         pct(g.fscore),
         pct(g.normal_consistency),
-        f(Some(r.textual.discovery.srr), 2),
-        f(Some(r.textual.discovery.dgr), 3),
-        f(r.timings.as_ref().map(|t| t.total_seconds), 1),
+        Some(r.textual.discovery.srr),
+        Some(r.textual.discovery.dgr),
+        r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }
 
-/// A GitHub-flavoured Markdown table, one row per `(graph name, report)`.
-pub fn markdown_table(rows: &[(String, EvalReport)]) -> String {
+/// Column means over several reports (one graph on several scenes). A column is missing in the
+/// mean when it is missing in any report, so a mean never silently covers fewer scenes.
+fn mean_values(reports: &[EvalReport]) -> [Option<f64>; 12] {
+    let mut out = [None; 12];
+    if reports.is_empty() {
+        return out;
+    }
+    let all: Vec<[Option<f64>; 12]> = reports.iter().map(values).collect();
+    for (k, o) in out.iter_mut().enumerate() {
+        let col: Option<Vec<f64>> = all.iter().map(|v| v[k]).collect();
+        *o = col.map(|c| c.iter().sum::<f64>() / c.len() as f64);
+    }
+    out
+}
+
+fn cells(v: &[Option<f64>; 12]) -> [Option<String>; 12] {
+    let mut out: [Option<String>; 12] = Default::default();
+    for (k, o) in out.iter_mut().enumerate() {
+        let d = DECIMALS[k];
+        *o = v[k].map(|x| format!("{x:.d$}"));
+    }
+    out
+}
+
+fn markdown(rows: &[(String, [Option<f64>; 12])]) -> String {
     let mut out = format!("| {} |\n|", HEADER.join(" | "));
     out.push_str(&" --- |".repeat(HEADER.len()));
     out.push('\n');
-    for (name, r) in rows {
-        let c: Vec<String> = cells(r)
+    for (name, v) in rows {
+        let c: Vec<String> = cells(v)
             .into_iter()
             .map(|v| v.unwrap_or_else(|| "-".into()))
             .collect();
@@ -58,16 +84,47 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-/// The same table as CSV (header row first).
-pub fn csv_table(rows: &[(String, EvalReport)]) -> String {
+fn csv(rows: &[(String, [Option<f64>; 12])]) -> String {
     let mut out = HEADER.join(",");
     out.push('\n');
-    for (name, r) in rows {
-        let c: Vec<String> = cells(r)
+    for (name, v) in rows {
+        let c: Vec<String> = cells(v)
             .into_iter()
             .map(|v| v.unwrap_or_default())
             .collect();
         out.push_str(&format!("{},{}\n", csv_field(name), c.join(",")));
     }
     out
+}
+
+fn single(rows: &[(String, EvalReport)]) -> Vec<(String, [Option<f64>; 12])> {
+    rows.iter().map(|(n, r)| (n.clone(), values(r))).collect()
+}
+
+fn means(groups: &[(String, Vec<EvalReport>)]) -> Vec<(String, [Option<f64>; 12])> {
+    groups
+        .iter()
+        .map(|(n, rs)| (n.clone(), mean_values(rs)))
+        .collect()
+}
+
+/// A GitHub-flavoured Markdown table, one row per `(graph name, report)`.
+pub fn markdown_table(rows: &[(String, EvalReport)]) -> String {
+    markdown(&single(rows))
+}
+
+/// The same table as CSV (header row first).
+pub fn csv_table(rows: &[(String, EvalReport)]) -> String {
+    csv(&single(rows))
+}
+
+/// One row per graph, each cell the mean over that graph's reports (one per scene), like the
+/// paper's tables, which average over the benchmark's scenes.
+pub fn markdown_table_mean(groups: &[(String, Vec<EvalReport>)]) -> String {
+    markdown(&means(groups))
+}
+
+/// [`markdown_table_mean`] as CSV.
+pub fn csv_table_mean(groups: &[(String, Vec<EvalReport>)]) -> String {
+    csv(&means(groups))
 }

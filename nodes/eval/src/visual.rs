@@ -4,9 +4,14 @@
 //! Both sides render **objects only** (no room shell): the prediction has no room mesh, and
 //! giving the ground truth its walls would score the missing shell rather than the objects.
 //! PSNR per view is capped at [`PSNR_CAP`] dB so identical renders stay a finite JSON number.
-//! LPIPS and MUSIQ need network weights; with no ONNX model configured they are `null` with a
-//! note, never a made-up value.
+//! LPIPS (aligned prediction vs ground truth) and MUSIQ (of the aligned prediction's renders)
+//! need network weights: they run through `ras_backends::perceptual_onnx` when model files are
+//! configured, and are otherwise `null` with a note, never a made-up value. A model that fails
+//! to load or run is reported the same way, with the backend's error.
 
+use std::path::Path;
+
+use ras_backends::perceptual_onnx::{LpipsOnnx, MusiqOnnx};
 use ras_geometry::metrics::{psnr, ssim};
 use ras_render::{RenderObject, RenderOptions, Renderer};
 use ras_scene::{Camera, Image, Mesh, Sim3};
@@ -17,7 +22,8 @@ use crate::error::EvalError;
 /// Upper bound of a single view's PSNR (identical images have infinite PSNR).
 pub const PSNR_CAP: f64 = 100.0;
 
-pub const LPIPS_MUSIQ_NOTE: &str = "LPIPS/MUSIQ need ONNX model files (none configured)";
+pub const LPIPS_MUSIQ_NOTE: &str =
+    "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)";
 
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct VisualReport {
@@ -92,17 +98,33 @@ pub struct VisualInputs<'a> {
     pub stride: usize,
     pub width: u32,
     pub height: u32,
-    pub onnx_configured: bool,
+    /// LPIPS / MUSIQ exports (see `ras_backends::perceptual_onnx` for the contracts).
+    pub lpips_onnx: Option<&'a Path>,
+    pub musiq_onnx: Option<&'a Path>,
+}
+
+/// Mean of a learned metric over views, or why it is unavailable.
+fn learned_metric<M>(
+    name: &str,
+    file: Option<&Path>,
+    load: impl FnOnce(&Path) -> Result<M, ras_backends::BackendError>,
+    per_view: impl Fn(&M, usize) -> Result<f64, ras_backends::BackendError>,
+    views: usize,
+) -> Result<f64, String> {
+    let file = file.ok_or_else(|| format!("{name}: no ONNX model configured"))?;
+    let model = load(file).map_err(|e| format!("{name}: {e}"))?;
+    let mut sum = 0.0;
+    for v in 0..views {
+        sum += per_view(&model, v).map_err(|e| format!("{name}: {e}"))?;
+    }
+    Ok(sum / views as f64)
 }
 
 /// Runs the visual evaluation; renderer problems become `available: false` with a reason.
 pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
     let mut rep = VisualReport {
-        unavailable: Some(if inp.onnx_configured {
-            "LPIPS/MUSIQ: ONNX model configured but no ONNX backend is linked into ras-eval".into()
-        } else {
-            LPIPS_MUSIQ_NOTE.into()
-        }),
+        unavailable: (inp.lpips_onnx.is_none() && inp.musiq_onnx.is_none())
+            .then(|| LPIPS_MUSIQ_NOTE.into()),
         ..VisualReport::default()
     };
     let views = held_out_views(inp.cameras.len(), inp.stride);
@@ -134,10 +156,33 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
         let u = render(&renderer, inp.pred, &cams, &opts)?;
         let (pa, sa) = image_metrics(&a, &g).map_err(|e| e.to_string())?;
         let (pu, su) = image_metrics(&u, &g).map_err(|e| e.to_string())?;
-        Ok((g[0].width, g[0].height, pa, sa, pu, su))
+        Ok((g[0].width, g[0].height, pa, sa, pu, su, a, g))
     })();
     match result {
-        Ok((w, h, pa, sa, pu, su)) => {
+        Ok((w, h, pa, sa, pu, su, a, g)) => {
+            if inp.lpips_onnx.is_some() || inp.musiq_onnx.is_some() {
+                let lpips = learned_metric(
+                    "LPIPS",
+                    inp.lpips_onnx,
+                    |f| LpipsOnnx::new(f, None),
+                    |m, v| m.distance(&a[v], &g[v]),
+                    a.len(),
+                );
+                let musiq = learned_metric(
+                    "MUSIQ",
+                    inp.musiq_onnx,
+                    |f| MusiqOnnx::new(f, None),
+                    |m, v| m.score(&a[v]),
+                    a.len(),
+                );
+                let notes: Vec<String> = [&lpips, &musiq]
+                    .iter()
+                    .filter_map(|r| r.as_ref().err().cloned())
+                    .collect();
+                rep.lpips = lpips.ok();
+                rep.musiq = musiq.ok();
+                rep.unavailable = (!notes.is_empty()).then(|| notes.join("; "));
+            }
             rep.available = true;
             rep.views = views;
             rep.width = w;

@@ -96,3 +96,54 @@ fn bad_inputs_are_errors_not_panics() {
     };
     assert!(evaluate(tmp.path(), tmp.path(), &bad).is_err());
 }
+
+/// LPIPS and MUSIQ through the ONNX backends, on the tiny fixture exports of
+/// scripts/make_onnx_fixtures.py (LPIPS = red-channel mean squared difference in [-1, 1],
+/// MUSIQ = 100 · mean red in [0, 1]); a model with the wrong signature is reported, not fatal.
+#[test]
+fn lpips_and_musiq_run_through_configured_onnx_models() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (gt, pred, fx) = (
+        tmp.path().join("gt"),
+        tmp.path().join("pred"),
+        tmp.path().join("fx"),
+    );
+    let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scripts/make_onnx_fixtures.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&fx)
+        .output()
+        .expect("python3 is required to generate ONNX fixtures");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    common::synth_scene(&gt);
+    common::gt_as_prediction(&gt, &pred, &[], &[]);
+    let mut opts = EvalOptions {
+        view_stride: 12,
+        lpips_onnx: Some(fx.join("lpips.onnx")),
+        musiq_onnx: Some(fx.join("musiq.onnx")),
+        ..EvalOptions::fast()
+    };
+    let r = evaluate(&pred, &gt, &opts).unwrap();
+    assert!(r.visual.available, "{:?}", r.visual);
+    let (lpips, musiq) = (r.visual.lpips.unwrap(), r.visual.musiq.unwrap());
+    assert!(r.visual.unavailable.is_none(), "{:?}", r.visual.unavailable);
+    // Ground truth as the prediction renders (almost) identically after alignment.
+    assert!((0.0..0.01).contains(&lpips), "{lpips}");
+    assert!(musiq > 0.0 && musiq < 100.0, "{musiq}");
+
+    // A model that is not an LPIPS export: LPIPS is null with the backend's error, MUSIQ stays.
+    opts.lpips_onnx = Some(fx.join("wrong_names.onnx"));
+    let r = evaluate(&pred, &gt, &opts).unwrap();
+    assert!(r.visual.lpips.is_none());
+    assert_eq!(r.visual.musiq, Some(musiq));
+    let note = r.visual.unavailable.unwrap();
+    assert!(
+        note.contains("LPIPS") && note.contains("lpips-onnx") && note.contains("in0"),
+        "{note}"
+    );
+}

@@ -1,0 +1,82 @@
+//! `ras bench run`: graphs × scenes through one cache, one mean row per graph.
+
+mod common;
+
+use common::{ok, ras, root};
+
+use serde_json::Value as Json;
+
+#[test]
+fn bench_run_writes_mean_and_per_scene_tables_and_shares_upstream_work() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("bench");
+    let run = ok(ras()
+        .current_dir(root())
+        .args([
+            "bench", "run", "--scenes", "2", "--frames", "40", "--width", "192", "--height", "144",
+            "--fast", "--graphs",
+        ])
+        .arg(root().join("graphs/replicate.yaml"))
+        .arg(root().join("graphs/ablations/no-refine.yaml"))
+        .arg("--cache-dir")
+        .arg(t.path().join("cache"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap());
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let mean = std::fs::read_to_string(out.join("table.md")).unwrap();
+    let per_scene = std::fs::read_to_string(out.join("table-per-scene.md")).unwrap();
+    let rows = |md: &str| -> Vec<Vec<String>> {
+        md.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| Graph") && !l.contains("---"))
+            .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+            .collect()
+    };
+    let (m, s) = (rows(&mean), rows(&per_scene));
+    assert_eq!(m.len(), 2, "{mean}");
+    assert_eq!(s.len(), 4, "{per_scene}");
+    assert!(mean.starts_with("Mean over 2 small scene(s)"), "{mean}");
+    assert!(stdout.contains("| replicate |"), "{stdout}");
+    // Each mean cell is the mean of that graph's per-scene cells (F1, column 3), to rounding.
+    for (row, name) in m.iter().zip(["replicate", "no-refine"]) {
+        assert_eq!(row[1], name);
+        let scenes: Vec<f64> = s
+            .iter()
+            .filter(|r| r[1].starts_with(&format!("{name} (scene")))
+            .map(|r| r[3].parse().unwrap())
+            .collect();
+        assert_eq!(scenes.len(), 2);
+        let want = (scenes[0] + scenes[1]) / 2.0;
+        let got: f64 = row[3].parse().unwrap();
+        assert!((got - want).abs() <= 0.006, "{name}: {got} vs {want}");
+    }
+    assert!(out.join("table.csv").is_file() && out.join("timings.csv").is_file());
+    // no-refine differs from the full graph only downstream of alignment: everything the two
+    // graphs share was computed by the first and is a cache hit for the second.
+    let report: Json =
+        serde_json::from_slice(&std::fs::read(out.join("runs/no-refine-0/run.json")).unwrap())
+            .unwrap();
+    let nodes = report["nodes"].as_array().unwrap();
+    let status = |id: &str| {
+        nodes
+            .iter()
+            .find(|n| n["id"] == id)
+            .unwrap_or_else(|| panic!("no node {id} in run.json"))["status"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(status("frames"), "cached");
+    assert!(
+        nodes.iter().filter(|n| n["status"] == "cached").count() >= 5,
+        "{report}"
+    );
+}
+
+#[test]
+fn bench_demo_help_teaches() {
+    let out = ok(ras().args(["bench", "demo", "--help"]).output().unwrap());
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(help.contains("--runs") && help.contains("cold"), "{help}");
+}
