@@ -96,18 +96,21 @@ fn full_method_beats_each_ablation_where_the_paper_says_it_should() {
         .map(|g| {
             let r = &reports[*g];
             format!(
-                "{g}: rec {:.3} f1 {:.3} srr {:.3} cd {:.4} psnr {:.2} gap {:.4} tilt {:.2}",
+                "{g}: rec {:.3} f1 {:.3} srr {:.3} cd {:.4} psnr {:.2} gap {:.4} tilt {:.2} settle {:.4}",
                 f(r, &["textual", "category_recall"]),
                 f(r, &["textual", "instances", "f1"]),
                 f(r, &["textual", "discovery", "srr"]),
                 cd(r),
                 f(r, &["visual", "psnr"]),
                 f(r, &["physical", "floating_gap", "max"]),
-                f(r, &["physical", "tilt_degrees", "max"])
+                f(r, &["physical", "tilt_degrees", "max"]),
+                f(r, &["physical", "settle", "displacement", "max"])
             )
         })
         .collect();
     let table = table.join("\n");
+    // The rigid-body settle test is part of every report (rapier3d is a default feature).
+    assert_eq!(full["physical"]["settle"]["available"], true, "{table}");
     // Stage 1: global video inference misses categories; single-frame merging repeats synonyms.
     assert!(
         f(&reports["global-video"], &["textual", "category_recall"])
