@@ -1,6 +1,5 @@
 //! The paper's ablations on a small C3DR-Synth scene (fixed seeds, simulated backends): the full
-//! graph beats each ablation on the metric the paper says that ablation hurts (Stage 3's
-//! view-selection gain is the exception, see below).
+//! graph beats each ablation on the metric the paper says that ablation hurts.
 
 mod common;
 
@@ -138,9 +137,14 @@ fn full_method_beats_each_ablation_where_the_paper_says_it_should() {
         f(&reports["no-align"], &["visual", "psnr"]) < f(full, &["visual", "psnr"]),
         "{table}"
     );
-    // Stage 3 (max-pixel-view) is not asserted: in the simulation the view changes only the
-    // size of the asset generator's pose error, and on this scene the alignment stage absorbs
-    // the difference (see the issue notes for measured tables).
+    // Stage 3: the largest-pixel-area view is often a truncating close-up, so the generated
+    // asset guesses the parts it did not see (the simulated generator models exactly that):
+    // worse geometry and worse renders.
+    assert!(cd(&reports["max-pixel-view"]) > cd(full), "{table}");
+    assert!(
+        f(&reports["max-pixel-view"], &["visual", "psnr"]) < f(full, &["visual", "psnr"]),
+        "{table}"
+    );
     // Stage 5: without rules objects float and tilt; scene-graph-only placement keeps tilts.
     assert!(
         f(full, &["physical", "floating_gap", "max"]) < 1e-6,

@@ -4,8 +4,12 @@
 //! Backend `sim` (C3DR-Synth default) returns the ground-truth canonical mesh of the object the
 //! view's mask covers, with SAM3D-like layout errors: translation noise proportional to the
 //! object's size, rotation noise, log-normal scale error, and optional vertex jitter (shape
-//! degradation), all growing as the conditioning view shows less of the object. A mask over
-//! nothing known fails, as a hallucinated instance should.
+//! degradation), all growing as the conditioning view shows less of the object. Parts of the
+//! object outside the conditioning view's frustum (a close-up cuts them off) are *guessed*, as
+//! a single-view generator must: those vertices are pulled toward the seen part and jittered,
+//! and their colours wash out toward the seen part's mean. This is the failure the paper
+//! attributes to largest-pixel-area views ("extreme camera proximity ... incomplete and
+//! inaccurate" assets). A mask over nothing known fails, as a hallucinated instance should.
 
 use std::collections::HashMap;
 
@@ -58,6 +62,13 @@ struct SimAssetConfig {
     /// How strongly errors grow as the view shows less of the object: all errors are scaled
     /// by `1 + view_sensitivity * (0.5 - f)`, f = lifted visible area / half the surface area.
     view_sensitivity: f64,
+    /// Vertices outside the conditioning view move this fraction of the way toward the seen
+    /// part's centroid (0 = unseen parts are exact).
+    unseen_shrink: f64,
+    /// ... plus jitter of this fraction of the bbox diagonal.
+    unseen_jitter: f64,
+    /// ... and their vertex colours blend this much toward the seen part's mean colour.
+    unseen_color_wash: f64,
 }
 
 impl Default for SimAssetConfig {
@@ -69,7 +80,72 @@ impl Default for SimAssetConfig {
             scale_error: 0.1,
             shape_noise: 0.0,
             view_sensitivity: 1.0,
+            unseen_shrink: 0.3,
+            unseen_jitter: 0.0,
+            unseen_color_wash: 0.6,
         }
+    }
+}
+
+/// Which canonical vertices of an object at `pose` (canonical → scene world) the camera
+/// sees: in front of it and inside the image (occlusion is not modelled: a truncating close-up
+/// is the failure this simulates).
+fn in_view(mesh: &ras_scene::Mesh, pose: &Sim3, cam: &ras_scene::Camera) -> Vec<bool> {
+    let k = &cam.intrinsics;
+    mesh.positions
+        .iter()
+        .map(|p| {
+            let w = pose.apply(&sim::point(*p));
+            let (u, v, z) = cam.project(&w);
+            z > 0.05 && u >= 0.0 && v >= 0.0 && u < f64::from(k.width) && v < f64::from(k.height)
+        })
+        .collect()
+}
+
+/// Degrades the vertices the conditioning view did not see (see the module docs).
+fn guess_unseen(
+    mesh: &mut ras_scene::Mesh,
+    seen: &[bool],
+    cfg: &SimAssetConfig,
+    diag: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) {
+    let n_seen = seen.iter().filter(|s| **s).count();
+    if n_seen == 0 || n_seen == seen.len() {
+        return;
+    }
+    let mut c = [0.0f64; 3];
+    let mut col = [0.0f64; 3];
+    for (i, p) in mesh.positions.iter().enumerate() {
+        if seen[i] {
+            for k in 0..3 {
+                c[k] += f64::from(p[k]) / n_seen as f64;
+                if let Some(cc) = mesh.colors.get(i) {
+                    col[k] += f64::from(cc[k]) / n_seen as f64;
+                }
+            }
+        }
+    }
+    for (i, p) in mesh.positions.iter_mut().enumerate() {
+        if seen[i] {
+            continue;
+        }
+        for k in 0..3 {
+            let x = f64::from(p[k]);
+            p[k] = (x
+                + cfg.unseen_shrink * (c[k] - x)
+                + cfg.unseen_jitter * diag * sim::gaussian(rng)) as f32;
+        }
+        if let Some(cc) = mesh.colors.get_mut(i) {
+            for k in 0..3 {
+                let x = f64::from(cc[k]);
+                cc[k] = (x + cfg.unseen_color_wash * (col[k] - x)) as f32;
+            }
+        }
+    }
+    // Positions moved: stored normals no longer match.
+    if !mesh.normals.is_empty() {
+        mesh.normals.clear();
     }
 }
 
@@ -161,6 +237,14 @@ impl Node for Generate {
             1.0
         };
         let m = (1.0 + cfg.view_sensitivity * (0.5 - fraction)).max(0.0);
+        let src = frames.source_index[view.frame];
+        if let Some(cam) = scene.cameras.get(src) {
+            if cfg.unseen_shrink > 0.0 || cfg.unseen_jitter > 0.0 || cfg.unseen_color_wash > 0.0 {
+                let seen = in_view(&scene.meshes[k], &gt_pose, cam);
+                let canonical_diag = scene.meshes[k].bbox_diagonal();
+                guess_unseen(&mut mesh, &seen, &cfg, canonical_diag, &mut rng);
+            }
+        }
         if cfg.shape_noise > 0.0 {
             let j = m * cfg.shape_noise * diag / (gt.pose.scale * world.scale);
             for p in &mut mesh.positions {
@@ -245,4 +329,37 @@ fn generate_http(
         source_id: None,
     };
     Ok(NodeOutputs::new().with("asset", asset.to_value()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unseen_vertices_are_guessed_and_seen_ones_kept() {
+        let mut mesh = ras_scene::Mesh {
+            positions: vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [10.0, 0.0, 0.0]],
+            colors: vec![[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            indices: vec![[0, 1, 2]],
+            ..Default::default()
+        };
+        let cfg = SimAssetConfig::default();
+        let mut rng = sim::rng(0, "test");
+        guess_unseen(&mut mesh, &[true, true, false], &cfg, 10.0, &mut rng);
+        assert_eq!(mesh.positions[0], [0.0, 0.0, 0.0]);
+        assert_eq!(mesh.positions[1], [2.0, 0.0, 0.0]);
+        // Pulled 30% of the way toward the seen centroid (1, 0, 0), no jitter by default.
+        assert!(
+            (mesh.positions[2][0] - 7.3).abs() < 1e-5,
+            "{:?}",
+            mesh.positions[2]
+        );
+        // Colour washed 60% toward the seen mean (red).
+        assert!((mesh.colors[2][0] - 0.6).abs() < 1e-6 && (mesh.colors[2][2] - 0.4).abs() < 1e-6);
+        // Nothing seen, or everything seen: unchanged.
+        let before = mesh.clone();
+        guess_unseen(&mut mesh, &[false, false, false], &cfg, 10.0, &mut rng);
+        guess_unseen(&mut mesh, &[true, true, true], &cfg, 10.0, &mut rng);
+        assert_eq!(mesh.positions, before.positions);
+    }
 }

@@ -109,6 +109,42 @@ fn top_under(sup: &Object, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
     }
 }
 
+/// Resolves `supported_by` relations whose supporter the VLM named by a label no object has:
+/// the supporter is the object right under this one (its xy footprint holds this object's
+/// centre) whose top is nearest this object's bottom, within the object's height; else the
+/// floor. Why: guessing "floor" instead would drop a book on a table to the ground, far worse
+/// than leaving it where alignment put it.
+pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
+    for r in &mut relations.0 {
+        if r.relation != "supported_by"
+            || r.target_object.is_some()
+            || matches!(r.target.as_str(), "floor" | "")
+        {
+            continue;
+        }
+        let Some(o) = objects.iter().find(|o| o.id == r.object) else {
+            continue;
+        };
+        let (lo, hi) = posed_bounds(&o.mesh, &o.pose);
+        let (cx, cy) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+        let reach = (hi[2] - lo[2]).max(0.05);
+        r.target_object = objects
+            .iter()
+            .filter(|s| s.id != o.id)
+            .filter_map(|s| {
+                let (slo, shi) = posed_bounds(&s.mesh, &s.pose);
+                let under = cx >= slo[0] && cx <= shi[0] && cy >= slo[1] && cy <= shi[1];
+                let gap = (top_under(s, &lo, &hi) - lo[2]).abs();
+                (under && gap < reach).then_some((s.id, gap))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, _)| id);
+        if r.target_object.is_none() {
+            r.target = "floor".into();
+        }
+    }
+}
+
 pub fn refine(
     objects: &mut [Object],
     relations: &Relations,
@@ -261,13 +297,16 @@ impl Node for ApplyRules {
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let mut objects: Vec<Object> = input_list(inputs, "objects")?;
-        let relations: Relations = input(inputs, "relations")?;
+        let mut relations: Relations = input(inputs, "relations")?;
         let room: Room = input(inputs, "room")?;
         let g: Geometry = input(inputs, "geometry")?;
         let frames: crate::data::Frames = input(inputs, "frames")?;
         for o in &mut objects {
             o.pose = room.world_to_room.compose(&o.pose);
         }
+        // The scene graph is completed even without the rules (the no-refine ablation still
+        // exports relations).
+        resolve_supporters(&objects, &mut relations);
         let enabled = ctx.params.bool("enabled")?;
         if enabled {
             refine(
@@ -375,6 +414,34 @@ mod tests {
             target_object,
             target: target.into(),
         }
+    }
+
+    #[test]
+    fn unresolved_supporters_are_found_under_the_object_or_fall_back_to_the_floor() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        let table = object(1, cube(1.0), at(0.0, 0.0));
+        let (_, thi) = posed_bounds(&table.mesh, &table.pose);
+        // A book 2 cm above the table top, and one in mid-air away from everything.
+        let book = object(2, cube(0.1), at(0.1, thi[2] + 0.07));
+        let stray = object(3, cube(0.1), at(5.0, 0.5));
+        let objs = vec![table, book, stray];
+        let mut relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", None, "coffee table"),
+            rel(3, "supported_by", None, "shelf"),
+        ]);
+        resolve_supporters(&objs, &mut relations);
+        assert_eq!(relations.0[0].target_object, None);
+        assert_eq!(relations.0[0].target, "floor");
+        assert_eq!(
+            relations.0[1].target_object,
+            Some(1),
+            "{:?}",
+            relations.0[1]
+        );
+        assert_eq!(relations.0[1].target, "coffee table");
+        assert_eq!(relations.0[2].target_object, None);
+        assert_eq!(relations.0[2].target, "floor");
     }
 
     #[test]

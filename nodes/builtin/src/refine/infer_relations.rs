@@ -2,7 +2,8 @@
 //!
 //! For each object the VLM sees the object's optimal view with its mask and names its relation
 //! (supported by X, attached to a wall, embedded in a wall) and the other party. A target named
-//! by label resolves to the nearest object with that label.
+//! by label resolves to the nearest object with that label (or a synonym); one that matches no
+//! object is left unresolved for `refine.apply_rules` to find by geometry.
 
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
@@ -90,22 +91,16 @@ impl Node for InferRelations {
                     })
                     .map(|x| x.id)
             };
-            let relation = if ans.relation == "supported_by"
-                && target_object.is_none()
-                && ans.target != "floor"
-            {
-                "supported_by".to_string()
-            } else {
-                ans.relation.clone()
-            };
-            let target = if relation == "supported_by" && target_object.is_none() {
+            // A supporter named by a label no object has stays unresolved here (its label is
+            // kept); `refine.apply_rules` then finds it geometrically in the room frame.
+            let target = if ans.relation == "supported_by" && ans.target.is_empty() {
                 "floor".to_string()
             } else {
                 ans.target.clone()
             };
             out.push(Relation {
                 object: o.id,
-                relation,
+                relation: ans.relation.clone(),
                 target_object,
                 target,
             });

@@ -269,16 +269,24 @@ impl Vlm for SimVlm {
         image: &Image,
         mask: &Mask,
         _label: &str,
-        _others: &[String],
+        others: &[String],
     ) -> Result<RelationAnswer, BackendError> {
         let f = self.frame_of(image)?;
-        self.relation_in(f, mask)
+        self.relation_in(f, mask, others)
     }
 }
 
 impl SimVlm {
-    /// The relation of the object under `mask` in frame `f`, from ground truth.
-    pub fn relation_in(&self, f: usize, mask: &Mask) -> Result<RelationAnswer, BackendError> {
+    /// The relation of the object under `mask` in frame `f`, from ground truth. A supporting
+    /// object is named as the prompt's list of scene objects names it when one of those names
+    /// is the supporter's label or a synonym (a real VLM, shown the list, answers in its
+    /// terms); otherwise by its ground-truth label.
+    pub fn relation_in(
+        &self,
+        f: usize,
+        mask: &Mask,
+        others: &[String],
+    ) -> Result<RelationAnswer, BackendError> {
         let ids = instances(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
         let mut counts: HashMap<u32, usize> = HashMap::new();
         for (id, m) in ids.iter().zip(&mask.data) {
@@ -319,7 +327,18 @@ impl SimVlm {
                 .get("object")
                 .and_then(|id| id.as_u64())
                 .and_then(|id| self.scene.gt.objects.iter().find(|x| x.id as u64 == id))
-                .map(|x| x.label.clone())
+                .map(|x| {
+                    let norm = ras_backends::vlm_prompts::normalise_label;
+                    let names: Vec<String> = std::iter::once(&x.label)
+                        .chain(&x.synonyms)
+                        .map(|n| norm(n))
+                        .collect();
+                    others
+                        .iter()
+                        .find(|o| names.contains(&norm(o)))
+                        .cloned()
+                        .unwrap_or_else(|| x.label.clone())
+                })
                 .unwrap_or_default(),
             None if kind == "attached_to" || kind == "embedded_in" => "wall".into(),
             None => String::new(),
@@ -346,9 +365,11 @@ impl ras_backends::vlm_sim_server::SimAnswerer for SimVlm {
             PromptKind::DiscoverVideo { .. } => {
                 serde_json::json!({ "objects": self.discover_video(&req.images).map_err(|e| e.to_string())? })
             }
-            PromptKind::Relation { .. } => {
+            PromptKind::Relation { others, .. } => {
                 let (f, mask) = self.recognise(first).map_err(|e| e.to_string())?;
-                let a = self.relation_in(f, &mask).map_err(|e| e.to_string())?;
+                let a = self
+                    .relation_in(f, &mask, &others)
+                    .map_err(|e| e.to_string())?;
                 serde_json::json!({ "relation": a.relation, "target": a.target })
             }
         };
