@@ -1,21 +1,40 @@
 //! Paper-style tables of several reports: one row per graph (method / ablation), columns as in
 //! the paper's Table 1 (Rec, F1, PSNR, SSIM, LPIPS, MUSIQ, CD, F, NC) plus the discovery
-//! columns of Table 2 (SRR, DGR) and run time. Rec, F1, F and NC are percentages like the
+//! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap and tilt, largest
+//! settle-test displacement; the refinement stage's purpose, which the paper shows only in
+//! figures) and run time. Rec, F1, F and NC are percentages like the
 //! paper; CD is in metres (aligned scene Chamfer); missing values print as `-` (Markdown) or an
 //! empty cell (CSV).
 
 use crate::report::EvalReport;
 
-const HEADER: [&str; 13] = [
-    "Graph", "Rec", "F1", "PSNR", "SSIM", "LPIPS", "MUSIQ", "CD", "F", "NC", "SRR", "DGR",
+/// Columns after the graph name.
+const N: usize = 15;
+
+const HEADER: [&str; N + 1] = [
+    "Graph",
+    "Rec",
+    "F1",
+    "PSNR",
+    "SSIM",
+    "LPIPS",
+    "MUSIQ",
+    "CD",
+    "F",
+    "NC",
+    "SRR",
+    "DGR",
+    "Gap (mm)",
+    "Tilt (°)",
+    "Settle (mm)",
     "Time (s)",
 ];
 
 /// Decimal places per column (Rec..Time).
-const DECIMALS: [usize; 12] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1];
+const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1];
 
 /// The numbers of one report's row, in table units (percentages as 0–100).
-fn values(r: &EvalReport) -> [Option<f64>; 12] {
+fn values(r: &EvalReport) -> [Option<f64>; N] {
     let pct = |v: f64| Some(100.0 * v);
     let g = &r.geometric.scene.aligned;
     [
@@ -30,18 +49,24 @@ fn values(r: &EvalReport) -> [Option<f64>; 12] {
         pct(g.normal_consistency),
         Some(r.textual.discovery.srr),
         Some(r.textual.discovery.dgr),
+        Some(1000.0 * r.physical.floating_gap.max),
+        Some(r.physical.tilt_degrees.max),
+        r.physical
+            .settle
+            .available
+            .then(|| 1000.0 * r.physical.settle.displacement.max),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }
 
 /// Column means over several reports (one graph on several scenes). A column is missing in the
 /// mean when it is missing in any report, so a mean never silently covers fewer scenes.
-fn mean_values(reports: &[EvalReport]) -> [Option<f64>; 12] {
-    let mut out = [None; 12];
+fn mean_values(reports: &[EvalReport]) -> [Option<f64>; N] {
+    let mut out = [None; N];
     if reports.is_empty() {
         return out;
     }
-    let all: Vec<[Option<f64>; 12]> = reports.iter().map(values).collect();
+    let all: Vec<[Option<f64>; N]> = reports.iter().map(values).collect();
     for (k, o) in out.iter_mut().enumerate() {
         let col: Option<Vec<f64>> = all.iter().map(|v| v[k]).collect();
         *o = col.map(|c| c.iter().sum::<f64>() / c.len() as f64);
@@ -49,8 +74,8 @@ fn mean_values(reports: &[EvalReport]) -> [Option<f64>; 12] {
     out
 }
 
-fn cells(v: &[Option<f64>; 12]) -> [Option<String>; 12] {
-    let mut out: [Option<String>; 12] = Default::default();
+fn cells(v: &[Option<f64>; N]) -> [Option<String>; N] {
+    let mut out: [Option<String>; N] = Default::default();
     for (k, o) in out.iter_mut().enumerate() {
         let d = DECIMALS[k];
         *o = v[k].map(|x| format!("{x:.d$}"));
@@ -58,7 +83,7 @@ fn cells(v: &[Option<f64>; 12]) -> [Option<String>; 12] {
     out
 }
 
-fn markdown(rows: &[(String, [Option<f64>; 12])]) -> String {
+fn markdown(rows: &[(String, [Option<f64>; N])]) -> String {
     let mut out = format!("| {} |\n|", HEADER.join(" | "));
     out.push_str(&" --- |".repeat(HEADER.len()));
     out.push('\n');
@@ -84,7 +109,7 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-fn csv(rows: &[(String, [Option<f64>; 12])]) -> String {
+fn csv(rows: &[(String, [Option<f64>; N])]) -> String {
     let mut out = HEADER.join(",");
     out.push('\n');
     for (name, v) in rows {
@@ -97,11 +122,11 @@ fn csv(rows: &[(String, [Option<f64>; 12])]) -> String {
     out
 }
 
-fn single(rows: &[(String, EvalReport)]) -> Vec<(String, [Option<f64>; 12])> {
+fn single(rows: &[(String, EvalReport)]) -> Vec<(String, [Option<f64>; N])> {
     rows.iter().map(|(n, r)| (n.clone(), values(r))).collect()
 }
 
-fn means(groups: &[(String, Vec<EvalReport>)]) -> Vec<(String, [Option<f64>; 12])> {
+fn means(groups: &[(String, Vec<EvalReport>)]) -> Vec<(String, [Option<f64>; N])> {
     groups
         .iter()
         .map(|(n, rs)| (n.clone(), mean_values(rs)))
