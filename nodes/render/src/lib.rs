@@ -38,6 +38,13 @@
 //! - No back-face culling and no anti-aliasing: ids and depth are exact per pixel centre, and
 //!   RGB uses the same coverage, so masks, depth and colour agree pixel for pixel.
 //!
+//! # Readback
+//! On a GPU, copying frames out costs more than rendering them unless it is overlapped and
+//! allocation-free: [`Renderer::render_stream`] hands out [`FrameView`]s borrowed from the
+//! mapped readback buffers (several batches in flight, encoded on a helper thread), and
+//! [`Renderer::render_handles_into`] recycles owned outputs. [`Renderer::render_handles`]
+//! builds fresh outputs from the same pipeline; every path returns identical pixels.
+//!
 //! # Sharing across threads
 //! [`Renderer`] is `Send + Sync`: share one behind an `Arc` across a worker pool. Uploads may run
 //! concurrently; `render*` calls serialise on an internal mutex that guards the reused render
@@ -45,9 +52,11 @@
 //! per thread also works but costs a device each (hundreds of ms to start on a GPU).
 
 pub mod demo;
+mod frame;
 mod mesh;
 
 use std::collections::HashMap;
+use std::num::NonZeroU32;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 
@@ -56,9 +65,18 @@ use nalgebra::Point3;
 use ras_scene::{Camera, FloatMap, Image, Intrinsics, Mask, Mesh, Sim3};
 use wgpu::util::DeviceExt;
 
+pub use frame::FrameView;
+use frame::{padded_row, BatchLayout, MappedBatch, Section};
 use mesh::{Vertex, VERTEX_ATTRIBUTES};
+use rayon::prelude::*;
 
-const SHADER: &str = include_str!("shader.wgsl");
+const SHADER_COMMON: &str = include_str!("shader.wgsl");
+const SHADER_PLAIN: &str = include_str!("shader_plain.wgsl");
+const SHADER_MULTIVIEW: &str = include_str!("shader_multiview.wgsl");
+/// Length of the view array in shader_multiview.wgsl, and wgpu's own cap on multiview.
+const MULTIVIEW_MAX_VIEWS: u32 = 32;
+/// Readback size from which `render_handles` copies a batch's frames out in parallel.
+const PARALLEL_COPY_BYTES: u64 = 8 << 20;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 /// Camera z as f32 bits (see shader.wgsl for why integer targets).
 const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
@@ -183,7 +201,7 @@ impl Default for RenderOptions {
 }
 
 /// What one camera saw.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct RenderOutput {
     /// RGB8 sRGB; an empty `Image::default()` when `want_rgb` was false.
     pub rgb: Image,
@@ -235,7 +253,20 @@ pub struct RendererConfig {
     /// Far clipping distance.
     pub far: f32,
     /// Upper bound on the readback buffer per batch; views beyond it go to further batches.
+    /// Smaller batches overlap rendering and readback more finely: on an H100, 2-4 views of
+    /// 518x518 per batch ran ~13% faster than 8-17 (README figures), one view slower again.
     pub readback_budget_bytes: u64,
+    /// Readback buffers cycling between the GPU and the CPU (at least 1). With more than one,
+    /// batch k is mapped and consumed while later batches render and copy; the renderer keeps
+    /// up to this many buffers of `readback_budget_bytes` alive between calls.
+    pub readback_buffers: usize,
+    /// Draw up to 31 views per render pass with multiview on GPUs that support it, so CPU
+    /// encoding costs one set of draws per pass rather than per view. Off by default: on an
+    /// H100 the 50-object demo is bound by GPU geometry, not encoding, and multiview was 7%
+    /// slower at 518x518 (5% faster at 64x64); it pays off for scenes of many cheap objects.
+    /// Results are bit-identical to single-view passes there. Never used on CPU rasterisers:
+    /// lavapipe (Mesa 22.3) drops pixels in some layers of multiview passes.
+    pub multiview: bool,
 }
 
 impl Default for RendererConfig {
@@ -243,7 +274,11 @@ impl Default for RendererConfig {
         RendererConfig {
             near: 0.01,
             far: 1000.0,
-            readback_budget_bytes: 64 << 20,
+            // Measured on an H100 at 518x518 (4 views per batch): batches of 8-16 MiB ran
+            // ~13% faster than 32-64 MiB ones, and 3-8 buffers in flight all kept up.
+            readback_budget_bytes: 16 << 20,
+            readback_buffers: 4,
+            multiview: false,
         }
     }
 }
@@ -273,6 +308,8 @@ struct GpuMesh {
     indices: wgpu::Buffer,
     index_count: u32,
     textured: bool,
+    /// Bounding sphere (object frame): centre and radius, for frustum culling.
+    bounds: ([f64; 3], f64),
     /// Texture + sampler; the shared white texture for untextured meshes.
     bind_group: wgpu::BindGroup,
     _texture: Option<wgpu::Texture>,
@@ -330,8 +367,26 @@ struct State {
     views: Option<DynUniform>,
     objects: Option<DynUniform>,
     targets: HashMap<(u32, u32), TargetSet>,
-    /// Two readback buffers: batch k is converted on the CPU while batch k + 1 renders.
-    readback: [Option<(wgpu::Buffer, u64)>; 2],
+    /// Idle readback buffers kept between calls (at most `readback_buffers`).
+    readback: Vec<Readback>,
+    /// Multiview pipelines by (views per pass, normals): a pipeline's view mask must equal
+    /// its pass's, so each pass width needs its own; built on first use.
+    mv_pipelines: HashMap<(u32, bool), wgpu::RenderPipeline>,
+}
+
+/// A MAP_READ buffer and its size.
+struct Readback {
+    buffer: wgpu::Buffer,
+    capacity: u64,
+}
+
+/// Resources of the multiview path (present when the device has `Features::MULTIVIEW`).
+struct Multiview {
+    /// Views per render pass.
+    max_views: u32,
+    shader: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    view_layout: wgpu::BindGroupLayout,
 }
 
 static NEXT_RENDERER_ID: AtomicU64 = AtomicU64::new(1);
@@ -345,6 +400,7 @@ pub struct Renderer {
     config: RendererConfig,
     pipeline: wgpu::RenderPipeline,
     pipeline_normals: wgpu::RenderPipeline,
+    multiview: Option<Multiview>,
     view_layout: wgpu::BindGroupLayout,
     object_layout: wgpu::BindGroupLayout,
     texture_layout: wgpu::BindGroupLayout,
@@ -352,12 +408,6 @@ pub struct Renderer {
     white: wgpu::BindGroup,
     uniform_align: u64,
     state: Mutex<State>,
-}
-
-/// Row pitch of a readback copy: wgpu requires multiples of 256 bytes.
-fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
-    let unpadded = width * bytes_per_pixel;
-    unpadded.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
 }
 
 fn align_up(v: u64, a: u64) -> u64 {
@@ -373,6 +423,80 @@ fn mat4_f32(m: &nalgebra::Matrix4<f64>) -> [[f32; 4]; 4] {
         }
     }
     out
+}
+
+/// The forward pipeline; `multiview_mask` selects the multiview shader's layer count.
+fn create_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    shader: &wgpu::ShaderModule,
+    normals: bool,
+    multiview_mask: Option<NonZeroU32>,
+) -> wgpu::RenderPipeline {
+    let target = |format| {
+        Some(wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })
+    };
+    let plain = [
+        target(COLOR_FORMAT),
+        target(DEPTH_OUT_FORMAT),
+        target(ID_FORMAT),
+    ];
+    let with_normals = [
+        target(COLOR_FORMAT),
+        target(DEPTH_OUT_FORMAT),
+        target(ID_FORMAT),
+        target(NORMAL_FORMAT),
+    ];
+    let (entry, targets): (&str, &[_]) = if normals {
+        ("fs_main_normals", &with_normals)
+    } else {
+        ("fs_main", &plain)
+    };
+    let vertex_buffers = [Some(wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<Vertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &VERTEX_ATTRIBUTES,
+    })];
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(entry),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &vertex_buffers,
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: ZBUF_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            targets,
+        }),
+        multiview_mask,
+        cache: None,
+    })
+}
+
+/// Mask of the first `views` layers.
+fn layer_mask(views: u32) -> Option<NonZeroU32> {
+    NonZeroU32::new(u32::MAX >> (32 - views.clamp(1, 32)))
 }
 
 fn adapter_score(info: &wgpu::AdapterInfo) -> i32 {
@@ -405,6 +529,11 @@ impl Renderer {
     }
 
     pub fn with_config(config: RendererConfig) -> Result<Renderer, RenderError> {
+        if config.readback_buffers == 0 {
+            return Err(RenderError::InvalidRequest(
+                "readback_buffers must be at least 1".into(),
+            ));
+        }
         if !(config.near > 0.0 && config.far > config.near) {
             return Err(RenderError::InvalidRequest(format!(
                 "clip planes need 0 < near < far, got near {} far {}",
@@ -435,9 +564,18 @@ impl Renderer {
         let mut last_err = None;
         for adapter in adapters {
             let info = adapter.get_info();
+            // Not on CPU rasterisers (see RendererConfig::multiview).
+            let multiview = config.multiview
+                && info.device_type != wgpu::DeviceType::Cpu
+                && adapter.features().contains(wgpu::Features::MULTIVIEW)
+                && adapter.limits().max_multiview_view_count >= 2;
             let device_desc = wgpu::DeviceDescriptor {
                 label: Some("ras-render"),
-                required_features: wgpu::Features::empty(),
+                required_features: if multiview {
+                    wgpu::Features::MULTIVIEW
+                } else {
+                    wgpu::Features::empty()
+                },
                 required_limits: adapter.limits(),
                 ..Default::default()
             };
@@ -470,7 +608,7 @@ impl Renderer {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ras-render shader"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(format!("{SHADER_COMMON}\n{SHADER_PLAIN}").into()),
         });
         let dyn_uniform_layout = |label, size: usize| {
             device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -519,64 +657,43 @@ impl Renderer {
             ],
             immediate_size: 0,
         });
-        let target = |format| {
-            Some(wgpu::ColorTargetState {
-                format,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })
-        };
-        let targets_plain = [
-            target(COLOR_FORMAT),
-            target(DEPTH_OUT_FORMAT),
-            target(ID_FORMAT),
-        ];
-        let targets_normals = [
-            target(COLOR_FORMAT),
-            target(DEPTH_OUT_FORMAT),
-            target(ID_FORMAT),
-            target(NORMAL_FORMAT),
-        ];
-        let vertex_buffers = [Some(wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<Vertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &VERTEX_ATTRIBUTES,
-        })];
-        let make_pipeline = |entry: &str, targets: &[Option<wgpu::ColorTargetState>]| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(entry),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &vertex_buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: ZBUF_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Greater),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let pipeline = make_pipeline("fs_main", &targets_plain);
-        let pipeline_normals = make_pipeline("fs_main_normals", &targets_normals);
+        let pipeline = create_pipeline(&device, &layout, &shader, false, None);
+        let pipeline_normals = create_pipeline(&device, &layout, &shader, true, None);
+        let multiview = device
+            .features()
+            .contains(wgpu::Features::MULTIVIEW)
+            .then(|| {
+                let view_layout = dyn_uniform_layout(
+                    "views (multiview)",
+                    std::mem::size_of::<ViewUniform>() * MULTIVIEW_MAX_VIEWS as usize,
+                );
+                let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                    label: Some("ras-render multiview"),
+                    bind_group_layouts: &[
+                        Some(&view_layout),
+                        Some(&object_layout),
+                        Some(&texture_layout),
+                    ],
+                    immediate_size: 0,
+                });
+                let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some("ras-render multiview shader"),
+                    source: wgpu::ShaderSource::Wgsl(
+                        format!("{SHADER_COMMON}\n{SHADER_MULTIVIEW}").into(),
+                    ),
+                });
+                Multiview {
+                    // 31, not 32: wgpu 30 validates masks with `mask + 1` and `1 << views` in
+                    // u32, which overflow (and reject the pipeline) for a 32-view mask.
+                    max_views: device
+                        .limits()
+                        .max_multiview_view_count
+                        .min(MULTIVIEW_MAX_VIEWS - 1),
+                    shader,
+                    layout,
+                    view_layout,
+                }
+            });
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("albedo"),
             address_mode_u: wgpu::AddressMode::Repeat,
@@ -619,6 +736,7 @@ impl Renderer {
             config,
             pipeline,
             pipeline_normals,
+            multiview,
             view_layout,
             object_layout,
             texture_layout,
@@ -664,6 +782,11 @@ impl Renderer {
 
     pub fn config(&self) -> &RendererConfig {
         &self.config
+    }
+
+    /// Views drawn per render pass: up to 31 when multiview is in use, else 1.
+    pub fn views_per_pass(&self) -> u32 {
+        self.multiview.as_ref().map_or(1, |m| m.max_views)
     }
 
     /// Uploads a mesh (vertices, indices, texture) once; the handle can be drawn any number of
@@ -768,6 +891,7 @@ impl Renderer {
             indices,
             index_count: prepared.indices.len() as u32,
             textured: texture.is_some(),
+            bounds: bounding_sphere(&mesh.positions),
             bind_group,
             _texture: texture,
         })))
@@ -798,6 +922,95 @@ impl Renderer {
         cameras: &[Camera],
         opts: &RenderOptions,
     ) -> Result<Vec<RenderOutput>, RenderError> {
+        let mut outputs = Vec::new();
+        self.render_handles_into(objects, cameras, opts, &mut outputs)?;
+        Ok(outputs)
+    }
+
+    /// As [`Renderer::render_handles`], but writes into `outputs` (resized to one per camera),
+    /// reusing the allocations of the outputs already there: a caller rendering the same
+    /// shape of request repeatedly (video chunks, an optimisation loop) then allocates
+    /// nothing per frame (on an H100 this ran ~7% faster than fresh outputs). Frames of
+    /// sizeable batches are copied out in parallel on the rayon pool, because one core
+    /// cannot keep up with the GPU. On error `outputs` holds partial data.
+    pub fn render_handles_into(
+        &self,
+        objects: &[(MeshHandle, Sim3, u32)],
+        cameras: &[Camera],
+        opts: &RenderOptions,
+        outputs: &mut Vec<RenderOutput>,
+    ) -> Result<(), RenderError> {
+        outputs.truncate(cameras.len());
+        outputs.resize_with(cameras.len(), RenderOutput::default);
+        self.run(objects, cameras, opts, &mut |batch: &MappedBatch| {
+            let n = batch.layout.layers as usize;
+            let outs = &mut outputs[batch.first..batch.first + n];
+            // Waking the pool costs more than copying a few small frames (the alignment
+            // loop's shape), so only sizeable batches go parallel.
+            if batch.layout.total >= PARALLEL_COPY_BYTES {
+                outs.par_iter_mut()
+                    .enumerate()
+                    .for_each(|(i, out)| batch.frame(i as u32).write_into(out));
+            } else {
+                for (i, out) in outs.iter_mut().enumerate() {
+                    batch.frame(i as u32).write_into(out);
+                }
+            }
+        })
+    }
+
+    /// Renders like [`Renderer::render_handles`] but hands each frame to `f` as a borrowed
+    /// [`FrameView`] of the mapped readback memory, in camera order, on the calling thread,
+    /// instead of building owned outputs. This is the fastest path: nothing is allocated or
+    /// converted per frame, and encoding runs on a helper thread while `f` consumes earlier
+    /// batches. `f` must not call back into this renderer (its state is locked meanwhile).
+    /// On error, frames already delivered may come from a failed submission.
+    pub fn render_stream<F>(
+        &self,
+        objects: &[(MeshHandle, Sim3, u32)],
+        cameras: &[Camera],
+        opts: &RenderOptions,
+        mut f: F,
+    ) -> Result<(), RenderError>
+    where
+        F: FnMut(usize, &FrameView<'_>),
+    {
+        self.run(objects, cameras, opts, &mut |batch: &MappedBatch| {
+            for i in 0..batch.layout.layers {
+                f(batch.first + i as usize, &batch.frame(i));
+            }
+        })
+    }
+
+    /// As [`Renderer::render_stream`], but the frames of each batch are handed to `f` in
+    /// parallel on the rayon pool (any order, any thread), for consumers whose per-frame work
+    /// (encoding, reductions) would otherwise bound the frame rate on one core.
+    pub fn render_stream_par<F>(
+        &self,
+        objects: &[(MeshHandle, Sim3, u32)],
+        cameras: &[Camera],
+        opts: &RenderOptions,
+        f: F,
+    ) -> Result<(), RenderError>
+    where
+        F: Fn(usize, &FrameView<'_>) + Sync,
+    {
+        self.run(objects, cameras, opts, &mut |batch: &MappedBatch| {
+            (0..batch.layout.layers)
+                .into_par_iter()
+                .for_each(|i| f(batch.first + i as usize, &batch.frame(i)));
+        })
+    }
+
+    /// Validates a request, then renders it batch by batch under the state lock, calling
+    /// `consume` on the calling thread with each mapped batch.
+    fn run(
+        &self,
+        objects: &[(MeshHandle, Sim3, u32)],
+        cameras: &[Camera],
+        opts: &RenderOptions,
+        consume: &mut dyn FnMut(&MappedBatch),
+    ) -> Result<(), RenderError> {
         for (i, (h, pose, id)) in objects.iter().enumerate() {
             if *id == 0 {
                 return Err(RenderError::InvalidRequest(format!(
@@ -846,13 +1059,16 @@ impl Renderer {
         let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let result = self.render_locked(&mut state, objects, cameras, &intrinsics, opts);
+        let result = self.render_locked(&mut state, objects, cameras, &intrinsics, opts, consume);
         let oom_err = pollster::block_on(oom.pop());
         let val_err = pollster::block_on(scope.pop());
-        if let Some(e) = oom_err.or(val_err) {
+        let result = match oom_err.or(val_err) {
+            Some(e) => Err(RenderError::Gpu(e.to_string())),
+            None => result,
+        };
+        if result.is_err() {
             // Targets may be half-built; start afresh next time.
             *state = State::default();
-            return Err(RenderError::Gpu(e.to_string()));
         }
         result
     }
@@ -864,7 +1080,8 @@ impl Renderer {
         cameras: &[Camera],
         intrinsics: &[Intrinsics],
         opts: &RenderOptions,
-    ) -> Result<Vec<RenderOutput>, RenderError> {
+        consume: &mut dyn FnMut(&MappedBatch),
+    ) -> Result<(), RenderError> {
         // Object uniforms are shared by every batch of this call.
         let object_data: Vec<ObjectUniform> = objects
             .iter()
@@ -874,29 +1091,22 @@ impl Renderer {
                 params: [*id, 0, 0, 0],
             })
             .collect();
+        let stride = self.uniform_align as usize;
         self.write_dyn(
             &mut state.objects,
             &self.object_layout,
             "objects",
-            &object_data,
+            stride,
+            std::mem::size_of::<ObjectUniform>(),
+            &pack_strided(&object_data, stride),
         );
 
-        let bytes_per_view = |w: u32, h: u32| -> u64 {
-            let mut b = (padded_row(w, 4) as u64) * 2 * h as u64; // depth + ids
-            if opts.want_rgb {
-                b += padded_row(w, 4) as u64 * h as u64;
-            }
-            if opts.want_normals {
-                b += padded_row(w, 16) as u64 * h as u64;
-            }
-            b
-        };
         let max_layers = self.device.limits().max_texture_array_layers.clamp(1, 256) as usize;
         let mut ranges = Vec::new();
         let mut start = 0;
         while start < cameras.len() {
             let (w, h) = (intrinsics[start].width, intrinsics[start].height);
-            let per_view = bytes_per_view(w, h);
+            let per_view = BatchLayout::bytes_per_view(w, h, opts.want_rgb, opts.want_normals);
             let budget = (self.config.readback_budget_bytes / per_view.max(1)).max(1) as usize;
             let limit = budget.min(max_layers);
             let mut end = start + 1;
@@ -910,50 +1120,115 @@ impl Renderer {
             ranges.push(start..end);
             start = end;
         }
-        // Software pipelining: submit batch k + 1 before converting batch k, so the GPU (or
-        // lavapipe's rasteriser threads) renders while this thread copies pixels out.
-        let mut outputs = Vec::with_capacity(cameras.len());
-        let mut pending: Option<PendingBatch> = None;
-        for (k, r) in ranges.iter().enumerate() {
-            let next = self.submit_batch(
-                state,
-                k % 2,
-                objects,
-                &cameras[r.clone()],
-                &intrinsics[r.clone()],
-                opts,
-            );
-            let next = match next {
-                Ok(p) => p,
-                Err(e) => {
-                    if let Some(p) = pending.take() {
-                        p.buffer.unmap();
+
+        // Readback slots: empty ones (allocated on first use) up to the configured count,
+        // then idle buffers from earlier calls, which `pop` hands out first so a workload
+        // that needs one buffer keeps one. Whoever holds a slot may fill it.
+        let slots = self.config.readback_buffers.max(1);
+        let idle = std::mem::take(&mut state.readback);
+        let idle = idle.into_iter().take(slots).map(Some);
+        let mut free: Vec<Option<Readback>> = Vec::with_capacity(slots);
+        free.resize_with(slots - idle.len(), || None);
+        free.extend(idle);
+
+        let req = Request {
+            objects,
+            cameras,
+            intrinsics,
+            opts,
+        };
+        if ranges.len() == 1 {
+            // One batch (the alignment loop's shape): no helper thread, whose start-up would
+            // cost more than the overlap gains.
+            let r = ranges[0].clone();
+            let slot = free.pop().flatten();
+            let p = self.encode_batch(state, slot, r.start, &req.slice(r))?;
+            let (readback, result) = self.finish_batch(p, consume);
+            state.readback = free.into_iter().flatten().chain(readback).collect();
+            return result;
+        }
+
+        // Several batches: a helper thread encodes and submits them while this thread waits
+        // for each mapping and consumes it, so encoding (CPU), rendering and copying (GPU)
+        // and consumption (CPU) overlap; up to `slots` batches are in flight.
+        let req = &req;
+        let (result, idle) = std::thread::scope(|s| {
+            let state = &mut *state;
+            let (batch_tx, batch_rx) =
+                mpsc::sync_channel::<Result<PendingBatch, RenderError>>(slots);
+            let (slot_tx, slot_rx) = mpsc::channel::<Option<Readback>>();
+            let encoder = s.spawn(move || {
+                // Error scopes are per thread: this one catches what the encoding raises.
+                let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+                let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+                let mut free = free;
+                for r in ranges {
+                    let slot = match free.pop() {
+                        Some(slot) => slot,
+                        None => match slot_rx.recv() {
+                            Ok(slot) => slot,
+                            Err(_) => break, // the consumer stopped
+                        },
+                    };
+                    let p = self.encode_batch(state, slot, r.start, &req.slice(r));
+                    let failed = p.is_err();
+                    if batch_tx.send(p).is_err() || failed {
+                        break;
                     }
-                    return Err(e);
                 }
-            };
-            if let Some(p) = pending.take() {
-                self.finish_batch(p, &mut outputs)?;
+                drop(batch_tx);
+                let oom_err = pollster::block_on(oom.pop());
+                let val_err = pollster::block_on(scope.pop());
+                let gpu_err = oom_err.or(val_err).map(|e| RenderError::Gpu(e.to_string()));
+                (free, slot_rx, gpu_err)
+            });
+            let mut result = Ok(());
+            for msg in batch_rx.iter() {
+                let (readback, r) = match msg {
+                    Ok(p) => self.finish_batch(p, consume),
+                    Err(e) => (None, Err(e)),
+                };
+                // The encoder may be blocked waiting for a slot; an empty one also unblocks it.
+                let _ = slot_tx.send(readback);
+                if let Err(e) = r {
+                    result = Err(e);
+                    break;
+                }
             }
-            pending = Some(next);
-        }
-        if let Some(p) = pending {
-            self.finish_batch(p, &mut outputs)?;
-        }
-        Ok(outputs)
+            // Dropping the receiver releases an encoder blocked on a full channel.
+            drop(batch_rx);
+            drop(slot_tx);
+            let (free, slot_rx, gpu_err) = match encoder.join() {
+                Ok(v) => v,
+                Err(panic) => std::panic::resume_unwind(panic),
+            };
+            // A validation error while encoding is the cause; a failed wait is its symptom.
+            if let Some(e) = gpu_err {
+                result = Err(e);
+            }
+            let idle: Vec<Readback> = free
+                .into_iter()
+                .chain(slot_rx.try_iter())
+                .flatten()
+                .collect();
+            (result, idle)
+        });
+        state.readback = idle;
+        result
     }
 
-    /// Writes `data` into a dynamic-offset uniform buffer, growing it (and its bind group)
-    /// geometrically so steady-state calls allocate nothing.
-    fn write_dyn<T: Pod>(
+    /// Writes `bytes` (items laid out `stride` apart) into a dynamic-offset uniform buffer,
+    /// growing it (and its bind group) geometrically so steady-state calls allocate nothing.
+    fn write_dyn(
         &self,
         slot: &mut Option<DynUniform>,
         layout: &wgpu::BindGroupLayout,
         label: &str,
-        data: &[T],
+        stride: usize,
+        binding_size: usize,
+        bytes: &[u8],
     ) {
-        let stride = self.uniform_align as usize;
-        let needed = data.len().max(1);
+        let needed = (bytes.len() / stride).max(1);
         if slot.as_ref().is_none_or(|d| d.capacity < needed) {
             let capacity = needed.next_power_of_two().max(8);
             let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
@@ -970,7 +1245,7 @@ impl Renderer {
                     resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                         buffer: &buffer,
                         offset: 0,
-                        size: wgpu::BufferSize::new(std::mem::size_of::<T>() as u64),
+                        size: wgpu::BufferSize::new(binding_size as u64),
                     }),
                 }],
             });
@@ -980,17 +1255,28 @@ impl Renderer {
                 capacity,
             });
         }
-        if data.is_empty() {
-            return;
+        if let (Some(d), false) = (slot, bytes.is_empty()) {
+            self.queue.write_buffer(&d.buffer, 0, bytes);
         }
-        if let Some(d) = slot {
-            let mut bytes = vec![0u8; data.len() * stride];
-            for (i, item) in data.iter().enumerate() {
-                let b = bytemuck::bytes_of(item);
-                bytes[i * stride..i * stride + b.len()].copy_from_slice(b);
-            }
-            self.queue.write_buffer(&d.buffer, 0, &bytes);
-        }
+    }
+
+    /// The multiview pipeline for passes of `views` layers, built on first use.
+    fn mv_pipeline<'s>(
+        &self,
+        cache: &'s mut HashMap<(u32, bool), wgpu::RenderPipeline>,
+        mv: &Multiview,
+        views: u32,
+        normals: bool,
+    ) -> &'s wgpu::RenderPipeline {
+        cache.entry((views, normals)).or_insert_with(|| {
+            create_pipeline(
+                &self.device,
+                &mv.layout,
+                &mv.shader,
+                normals,
+                layer_mask(views),
+            )
+        })
     }
 
     fn ensure_targets<'s>(
@@ -1068,17 +1354,17 @@ impl Renderer {
         &targets[&key]
     }
 
-    /// Encodes one batch (one render pass per view into the layers of the array targets,
-    /// then one copy per target into readback buffer `slot`), submits it and requests the map.
-    fn submit_batch(
+    /// Encodes one batch (render passes into the layers of the array targets, then one copy
+    /// per target into the slot's readback buffer), submits it and requests the map.
+    fn encode_batch(
         &self,
         state: &mut State,
-        slot: usize,
-        objects: &[(MeshHandle, Sim3, u32)],
-        cameras: &[Camera],
-        intrinsics: &[Intrinsics],
-        opts: &RenderOptions,
+        slot: Option<Readback>,
+        first: usize,
+        req: &Request,
     ) -> Result<PendingBatch, RenderError> {
+        let (objects, cameras, intrinsics, opts) =
+            (req.objects, req.cameras, req.intrinsics, req.opts);
         let n = cameras.len() as u32;
         let (w, h) = (intrinsics[0].width, intrinsics[0].height);
         let (near, far) = (self.config.near as f64, self.config.far as f64);
@@ -1118,42 +1404,76 @@ impl Renderer {
                 }
             })
             .collect();
-        self.write_dyn(&mut state.views, &self.view_layout, "views", &view_data);
 
-        let rows = |bpp: u32| padded_row(w, bpp) as u64 * h as u64 * n as u64;
-        let mut sections: Vec<(Section, u64, u32)> = Vec::new(); // (what, offset, bpp)
-        let mut total = 0u64;
-        let mut push = |s: Section, bpp: u32| {
-            sections.push((s, total, bpp));
-            total = align_up(total + rows(bpp), 256);
+        // Passes: (first layer, layers). Without multiview every pass draws one view.
+        let per_pass = self.multiview.as_ref().map_or(1, |m| m.max_views);
+        let passes: Vec<(u32, u32)> = (0..n)
+            .step_by(per_pass as usize)
+            .map(|b| (b, per_pass.min(n - b)))
+            .collect();
+        let vsize = std::mem::size_of::<ViewUniform>();
+        let view_stride = match &self.multiview {
+            Some(mv) => {
+                // One uniform block of MULTIVIEW_MAX_VIEWS views per pass, at a dynamic offset.
+                let stride = align_up(
+                    (MULTIVIEW_MAX_VIEWS as usize * vsize) as u64,
+                    self.uniform_align,
+                ) as usize;
+                let mut bytes = vec![0u8; passes.len() * stride];
+                for (i, v) in view_data.iter().enumerate() {
+                    let (p, j) = (i / per_pass as usize, i % per_pass as usize);
+                    bytes[p * stride + j * vsize..][..vsize].copy_from_slice(bytemuck::bytes_of(v));
+                }
+                self.write_dyn(
+                    &mut state.views,
+                    &mv.view_layout,
+                    "views",
+                    stride,
+                    MULTIVIEW_MAX_VIEWS as usize * vsize,
+                    &bytes,
+                );
+                for &(_, count) in &passes {
+                    self.mv_pipeline(&mut state.mv_pipelines, mv, count, opts.want_normals);
+                }
+                stride
+            }
+            None => {
+                let stride = self.uniform_align as usize;
+                self.write_dyn(
+                    &mut state.views,
+                    &self.view_layout,
+                    "views",
+                    stride,
+                    vsize,
+                    &pack_strided(&view_data, stride),
+                );
+                stride
+            }
         };
-        if opts.want_rgb {
-            push(Section::Rgb, 4);
-        }
-        push(Section::Depth, 4);
-        push(Section::Ids, 4);
-        if opts.want_normals {
-            push(Section::Normals, 16);
-        }
-        if state.readback[slot]
-            .as_ref()
-            .is_none_or(|(_, cap)| *cap < total)
-        {
-            let cap = total.next_power_of_two();
-            let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("readback"),
-                size: cap,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            state.readback[slot] = Some((buf, cap));
-        }
+
+        let layout = BatchLayout::new(w, h, n, opts.want_rgb, opts.want_normals);
+        let readback = match slot {
+            Some(r) if r.capacity >= layout.total => r,
+            _ => {
+                let capacity = layout.total.next_power_of_two();
+                Readback {
+                    buffer: self.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("readback"),
+                        size: capacity,
+                        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    }),
+                    capacity,
+                }
+            }
+        };
         let targets = self.ensure_targets(&mut state.targets, w, h, n, opts.want_normals);
-        let (Some(views_u), Some(objects_u), Some((readback, _))) =
-            (&state.views, &state.objects, &state.readback[slot])
-        else {
+        let (Some(views_u), Some(objects_u)) = (&state.views, &state.objects) else {
             return Err(RenderError::Gpu("uniform buffers missing".into()));
         };
+        if opts.want_normals && targets.normals.is_none() {
+            return Err(RenderError::Gpu("normal target missing".into()));
+        }
 
         let bg = opts.background;
         let clear_color = wgpu::Color {
@@ -1168,8 +1488,28 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("ras-render batch"),
             });
-        for layer in 0..n {
-            let lv = &targets.views[layer as usize];
+        for (p, &(base, count)) in passes.iter().enumerate() {
+            // Multi-layer passes render into array views of the pass's layers.
+            let array_views = (count > 1).then(|| {
+                let view = |t: &wgpu::Texture| {
+                    t.create_view(&wgpu::TextureViewDescriptor {
+                        dimension: Some(wgpu::TextureViewDimension::D2Array),
+                        base_array_layer: base,
+                        array_layer_count: Some(count),
+                        ..Default::default()
+                    })
+                };
+                LayerViews {
+                    color: view(&targets.color),
+                    depth: view(&targets.depth),
+                    ids: view(&targets.ids),
+                    zbuf: view(&targets._zbuf),
+                    normals: targets.normals.as_ref().map(view),
+                }
+            });
+            let lv = array_views
+                .as_ref()
+                .unwrap_or(&targets.views[base as usize]);
             let attach = |view, clear| {
                 Some(wgpu::RenderPassColorAttachment {
                     view,
@@ -1187,13 +1527,23 @@ impl Renderer {
                 attach(&lv.ids, zero),
             ];
             if opts.want_normals {
-                let Some(nv) = lv.normals.as_ref() else {
-                    return Err(RenderError::Gpu("normal target missing".into()));
-                };
-                attachments.push(attach(nv, zero));
+                if let Some(nv) = lv.normals.as_ref() {
+                    attachments.push(attach(nv, zero));
+                }
             }
+            let (pipeline, multiview_mask) = match &self.multiview {
+                Some(_) => (
+                    state.mv_pipelines.get(&(count, opts.want_normals)),
+                    layer_mask(count),
+                ),
+                None if opts.want_normals => (Some(&self.pipeline_normals), None),
+                None => (Some(&self.pipeline), None),
+            };
+            let Some(pipeline) = pipeline else {
+                return Err(RenderError::Gpu("multiview pipeline missing".into()));
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("view"),
+                label: Some("views"),
                 color_attachments: &attachments,
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &lv.zbuf,
@@ -1205,18 +1555,22 @@ impl Renderer {
                 }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
-                multiview_mask: None,
+                multiview_mask,
             });
-            pass.set_pipeline(if opts.want_normals {
-                &self.pipeline_normals
-            } else {
-                &self.pipeline
-            });
-            let view_offset = (layer as u64 * self.uniform_align) as u32;
+            pass.set_pipeline(pipeline);
+            let view_offset = (p * view_stride) as u32;
             pass.set_bind_group(0, &views_u.bind_group, &[view_offset]);
-            for (i, (handle, _, _)) in objects.iter().enumerate() {
+            let pass_views = base as usize..(base + count) as usize;
+            for (i, (handle, pose, _)) in objects.iter().enumerate() {
                 let m = &handle.0;
-                if m.index_count == 0 {
+                // Objects no view of the pass can see are skipped: on a GPU whose geometry
+                // throughput bounds many-object scenes this is the largest single saving, and
+                // a conservative sphere test cannot change a pixel.
+                if m.index_count == 0
+                    || !pass_views.clone().any(|v| {
+                        sphere_in_view(m.bounds, pose, &cameras[v], &intrinsics[v], near, far)
+                    })
+                {
                     continue;
                 }
                 let obj_offset = (i as u64 * self.uniform_align) as u32;
@@ -1227,7 +1581,7 @@ impl Renderer {
                 pass.draw_indexed(0..m.index_count, 0, 0..1);
             }
         }
-        for &(section, offset, bpp) in &sections {
+        for &(section, offset) in &layout.sections {
             let texture = match section {
                 Section::Rgb => &targets.color,
                 Section::Depth => &targets.depth,
@@ -1245,10 +1599,10 @@ impl Renderer {
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
-                    buffer: readback,
+                    buffer: &readback.buffer,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset,
-                        bytes_per_row: Some(padded_row(w, bpp)),
+                        bytes_per_row: Some(padded_row(w, section.bytes_per_pixel())),
                         rows_per_image: Some(h),
                     },
                 },
@@ -1262,28 +1616,27 @@ impl Renderer {
         let submission = self.queue.submit(Some(encoder.finish()));
         let (tx, rx) = mpsc::channel();
         readback
-            .slice(..total)
+            .buffer
+            .slice(..layout.total)
             .map_async(wgpu::MapMode::Read, move |r| {
                 let _ = tx.send(r);
             });
         Ok(PendingBatch {
-            buffer: readback.clone(),
+            readback,
             submission,
             rx,
-            total,
-            sections,
-            width: w,
-            height: h,
-            layers: n,
+            layout,
+            first,
         })
     }
 
-    /// Waits for a submitted batch, converts its readback into outputs and unmaps it.
+    /// Waits for a submitted batch, hands its mapped readback to `consume` and unmaps it.
+    /// Returns the readback buffer for reuse (none after a failure).
     fn finish_batch(
         &self,
         p: PendingBatch,
-        outputs: &mut Vec<RenderOutput>,
-    ) -> Result<(), RenderError> {
+        consume: &mut dyn FnMut(&MappedBatch),
+    ) -> (Option<Readback>, Result<(), RenderError>) {
         let wait = self
             .device
             .poll(wgpu::PollType::Wait {
@@ -1297,109 +1650,128 @@ impl Renderer {
                 .map_err(|e| RenderError::Readback(e.to_string()))
         });
         if let Err(e) = mapped {
-            p.buffer.unmap();
-            return Err(e);
+            p.readback.buffer.unmap();
+            return (None, Err(e));
         }
-        let (w, h, n, sections, readback) = (p.width, p.height, p.layers, &p.sections, &p.buffer);
-        let slice = readback.slice(..p.total);
-        let result = (|| {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
-            let px = (w * h) as usize;
-            for layer in 0..n as u64 {
-                let mut out = RenderOutput {
-                    rgb: Image::default(),
-                    depth: FloatMap::new(w, h),
-                    ids: vec![0; px],
-                    normals: None,
+        let result = match p.readback.buffer.slice(..p.layout.total).get_mapped_range() {
+            Ok(view) => {
+                let bytes: &[u8] = &view;
+                // Frames cast rows to u32/f32; mapped memory is page-aligned in practice, but
+                // a misaligned mapping would make that cast panic, so copy it in that case.
+                let aligned: Vec<u32>;
+                let data = if bytes.as_ptr().cast::<u32>().is_aligned() {
+                    bytes
+                } else {
+                    let mut words = vec![0u32; bytes.len().div_ceil(4)];
+                    bytemuck::cast_slice_mut::<u32, u8>(&mut words)[..bytes.len()]
+                        .copy_from_slice(bytes);
+                    aligned = words;
+                    &bytemuck::cast_slice::<u32, u8>(&aligned)[..bytes.len()]
                 };
-                for &(section, offset, bpp) in sections {
-                    let pitch = padded_row(w, bpp) as usize;
-                    let base = (offset + layer * pitch as u64 * h as u64) as usize;
-                    let row = |y: usize| {
-                        let s = base + y * pitch;
-                        &data[s..s + (w * bpp) as usize]
-                    };
-                    match section {
-                        Section::Rgb => {
-                            let mut img = Image::new(w, h, 3);
-                            for y in 0..h as usize {
-                                let dst = &mut img.data[y * w as usize * 3..][..w as usize * 3];
-                                for (d, s) in dst.chunks_exact_mut(3).zip(row(y).chunks_exact(4)) {
-                                    d.copy_from_slice(&s[..3]);
-                                }
-                            }
-                            out.rgb = img;
-                        }
-                        Section::Depth => {
-                            for y in 0..h as usize {
-                                let dst = &mut out.depth.data[y * w as usize..][..w as usize];
-                                decode_row(dst, row(y));
-                            }
-                        }
-                        Section::Ids => {
-                            for y in 0..h as usize {
-                                let dst = &mut out.ids[y * w as usize..][..w as usize];
-                                decode_row(dst, row(y));
-                            }
-                        }
-                        Section::Normals => {
-                            let mut normals = vec![[0.0f32; 3]; px];
-                            for y in 0..h as usize {
-                                let dst = &mut normals[y * w as usize..][..w as usize];
-                                for (d, s) in dst.iter_mut().zip(row(y).chunks_exact(16)) {
-                                    for (k, v) in d.iter_mut().enumerate() {
-                                        let b = &s[k * 4..k * 4 + 4];
-                                        *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                                    }
-                                }
-                            }
-                            out.normals = Some(normals);
-                        }
-                    }
-                }
-                outputs.push(out);
+                consume(&MappedBatch {
+                    layout: &p.layout,
+                    first: p.first,
+                    data,
+                });
+                Ok(())
             }
-            Ok(())
-        })();
-        readback.unmap();
-        result
+            Err(e) => Err(RenderError::Readback(e.to_string())),
+        };
+        p.readback.buffer.unmap();
+        let ok = result.is_ok();
+        (ok.then_some(p.readback), result)
+    }
+}
+
+/// What one render call draws; shared by the batches it is split into.
+struct Request<'a> {
+    objects: &'a [(MeshHandle, Sim3, u32)],
+    cameras: &'a [Camera],
+    intrinsics: &'a [Intrinsics],
+    opts: &'a RenderOptions,
+}
+
+impl Request<'_> {
+    /// The sub-request of cameras `r` (batch boundaries).
+    fn slice(&self, r: std::ops::Range<usize>) -> Request<'_> {
+        Request {
+            objects: self.objects,
+            cameras: &self.cameras[r.clone()],
+            intrinsics: &self.intrinsics[r],
+            opts: self.opts,
+        }
     }
 }
 
 /// A submitted batch whose readback buffer has a map request in flight.
 struct PendingBatch {
-    buffer: wgpu::Buffer,
+    readback: Readback,
     submission: wgpu::SubmissionIndex,
     rx: mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
-    total: u64,
-    sections: Vec<(Section, u64, u32)>,
-    width: u32,
-    height: u32,
-    layers: u32,
+    layout: BatchLayout,
+    /// Camera index of the batch's first layer.
+    first: usize,
 }
 
-/// Copies a row of 4-byte texels (little-endian, as every wgpu backend stores them) into
-/// `dst`; a straight memcpy when the mapped row is 4-byte aligned, which wgpu's
-/// `MAP_ALIGNMENT` and the 256-byte row pitch guarantee in practice.
-fn decode_row<T: Pod>(dst: &mut [T], src: &[u8]) {
-    match bytemuck::try_cast_slice::<u8, T>(src) {
-        Ok(texels) => dst.copy_from_slice(texels),
-        Err(_) => {
-            for (d, s) in dst.iter_mut().zip(src.chunks_exact(4)) {
-                *d = bytemuck::pod_read_unaligned(s);
-            }
+/// Bounding sphere of `positions` (box centre, farthest vertex); a zero sphere when empty.
+fn bounding_sphere(positions: &[[f32; 3]]) -> ([f64; 3], f64) {
+    let Some(first) = positions.first() else {
+        return ([0.0; 3], 0.0);
+    };
+    let (mut lo, mut hi) = (first.map(f64::from), first.map(f64::from));
+    for p in positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k] as f64);
+            hi[k] = hi[k].max(p[k] as f64);
         }
     }
+    let c = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let r2 = positions
+        .iter()
+        .map(|p| (0..3).map(|k| (p[k] as f64 - c[k]).powi(2)).sum::<f64>())
+        .fold(0.0, f64::max);
+    (c, r2.sqrt())
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Section {
-    Rgb,
-    Depth,
-    Ids,
-    Normals,
+/// False only when the sphere (object frame, placed by `pose`) lies entirely outside one of
+/// the view's clip planes (image borders through the camera centre, near, far), so culling on
+/// it never removes a visible pixel. The radius gets a relative margin for the f32 transforms
+/// the GPU applies. Non-finite values compare false and keep the object.
+fn sphere_in_view(
+    bounds: ([f64; 3], f64),
+    pose: &Sim3,
+    cam: &Camera,
+    k: &Intrinsics,
+    near: f64,
+    far: f64,
+) -> bool {
+    let (c, r) = bounds;
+    let world = pose.apply(&Point3::new(c[0], c[1], c[2]));
+    let p = cam.world_to_camera * world;
+    let r = r * pose.scale * (1.0 + 1e-3) + 1e-6 * (1.0 + p.coords.norm());
+    let (w, h) = (k.width as f64, k.height as f64);
+    // Inside the image: 0 <= u <= w and 0 <= v <= h with u = (fx x + cx z) / z, etc.
+    let planes = [
+        [k.fx, 0.0, k.cx],
+        [-k.fx, 0.0, w - k.cx],
+        [0.0, k.fy, k.cy],
+        [0.0, -k.fy, h - k.cy],
+    ];
+    let outside = |n: [f64; 3]| {
+        let d = n[0] * p.x + n[1] * p.y + n[2] * p.z;
+        d < -r * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+    };
+    !(p.z + r < near || p.z - r > far || planes.into_iter().any(outside))
+}
+
+/// Lays `items` out `stride` bytes apart (dynamic uniform offsets must be aligned).
+fn pack_strided<T: Pod>(items: &[T], stride: usize) -> Vec<u8> {
+    let mut bytes = vec![0u8; items.len() * stride];
+    for (i, item) in items.iter().enumerate() {
+        let b = bytemuck::bytes_of(item);
+        bytes[i * stride..i * stride + b.len()].copy_from_slice(b);
+    }
+    bytes
 }
 
 #[cfg(test)]
@@ -1407,16 +1779,46 @@ mod tests {
     use super::*;
 
     #[test]
+    fn culling_keeps_every_object_with_a_vertex_in_view() {
+        let scene = demo::indoor_scene(30);
+        let mut cams = demo::orbit_cameras(48, 64, 48);
+        // Some cameras looking out of the room, so objects also fall behind them.
+        cams.extend(demo::orbit_cameras(8, 40, 30).into_iter().map(|mut c| {
+            c.world_to_camera =
+                nalgebra::Isometry3::rotation(nalgebra::Vector3::z() * 3.0) * c.world_to_camera;
+            c
+        }));
+        let (near, far) = (0.01, 1000.0);
+        let (mut kept, mut culled) = (0, 0);
+        for (mesh, pose, _) in &scene {
+            let bounds = bounding_sphere(&mesh.positions);
+            for cam in &cams {
+                let k = &cam.intrinsics;
+                let seen = mesh.positions.iter().any(|q| {
+                    let w = pose.apply(&Point3::new(q[0] as f64, q[1] as f64, q[2] as f64));
+                    let c = cam.world_to_camera * w;
+                    let (u, v) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
+                    c.z > near
+                        && (0.0..=k.width as f64).contains(&u)
+                        && (0.0..=k.height as f64).contains(&v)
+                });
+                let keep = sphere_in_view(bounds, pose, cam, k, near, far);
+                assert!(keep || !seen, "a visible object was culled");
+                if keep {
+                    kept += 1;
+                } else {
+                    culled += 1;
+                }
+            }
+        }
+        // The test means something only if culling happens.
+        assert!(culled > kept / 10, "culled {culled} of {}", kept + culled);
+    }
+
+    #[test]
     fn renderer_is_send_and_sync() {
         fn assert_send_sync<T: Send + Sync>() {}
         assert_send_sync::<Renderer>();
         assert_send_sync::<MeshHandle>();
-    }
-
-    #[test]
-    fn row_padding_is_256_aligned() {
-        assert_eq!(padded_row(518, 4), 2304);
-        assert_eq!(padded_row(640, 4), 2560);
-        assert_eq!(padded_row(1, 16), 256);
     }
 }

@@ -1,5 +1,7 @@
 //! CPU-side preparation of meshes for upload: validation, flat normals, interleaving.
 
+use std::collections::HashMap;
+
 use bytemuck::{Pod, Zeroable};
 use ras_scene::Mesh;
 
@@ -77,15 +79,26 @@ pub(crate) fn prepare(mesh: &Mesh) -> Result<PreparedMesh, RenderError> {
         uv: mesh.uvs.get(i).copied().unwrap_or([0.0, 0.0]),
     };
     if mesh.normals.is_empty() {
-        let mut vertices = Vec::with_capacity(mesh.indices.len() * 3);
+        // Flat normals make each corner its own vertex, but corners of coplanar neighbours
+        // usually carry bit-identical attributes: sharing those (exact-bits match, so what
+        // the GPU computes is unchanged) cuts vertex shading several-fold on subdivided
+        // faces, and geometry is what bounds many-object scenes on the GPU.
+        let mut vertices = Vec::with_capacity(mesh.positions.len());
+        let mut indices = Vec::with_capacity(mesh.indices.len() * 3);
+        let mut seen: HashMap<[u32; 11], u32> = HashMap::with_capacity(mesh.positions.len());
         for t in &mesh.indices {
             let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
             let fnormal = face_normal(a, b, c);
             for &i in t {
-                vertices.push(vertex(i as usize, fnormal));
+                let v = vertex(i as usize, fnormal);
+                let key: [u32; 11] = bytemuck::cast(v);
+                let index = *seen.entry(key).or_insert_with(|| {
+                    vertices.push(v);
+                    vertices.len() as u32 - 1
+                });
+                indices.push(index);
             }
         }
-        let indices = (0..vertices.len() as u32).collect();
         Ok(PreparedMesh { vertices, indices })
     } else {
         let vertices = (0..n).map(|i| vertex(i, mesh.normals[i])).collect();
@@ -211,6 +224,28 @@ mod tests {
         assert_eq!(p.vertices.len(), 3);
         assert_eq!(p.vertices[0].normal, [0.0, 0.0, 1.0]);
         assert_eq!(p.vertices[0].color, DEFAULT_GREY);
+    }
+
+    #[test]
+    fn flat_normals_share_only_identical_corners() {
+        // A subdivided box: corners are shared within a face, never across faces (normals
+        // differ), and every triangle still sees exactly the attributes it had unshared.
+        let mesh = crate::demo::subdivided_box([0.0; 3], [1.0, 2.0, 3.0], 4, [0.5; 3]);
+        let p = prepare(&mesh).expect("valid mesh");
+        assert_eq!(p.indices.len(), mesh.indices.len() * 3);
+        assert!(
+            p.vertices.len() <= 6 * 5 * 5,
+            "{} vertices",
+            p.vertices.len()
+        );
+        for (t, tri) in mesh.indices.iter().zip(p.indices.chunks(3)) {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            let n = face_normal(a, b, c);
+            for (&i, &j) in t.iter().zip(tri) {
+                let v = p.vertices[j as usize];
+                assert_eq!((v.pos, v.normal), (mesh.positions[i as usize], n));
+            }
+        }
     }
 
     #[test]

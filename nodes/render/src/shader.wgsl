@@ -33,7 +33,6 @@ struct Object {
     params: vec4<u32>,
 };
 
-@group(0) @binding(0) var<uniform> view: View;
 @group(1) @binding(0) var<uniform> object: Object;
 @group(2) @binding(0) var albedo_tex: texture_2d<f32>;
 @group(2) @binding(1) var albedo_sampler: sampler;
@@ -54,8 +53,10 @@ struct VsOut {
     @location(4) cam_z: f32,
 };
 
-@vertex
-fn vs_main(in: VsIn) -> VsOut {
+// The entry points live in shader_plain.wgsl (one view per render pass, the view uniform at
+// a dynamic offset) and shader_multiview.wgsl (up to 31 views per pass, indexed by
+// view_index); both call these functions so the two paths compute identical values.
+fn vertex(in: VsIn, view: View) -> VsOut {
     let world = object.model * vec4<f32>(in.pos, 1.0);
     let cam = view.world_to_cam * world;
     var out: VsOut;
@@ -81,7 +82,7 @@ struct Shaded {
 // Two-sided Lambert: the side of the surface the camera sees is decided by the geometric
 // normal from screen-space derivatives (robust to inconsistent winding in generated assets);
 // the interpolated normal is flipped onto that side before lighting.
-fn shade(in: VsOut) -> Shaded {
+fn shade(in: VsOut, view: View) -> Shaded {
     let to_cam = normalize(view.cam_center.xyz - in.world_pos);
     var ng = cross(dpdx(in.world_pos), dpdy(in.world_pos));
     let ng_len = length(ng);
@@ -127,9 +128,8 @@ struct FsOutNormals {
     @location(3) normal: vec4<u32>,
 };
 
-@fragment
-fn fs_main(in: VsOut) -> FsOut {
-    let s = shade(in);
+fn fragment(in: VsOut, view: View) -> FsOut {
+    let s = shade(in, view);
     var out: FsOut;
     out.color = s.color;
     out.depth = bitcast<u32>(in.cam_z);
@@ -137,9 +137,8 @@ fn fs_main(in: VsOut) -> FsOut {
     return out;
 }
 
-@fragment
-fn fs_main_normals(in: VsOut) -> FsOutNormals {
-    let s = shade(in);
+fn fragment_normals(in: VsOut, view: View) -> FsOutNormals {
+    let s = shade(in, view);
     var out: FsOutNormals;
     out.color = s.color;
     out.depth = bitcast<u32>(in.cam_z);

@@ -594,3 +594,98 @@ fn minified_textures_are_filtered_not_aliased() {
     assert!((mean - 188.0).abs() < 12.0, "mean {mean}");
     assert!(var.sqrt() < 12.0, "std {}", var.sqrt());
 }
+
+/// Six views of the test scene at two sizes (sizes change between batches).
+fn orbit(n: usize) -> Vec<Camera> {
+    (0..n)
+        .map(|i| {
+            let a = i as f64 * 0.7;
+            let (w, h) = if i % 4 == 3 { (40, 30) } else { (48, 36) };
+            Camera::look_at(
+                Intrinsics::from_fov(w, h, 65.0),
+                Point3::new(3.0 * a.cos(), 3.0 * a.sin(), 1.7),
+                Point3::new(0.0, 0.0, 0.4),
+                Vector3::z(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn stream_and_recycled_outputs_match_owned_outputs() {
+    // A small budget splits the call into several batches, so the helper-thread pipeline and
+    // the recycling of readback buffers (fewer buffers than batches) are exercised.
+    for readback_buffers in [1, 3] {
+        let r = ras_render::Renderer::with_config(ras_render::RendererConfig {
+            readback_budget_bytes: 40_000,
+            readback_buffers,
+            ..Default::default()
+        })
+        .expect("renderer");
+        let s = scene();
+        let handles: Vec<_> = s
+            .iter()
+            .map(|(m, p, id)| (r.upload(m).expect("upload"), *p, *id))
+            .collect();
+        let cams = orbit(9);
+        for opts in [
+            RenderOptions::default(),
+            RenderOptions {
+                want_rgb: false,
+                want_normals: true,
+                ..Default::default()
+            },
+        ] {
+            let owned = r.render_handles(&handles, &cams, &opts).expect("owned");
+            let mut order = Vec::new();
+            let mut streamed = Vec::new();
+            r.render_stream(&handles, &cams, &opts, |i, f| {
+                order.push(i);
+                assert_eq!(
+                    (f.width(), f.height()),
+                    (owned[i].width(), owned[i].height())
+                );
+                assert_eq!(f.has_rgb(), opts.want_rgb);
+                assert_eq!(f.has_normals(), opts.want_normals);
+                for y in 0..f.height() {
+                    let w = f.width() as usize;
+                    let row = y as usize * w..(y as usize + 1) * w;
+                    assert_eq!(f.ids_row(y), &owned[i].ids[row.clone()]);
+                    assert_eq!(f.depth_row(y), &owned[i].depth.data[row]);
+                }
+                streamed.push(f.to_output());
+            })
+            .expect("stream");
+            assert_eq!(order, (0..cams.len()).collect::<Vec<_>>(), "stream order");
+            assert_eq!(streamed, owned, "stream vs owned");
+
+            let par = std::sync::Mutex::new(vec![None; cams.len()]);
+            r.render_stream_par(&handles, &cams, &opts, |i, f| {
+                par.lock().unwrap()[i] = Some(f.to_output());
+            })
+            .expect("stream_par");
+            let par: Vec<RenderOutput> = par.into_inner().unwrap().into_iter().flatten().collect();
+            assert_eq!(par, owned, "stream_par vs owned");
+
+            // Recycled outputs: first filled by a different request (other sizes, more
+            // frames), then overwritten; the result must not depend on what was there.
+            let mut recycled = r
+                .render_handles(&handles, &orbit(12)[1..], &RenderOptions::default())
+                .expect("owned");
+            r.render_handles_into(&handles, &cams, &opts, &mut recycled)
+                .expect("into");
+            assert_eq!(recycled, owned, "render_handles_into vs owned");
+        }
+    }
+}
+
+#[test]
+fn zero_readback_buffers_is_an_error() {
+    assert!(
+        ras_render::Renderer::with_config(ras_render::RendererConfig {
+            readback_buffers: 0,
+            ..Default::default()
+        })
+        .is_err()
+    );
+}
