@@ -54,7 +54,7 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
         r.physical
             .settle
             .available
-            .then(|| 1000.0 * r.physical.settle.displacement.max),
+            .then_some(1000.0 * r.physical.settle.displacement.max),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }

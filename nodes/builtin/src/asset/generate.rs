@@ -80,7 +80,7 @@ impl Default for SimAssetConfig {
             scale_error: 0.1,
             shape_noise: 0.0,
             view_sensitivity: 1.0,
-            unseen_shrink: 0.3,
+            unseen_shrink: 0.1,
             unseen_jitter: 0.0,
             unseen_color_wash: 0.6,
         }
@@ -348,9 +348,9 @@ mod tests {
         guess_unseen(&mut mesh, &[true, true, false], &cfg, 10.0, &mut rng);
         assert_eq!(mesh.positions[0], [0.0, 0.0, 0.0]);
         assert_eq!(mesh.positions[1], [2.0, 0.0, 0.0]);
-        // Pulled 30% of the way toward the seen centroid (1, 0, 0), no jitter by default.
+        // Pulled 10% of the way toward the seen centroid (1, 0, 0), no jitter by default.
         assert!(
-            (mesh.positions[2][0] - 7.3).abs() < 1e-5,
+            (mesh.positions[2][0] - 9.1).abs() < 1e-5,
             "{:?}",
             mesh.positions[2]
         );

@@ -42,26 +42,55 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
-/// Positions of the two walls along one axis. An extreme percentile alone is biased outwards
-/// by depth noise (the noisiest wall points are the most extreme), so each wall is the median of
-/// the points in a band just inside that percentile: the wall's own slab of points.
+/// Positions of the two walls along one axis.
+///
+/// An extreme percentile alone is biased outwards by depth noise (the noisiest wall points are
+/// the most extreme), and the median of a band inside it is biased inwards by whatever stands
+/// against the wall (shelf fronts, frames, paintings). A wall is the largest surface at that
+/// end of the room, so it is the densest slab there: the mode of a fine histogram of the band,
+/// refined by the median of the points within a few bins of it.
 fn wall_pair(v: &mut [f64]) -> (f64, f64) {
     let lo = percentile(v, 0.01);
     let hi = percentile(v, 0.99);
     let band = 0.04 * (hi - lo);
-    let mut near_lo: Vec<f64> = v.iter().copied().filter(|x| *x <= lo + band).collect();
-    let mut near_hi: Vec<f64> = v.iter().copied().filter(|x| *x >= hi - band).collect();
-    let a = if near_lo.is_empty() {
-        lo
-    } else {
-        percentile(&mut near_lo, 0.5)
+    let near_lo: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|x| *x >= lo - band && *x <= lo + band)
+        .collect();
+    let near_hi: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|x| *x >= hi - band && *x <= hi + band)
+        .collect();
+    let bin = (hi - lo) / 500.0;
+    (
+        densest_slab(near_lo, lo - band, bin).unwrap_or(lo),
+        densest_slab(near_hi, hi - band, bin).unwrap_or(hi),
+    )
+}
+
+/// Median of the points within 3 bins of the fullest 3-bin window of a histogram starting at
+/// `start`; `None` without points.
+fn densest_slab(mut pts: Vec<f64>, start: f64, bin: f64) -> Option<f64> {
+    if pts.is_empty() || bin.is_nan() || bin <= 0.0 {
+        return None;
+    }
+    let idx = |x: f64| ((x - start) / bin).floor().max(0.0) as usize;
+    let n = pts.iter().map(|x| idx(*x)).max().unwrap_or(0) + 1;
+    let mut hist = vec![0usize; n];
+    for x in &pts {
+        hist[idx(*x)] += 1;
+    }
+    let window = |i: usize| {
+        hist[i.saturating_sub(1)..(i + 2).min(n)]
+            .iter()
+            .sum::<usize>()
     };
-    let b = if near_hi.is_empty() {
-        hi
-    } else {
-        percentile(&mut near_hi, 0.5)
-    };
-    (a, b)
+    let peak = (0..n).max_by_key(|&i| (window(i), std::cmp::Reverse(i)))?;
+    let centre = start + (peak as f64 + 0.5) * bin;
+    pts.retain(|x| (x - centre).abs() <= 3.0 * bin);
+    (!pts.is_empty()).then(|| percentile(&mut pts, 0.5))
 }
 
 pub fn estimate(g: &Geometry, stride: u32, camera_height: f64) -> Result<Room, NodeError> {
@@ -214,5 +243,33 @@ impl Node for RoomFrame {
             ctx.params.f64("camera_height")?,
         )?;
         Ok(NodeOutputs::new().with("room", room.to_value()))
+    }
+}
+
+#[cfg(test)]
+mod wall_tests {
+    use super::*;
+
+    #[test]
+    fn walls_sit_on_the_densest_slab_not_on_what_stands_against_them() {
+        // A 4 m room along x: walls at -2 and +2 (3000 points each, ±5 mm noise), the floor
+        // and other surfaces in between, a shelf front 12 cm inside the +2 wall (1500 points)
+        // and a few far outliers.
+        let mut v = Vec::new();
+        let noise = |i: usize| ((i * 7919) % 101) as f64 / 100.0 * 0.01 - 0.005;
+        for i in 0..3000 {
+            v.push(-2.0 + noise(i));
+            v.push(2.0 + noise(i + 1));
+        }
+        for i in 0..1500 {
+            v.push(1.88 + noise(i + 2));
+        }
+        for i in 0..20000 {
+            v.push(-1.9 + 3.8 * (i as f64 / 20000.0));
+        }
+        v.extend([2.3, 2.4, -2.35]);
+        let (a, b) = wall_pair(&mut v);
+        assert!((a + 2.0).abs() < 0.003, "{a}");
+        assert!((b - 2.0).abs() < 0.003, "{b}");
     }
 }
