@@ -145,7 +145,15 @@ fn full_method_beats_each_ablation_where_the_paper_says_it_should() {
         f(&reports["max-pixel-view"], &["visual", "psnr"]) < f(full, &["visual", "psnr"]),
         "{table}"
     );
-    // Stage 5: without rules objects float and tilt; scene-graph-only placement keeps tilts.
+    // Stage 5: without rules objects float and tilt; scene-graph-only placement keeps tilts;
+    // both leave worse geometry and worse renders than the full rules.
+    for g in ["no-refine", "sg-only-refine"] {
+        assert!(cd(&reports[g]) > cd(full), "{g}\n{table}");
+        assert!(
+            f(&reports[g], &["visual", "psnr"]) < f(full, &["visual", "psnr"]),
+            "{g}\n{table}"
+        );
+    }
     assert!(
         f(full, &["physical", "floating_gap", "max"]) < 1e-6,
         "{table}"

@@ -6,8 +6,8 @@
 //! object's size, rotation noise, log-normal scale error, and optional vertex jitter (shape
 //! degradation), all growing as the conditioning view shows less of the object. Parts of the
 //! object outside the conditioning view's frustum (a close-up cuts them off) are *guessed*, as
-//! a single-view generator must: those vertices are pulled toward the seen part and jittered,
-//! and their colours wash out toward the seen part's mean. This is the failure the paper
+//! a single-view generator must: those vertices are pulled horizontally toward the seen part
+//! (optionally jittered), and their colours wash out toward the seen part's mean. This is the failure the paper
 //! attributes to largest-pixel-area views ("extreme camera proximity ... incomplete and
 //! inaccurate" assets). A mask over nothing known fails, as a hallucinated instance should.
 
@@ -63,7 +63,7 @@ struct SimAssetConfig {
     /// by `1 + view_sensitivity * (0.5 - f)`, f = lifted visible area / half the surface area.
     view_sensitivity: f64,
     /// Vertices outside the conditioning view move this fraction of the way toward the seen
-    /// part's centroid (0 = unseen parts are exact).
+    /// part's centroid, horizontally (0 = unseen parts are exact).
     unseen_shrink: f64,
     /// ... plus jitter of this fraction of the bbox diagonal.
     unseen_jitter: f64,
@@ -80,7 +80,7 @@ impl Default for SimAssetConfig {
             scale_error: 0.1,
             shape_noise: 0.0,
             view_sensitivity: 1.0,
-            unseen_shrink: 0.1,
+            unseen_shrink: 0.3,
             unseen_jitter: 0.0,
             unseen_color_wash: 0.6,
         }
@@ -130,11 +130,17 @@ fn guess_unseen(
         if seen[i] {
             continue;
         }
-        for k in 0..3 {
+        // Horizontally only (canonical x and z; y is up): a single-view generator gets the
+        // object's height and ground contact from its shape prior, and errs in the depth and
+        // width it could not see.
+        for k in [0, 2] {
             let x = f64::from(p[k]);
-            p[k] = (x
-                + cfg.unseen_shrink * (c[k] - x)
-                + cfg.unseen_jitter * diag * sim::gaussian(rng)) as f32;
+            p[k] = (x + cfg.unseen_shrink * (c[k] - x)) as f32;
+        }
+        if cfg.unseen_jitter > 0.0 {
+            for v in p.iter_mut() {
+                *v += (cfg.unseen_jitter * diag * sim::gaussian(rng)) as f32;
+            }
         }
         if let Some(cc) = mesh.colors.get_mut(i) {
             for k in 0..3 {
@@ -348,9 +354,9 @@ mod tests {
         guess_unseen(&mut mesh, &[true, true, false], &cfg, 10.0, &mut rng);
         assert_eq!(mesh.positions[0], [0.0, 0.0, 0.0]);
         assert_eq!(mesh.positions[1], [2.0, 0.0, 0.0]);
-        // Pulled 10% of the way toward the seen centroid (1, 0, 0), no jitter by default.
+        // Pulled 30% of the way toward the seen centroid (1, 0, 0), no jitter by default.
         assert!(
-            (mesh.positions[2][0] - 9.1).abs() < 1e-5,
+            (mesh.positions[2][0] - 7.3).abs() < 1e-5,
             "{:?}",
             mesh.positions[2]
         );
