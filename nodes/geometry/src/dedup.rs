@@ -207,11 +207,12 @@ pub fn mean_nn_distance(tree: &KdTree, samples: usize) -> f64 {
         return 0.0;
     }
     let m = if samples == 0 { n } else { samples.min(n) };
+    let pts = tree.points();
     let mut sum = 0.0f64;
     for k in 0..m {
         // Tree order is spatially sorted, so a stride over it samples the whole cloud evenly.
         let pos = ((k as u128 * n as u128) / m as u128) as usize;
-        if let Some(nn) = tree.nearest_other_at(pos) {
+        if let Some(nn) = tree.nearest_excluding(&pts[pos], tree.original_index(pos)) {
             sum += f64::from(nn.distance());
         }
     }

@@ -143,41 +143,6 @@ impl KdTree {
             .map(|(pos, d)| self.neighbor(pos, d))
     }
 
-    /// The closest point to the tree's own point at tree position `pos` (see
-    /// [`KdTree::points`]), other than that point itself; same answer as
-    /// [`KdTree::nearest_excluding`] on it.
-    ///
-    /// Why: the sampling density `r` of a cloud averages this over many points. Starting from
-    /// the best candidate of the point's own leaf bounds the search from the first step, so
-    /// few other nodes are opened (about 3x faster than a search from the root).
-    pub fn nearest_other_at(&self, pos: usize) -> Option<Neighbor> {
-        if pos >= self.points.len() {
-            return None;
-        }
-        let mut id = 0usize;
-        while self.nodes[id].left != NO_CHILD {
-            let left = self.nodes[id].left as usize;
-            id = if pos < self.nodes[left].end as usize {
-                left
-            } else {
-                self.nodes[id].right as usize
-            };
-        }
-        let q = &self.points[pos];
-        let leaf = &self.nodes[id];
-        let mut seed: Option<(usize, f32)> = None;
-        for other in leaf.start as usize..leaf.end as usize {
-            let d = (self.points[other] - q).norm_squared();
-            if other != pos && seed.is_none_or(|(_, b)| d < b) {
-                seed = Some((other, d));
-            }
-        }
-        let limit = seed.map_or(f32::INFINITY, |(_, d)| d);
-        self.search_nearest(q, self.original[pos], f32::NEG_INFINITY, limit)
-            .or(seed)
-            .map(|(p, d)| self.neighbor(p, d))
-    }
-
     /// The closest point within `radius` (strictly closer), if any.
     pub fn nearest_within(&self, q: &Point3<f32>, radius: f32) -> Option<Neighbor> {
         let r2 = radius * radius;
@@ -693,22 +658,6 @@ mod tests {
             0
         );
         assert_eq!(ta.count_with_neighbor_within(&tb, 0.0), 0);
-    }
-
-    #[test]
-    fn nearest_other_at_matches_nearest_excluding() {
-        let pts = cloud(7, 4000);
-        let tree = KdTree::new(&pts).unwrap();
-        for pos in (0..pts.len()).step_by(13) {
-            let a = tree.nearest_other_at(pos).unwrap();
-            let b = tree
-                .nearest_excluding(&tree.points()[pos], tree.original_index(pos))
-                .unwrap();
-            assert_eq!(a.distance_sq, b.distance_sq);
-        }
-        assert!(tree.nearest_other_at(pts.len()).is_none());
-        let one = KdTree::new(&pts[..1]).unwrap();
-        assert!(one.nearest_other_at(0).is_none());
     }
 
     #[test]
