@@ -45,6 +45,18 @@ pub fn to_grey_f32(img: &Image) -> Vec<f32> {
         .collect()
 }
 
+/// Writes `img`, resized to `w x h`, into `out` (length `3·w·h`) as channel-planar floats
+/// (the CHW layout ONNX image models take), each value `norm(x)` of the 8-bit channel value.
+pub fn write_chw(img: &Image, w: u32, h: u32, out: &mut [f32], norm: impl Fn(u8) -> f32) {
+    let r = resize_rgb(&to_rgb(img), w, h);
+    let n = (w * h) as usize;
+    for (i, px) in r.pixels().enumerate() {
+        for c in 0..3 {
+            out[c * n + i] = norm(px.0[c]);
+        }
+    }
+}
+
 /// Bilinear resize to `w x h` (RGB).
 pub fn resize_rgb(img: &RgbImage, w: u32, h: u32) -> RgbImage {
     if img.width() == w && img.height() == h {

@@ -76,14 +76,8 @@ impl Mast3rOnnx {
     }
 
     fn tensor(img: &Image, iw: u32, ih: u32) -> Vec<f32> {
-        let r = image_util::resize_rgb(&image_util::to_rgb(img), iw, ih);
-        let n = (iw * ih) as usize;
-        let mut out = vec![0f32; 3 * n];
-        for (i, px) in r.pixels().enumerate() {
-            for c in 0..3 {
-                out[c * n + i] = px.0[c] as f32 / 127.5 - 1.0;
-            }
-        }
+        let mut out = vec![0f32; 3 * (iw * ih) as usize];
+        image_util::write_chw(img, iw, ih, &mut out, |x| x as f32 / 127.5 - 1.0);
         out
     }
 }

@@ -36,27 +36,17 @@ fn static_hw(shape: &[i64]) -> (Option<u32>, Option<u32>) {
     (dim(shape[2]), dim(shape[3]))
 }
 
-/// NCHW f32 planes of `img` at the model's size, each value `x * scale + offset`.
+/// NCHW f32 planes of `img` at the model's size (its own size on dynamic axes), each value
+/// `x * scale + offset`.
 fn planes(
     img: &Image,
     hw: (Option<u32>, Option<u32>),
     scale: f32,
     offset: f32,
 ) -> (u32, u32, Vec<f32>) {
-    let rgb = image_util::to_rgb(img);
-    let (w, h) = (hw.1.unwrap_or(rgb.width()), hw.0.unwrap_or(rgb.height()));
-    let rgb = if (w, h) == (rgb.width(), rgb.height()) {
-        rgb
-    } else {
-        image_util::resize_rgb(&rgb, w, h)
-    };
-    let n = (w * h) as usize;
-    let mut out = vec![0.0f32; 3 * n];
-    for (i, px) in rgb.pixels().enumerate() {
-        for c in 0..3 {
-            out[c * n + i] = f32::from(px[c]) * scale + offset;
-        }
-    }
+    let (w, h) = (hw.1.unwrap_or(img.width), hw.0.unwrap_or(img.height));
+    let mut out = vec![0.0f32; 3 * (w * h) as usize];
+    image_util::write_chw(img, w, h, &mut out, |x| f32::from(x) * scale + offset);
     (w, h, out)
 }
 

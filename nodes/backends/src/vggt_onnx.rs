@@ -111,13 +111,8 @@ impl VggtOnnx {
         let (iwu, ihu) = (iw as usize, ih as usize);
         let s = frames.len();
         let mut data = vec![0f32; s * 3 * ihu * iwu];
-        for (k, f) in frames.iter().enumerate() {
-            let r = image_util::resize_rgb(&image_util::to_rgb(f), iw, ih);
-            for (i, px) in r.pixels().enumerate() {
-                for c in 0..3 {
-                    data[((k * 3 + c) * ihu * iwu) + i] = px.0[c] as f32 / 255.0;
-                }
-            }
+        for (f, out) in frames.iter().zip(data.chunks_mut(3 * ihu * iwu)) {
+            image_util::write_chw(f, iw, ih, out, |x| x as f32 / 255.0);
         }
         let mut outs = self.model.run(vec![f32_input(
             &self.model,
