@@ -4,14 +4,25 @@
 # No weights can be downloaded by ras: export or place them yourself.
 backends:
   # VGGT exported to ONNX: input `images` [S,3,H,518] in [0,1]; outputs `extrinsics` [S,3,4] and
-  # `intrinsics` [S,3,3] (or `pose_enc` [S,9]), `depth_map`, `depth_confidence`, `point_map`,
-  # `point_confidence`. Long videos run in chunks of max_frames, aligned by Sim3 on `overlap` frames.
+  # `intrinsics` [S,3,3] (or `pose_enc` / `pose_encoding` [S,9]), `depth_map`, `depth_confidence`,
+  # `point_map`, `point_confidence`; extra outputs are ignored, so the common community exporter's
+  # file (static 518x518, also `unprojected_points`) drops in. Long videos run in chunks of
+  # max_frames, aligned by Sim3 on `overlap` frames.
   geometry: { backend: vggt-onnx, model: models/vggt-1b.onnx, input_width: 518, max_frames: 32, overlap: 4 }
-  # SAM3 image path, three-file export + CLIP tokenizer in one folder: image_encoder.onnx
-  # (`image` uint8 [3,1008,1008]), language_encoder.onnx (`tokens` int64 [1,32]), decoder.onnx
-  # (boxes, scores, masks), tokenizer.json. Tracking across frames is ras's (mask IoU).
+  # SAM3 image path, a three-file export + CLIP tokenizer in one folder. Either public layout works
+  # unchanged (recognised by file name; set image_encoder / language_encoder / decoder for others,
+  # e.g. quantised *-q4f16.onnx files):
+  #  - exported from the `sam3` package: sam3_image_encoder.onnx (`image` uint8 [3,1008,1008]),
+  #    sam3_language_encoder.onnx (`tokens` int64 [1,32]), sam3_decoder.onnx (boxes, scores,
+  #    masks), plus its tokenizer: copy bpe_simple_vocab_16e6.txt.gz from the sam3 package's
+  #    assets folder next to them (or set `tokenizer:`);
+  #  - exported from `transformers` (Sam3Model): vision-encoder.onnx, text-encoder.onnx,
+  #    geo-encoder-mask-decoder.onnx (or decoder.onnx), tokenizer.json.
+  # Tracking across frames is ras's (mask IoU).
   segment:  { backend: sam3-onnx, dir: models/sam3-onnx/, score_threshold: 0.5 }
-  # MASt3R exported to ONNX (`img1`, `img2` -> `desc1`, `desc2`); reciprocal NN on a stride-8 grid.
+  # MASt3R exported to ONNX (`img1`, `img2` -> `desc1`, `desc2`, f32 or f16); the community
+  # exporter's file (`true_shape1/2` inputs, `desc_1`, `desc_2` outputs) also drops in.
+  # Reciprocal NN on a stride-8 grid.
   # `backend: classical` needs no weights (Shi-Tomasi + BRIEF + mutual check).
   match:    { backend: mast3r-onnx, model: models/mast3r.onnx, input_width: 512, stride: 8, border_px: 3 }
   # SAM 3D Objects runs as a Python service beside its weights:

@@ -13,6 +13,7 @@ and point ras at it in a config:
 Contract (see nodes/backends/src/asset_http.rs):
   POST /v1/generate  {"image_png_b64", "mask_png_b64", "pointmap"?: {"width","height","data_b64"}}
   -> 200 {"glb_b64", "layout": {"rotation_xyzw", "translation", "scale"}}
+  GET /v1/health -> 200 {"ok": true, "adapter": "module:function" | "fake"}  (`ras models check`)
   The point map (float32 x,y,z per pixel) and the returned layout use the OpenCV camera frame of
   the view (x right, y down, z forward). SAM 3D works in PyTorch3D's camera frame (x left, y up,
   z forward): an adapter converts with p_py3d = diag(-1, -1, 1) p_opencv, and converts the
@@ -165,6 +166,7 @@ def main():
     g.add_argument("--adapter", help="module:function calling SAM 3D Objects (see above)")
     g.add_argument("--fake", action="store_true", help="answer with a cube (protocol tests)")
     args = ap.parse_args()
+    adapter_name = "fake" if args.fake else args.adapter
     if args.fake:
         generate = fake_generate
     else:
@@ -182,6 +184,11 @@ def main():
             self.send_header("Content-Length", str(len(body)))
             self.end_headers()
             self.wfile.write(body)
+
+        def do_GET(self):
+            if self.path.rstrip("/") != "/v1/health":
+                return self.reply(404, {"error": f"unknown path {self.path}"})
+            self.reply(200, {"ok": True, "adapter": adapter_name})
 
         def do_POST(self):
             if self.path.rstrip("/") != "/v1/generate":

@@ -468,3 +468,78 @@ fn inputs_are_bound_and_checked() {
         .unwrap();
     assert!(String::from_utf8_lossy(&bad.stderr).contains("is not a number"));
 }
+
+/// `ras models check` on a config of real backends, pointed at the project's generated ONNX
+/// fixtures (each in a public exporter's layout) and its SAM 3D service in `--fake` mode.
+#[test]
+fn models_check_loads_every_configured_backend_and_names_what_fails() {
+    use std::io::{BufRead, BufReader};
+    let t = tempfile::tempdir().unwrap();
+    let fx = t.path().join("fx");
+    let gen = Command::new("python3")
+        .arg(root().join("scripts/make_onnx_fixtures.py"))
+        .arg(&fx)
+        .output()
+        .expect("python3 is needed");
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    let mut svc = Command::new("python3")
+        .arg(root().join("scripts/sam3d_service.py"))
+        .args(["--fake", "--port", "0"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(svc.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let port = line.trim().trim_start_matches("listening on ").to_string();
+    let config = |segment_dir: &str| {
+        format!(
+            "backends:\n  geometry: {{ backend: vggt-onnx, model: fx/vggt_community.onnx }}\n  segment: {{ backend: sam3-onnx, dir: {segment_dir} }}\n  match: {{ backend: mast3r-onnx, model: fx/mast3r_community.onnx }}\n  asset: {{ backend: sam3d-http, url: \"http://127.0.0.1:{port}\" }}\n  vlm: {{ backend: sim }}\n"
+        )
+    };
+    let good = t.path().join("good.yaml");
+    std::fs::write(&good, config("fx/sam3-transformers")).unwrap();
+    let out = ras()
+        .args(["models", "check", "--config"])
+        .arg(&good)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("ok")).count(),
+        5,
+        "{text}"
+    );
+    assert!(
+        text.contains("vision-encoder.onnx + text-encoder.onnx + geo-encoder-mask-decoder.onnx")
+            && text.contains("adapter fake"),
+        "{text}"
+    );
+    let bad = t.path().join("bad.yaml");
+    std::fs::write(&bad, config("fx/no-such-export")).unwrap();
+    let out = ras()
+        .args(["models", "check", "--config"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let _ = svc.kill();
+    let _ = svc.wait();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    let fail: Vec<&str> = text.lines().filter(|l| l.starts_with("FAIL")).collect();
+    assert!(
+        fail.len() == 1 && fail[0].contains("segment") && fail[0].contains("no-such-export"),
+        "{text}"
+    );
+}

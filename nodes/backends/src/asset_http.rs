@@ -15,7 +15,10 @@
 //! { "glb_b64": "...",                  // the asset, canonical frame (y up, +z front)
 //!   "layout": { "rotation_xyzw": [x,y,z,w], "translation": [x,y,z], "scale": s } }
 //! ```
-//! where the layout maps the asset's canonical frame into the OpenCV camera frame of the view
+//! `GET {url}/v1/health` answers `{"ok": true, "adapter": "..."}`; `ras models check` uses it
+//! to tell a running service from a configured-but-absent one before a pipeline needs it.
+//!
+//! The layout maps the asset's canonical frame into the OpenCV camera frame of the view
 //! (x right, y down, z forward), in the units of the point map. The service converts to and
 //! from SAM 3D's PyTorch3D camera convention; errors come back as non-200 with
 //! `{"error": "..."}`.
@@ -79,6 +82,45 @@ impl Sam3dHttp {
 
     fn url(&self) -> String {
         format!("{}/v1/generate", self.cfg.url.trim_end_matches('/'))
+    }
+
+    /// Asks the service whether it is up (short timeout); returns the adapter it runs.
+    pub fn health(&self) -> Result<String, BackendError> {
+        let url = format!("{}/v1/health", self.cfg.url.trim_end_matches('/'));
+        let err = |message: String| BackendError::Http {
+            backend: NAME.into(),
+            url: url.clone(),
+            message,
+        };
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            .timeout_global(Some(Duration::from_secs(10)))
+            .http_status_as_error(false)
+            .build()
+            .into();
+        let resp = agent.get(&url).call().map_err(|e| {
+            err(format!(
+                "{e} (start it with: python3 scripts/sam3d_service.py --port PORT --adapter module:function)"
+            ))
+        })?;
+        let status = resp.status().as_u16();
+        let text = resp
+            .into_body()
+            .read_to_string()
+            .map_err(|e| err(e.to_string()))?;
+        if status != 200 {
+            return Err(err(format!(
+                "HTTP {status}: {text} (is this the sam3d_service.py service?)"
+            )));
+        }
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| err(format!("bad reply: {e}")))?;
+        if v.get("ok").and_then(|o| o.as_bool()) != Some(true) {
+            return Err(err(format!("service is not ready: {text}")));
+        }
+        Ok(v.get("adapter")
+            .and_then(|a| a.as_str())
+            .unwrap_or("unknown adapter")
+            .to_string())
     }
 
     fn err(&self, message: String) -> BackendError {

@@ -1,5 +1,9 @@
-//! A CLIP byte-level BPE tokenizer (what SAM3's language encoder expects), loaded from a
-//! Hugging Face `tokenizer.json` (`model.vocab`, `model.merges`).
+//! A CLIP byte-level BPE tokenizer (what SAM3's language encoder expects), loaded from either
+//! a Hugging Face `tokenizer.json` (`model.vocab`, `model.merges`; what the `transformers`
+//! SAM3 export ships) or CLIP's own merges file `bpe_simple_vocab_16e6.txt.gz` (what the `sam3`
+//! Python package bundles, and what the `sam3_*.onnx` export's tokenizer reads). The second has
+//! no explicit vocabulary: ids follow CLIP's construction (256 byte symbols, their `</w>` forms,
+//! one id per merge, then `<|startoftext|>`, `<|endoftext|>`), which gives 49408 ids.
 //!
 //! WHY hand-written: the text side is tiny (short noun phrases), and the `tokenizers` crate
 //! would pull in a large dependency tree for it. Behaviour follows OpenAI CLIP's
@@ -18,6 +22,27 @@ pub struct ClipTokenizer {
     byte_sym: Vec<char>,
     sot: i64,
     eot: i64,
+}
+
+/// CLIP's merges file holds more merges than the model uses: it reads the first
+/// 49152 - 256 - 2 of them (after a header line), so that the vocabulary has 49408 entries.
+const CLIP_MERGES: usize = 49152 - 256 - 2;
+
+/// The byte symbols in CLIP's vocabulary order (printable bytes first, then the rest), which is
+/// the order of the first 256 ids.
+fn byte_symbols_in_vocab_order() -> Vec<char> {
+    let table = bytes_to_unicode();
+    let printable: Vec<u8> = (b'!'..=b'~')
+        .chain(0xA1..=0xAC)
+        .chain(0xAE..=0xFF)
+        .collect();
+    let rest = (0..=255u8).filter(|b| !printable.contains(b));
+    printable
+        .iter()
+        .copied()
+        .chain(rest)
+        .map(|b| table[b as usize])
+        .collect()
 }
 
 /// GPT-2's reversible byte -> printable-char table.
@@ -43,6 +68,75 @@ fn bytes_to_unicode() -> Vec<char> {
 }
 
 impl ClipTokenizer {
+    /// Loads `tokenizer.json`, or a CLIP merges file (`*.txt.gz` or `*.txt`), by extension.
+    pub fn from_path(path: &Path) -> Result<Self, String> {
+        let name = path.file_name().unwrap_or_default().to_string_lossy();
+        if name.ends_with(".gz") || name.ends_with(".txt") {
+            Self::from_clip_merges(path)
+        } else {
+            Self::from_file(path)
+        }
+    }
+
+    /// CLIP's `bpe_simple_vocab_16e6.txt[.gz]`: a header line, then one merge (`a b`) per line.
+    pub fn from_clip_merges(path: &Path) -> Result<Self, String> {
+        let raw = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = if raw.starts_with(&[0x1f, 0x8b]) {
+            let mut s = String::new();
+            std::io::Read::read_to_string(&mut flate2::read::GzDecoder::new(&raw[..]), &mut s)
+                .map_err(|e| format!("{}: not a valid gzip text file: {e}", path.display()))?;
+            s
+        } else {
+            String::from_utf8(raw).map_err(|e| format!("{}: not UTF-8: {e}", path.display()))?
+        };
+        let mut merges = Vec::new();
+        for (n, line) in text.lines().skip(1).take(CLIP_MERGES).enumerate() {
+            if line.is_empty() {
+                continue;
+            }
+            let (a, b) = line.split_once(' ').ok_or_else(|| {
+                format!(
+                    "{}: line {} is not a merge `a b`: {line:?}",
+                    path.display(),
+                    n + 2
+                )
+            })?;
+            merges.push((a.to_string(), b.to_string()));
+        }
+        if merges.is_empty() {
+            return Err(format!(
+                "{}: no merges after the header line",
+                path.display()
+            ));
+        }
+        let mut vocab = HashMap::new();
+        let symbols = byte_symbols_in_vocab_order();
+        for s in &symbols {
+            let id = vocab.len() as i64;
+            vocab.insert(s.to_string(), id);
+        }
+        for s in &symbols {
+            let id = vocab.len() as i64;
+            vocab.insert(format!("{s}</w>"), id);
+        }
+        let mut ranks = HashMap::new();
+        for (i, (a, b)) in merges.into_iter().enumerate() {
+            let id = vocab.len() as i64;
+            vocab.entry(format!("{a}{b}")).or_insert(id);
+            ranks.entry((a, b)).or_insert(i);
+        }
+        let sot = vocab.len() as i64;
+        vocab.insert("<|startoftext|>".into(), sot);
+        vocab.insert("<|endoftext|>".into(), sot + 1);
+        Ok(ClipTokenizer {
+            sot,
+            eot: sot + 1,
+            vocab,
+            ranks,
+            byte_sym: bytes_to_unicode(),
+        })
+    }
+
     pub fn from_file(path: &Path) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text)
@@ -161,8 +255,30 @@ impl ClipTokenizer {
         parts
     }
 
+    /// The `<|endoftext|>` id, which the `transformers` export also uses as padding.
+    pub fn eot(&self) -> i64 {
+        self.eot
+    }
+
     /// Token ids: SOT, BPE ids, EOT, padded with 0 to `context` (truncated keeping EOT).
     pub fn encode(&self, text: &str, context: usize) -> Vec<i64> {
+        self.encode_padded(text, context, 0)
+    }
+
+    /// As [`Self::encode`], padding with `pad`; the attention mask is 1 for the first
+    /// [`Self::real_len`] ids.
+    pub fn encode_padded(&self, text: &str, context: usize, pad: i64) -> Vec<i64> {
+        let mut ids = self.unpadded(text, context);
+        ids.resize(context, pad);
+        ids
+    }
+
+    /// How many ids come before the padding (SOT..=EOT, capped at `context`).
+    pub fn real_len(&self, text: &str, context: usize) -> usize {
+        self.unpadded(text, context).len()
+    }
+
+    fn unpadded(&self, text: &str, context: usize) -> Vec<i64> {
         let mut ids = vec![self.sot];
         for w in Self::words(text) {
             for p in self.bpe(&w) {
@@ -175,7 +291,6 @@ impl ClipTokenizer {
         }
         ids.truncate(context.saturating_sub(1));
         ids.push(self.eot);
-        ids.resize(context, 0);
         ids
     }
 }

@@ -1,7 +1,10 @@
 //! [`Mast3rOnnx`]: dense-descriptor matching (MASt3R) through ONNX Runtime.
 //!
-//! Contract: inputs `img1`, `img2` f32 `[1,3,H,W]`, RGB normalised to [-1, 1] (`x / 127.5 - 1`,
-//! MASt3R's ImgNorm with mean = std = 0.5); outputs `desc1`, `desc2` `[1,H,W,D]`. Both images are
+//! Contract: inputs `img1`, `img2` f32 (or f16) `[1,3,H,W]`, RGB normalised to [-1, 1]
+//! (`x / 127.5 - 1`, MASt3R's ImgNorm with mean = std = 0.5); outputs `desc1`, `desc2`
+//! `[1,H,W,D]`. The community exporter's layout is accepted unchanged too: its descriptor
+//! outputs are `desc_1`, `desc_2` (beside `pts3d_*`, `conf_*`, unused here), and its extra
+//! inputs `true_shape1`, `true_shape2` (i64 `[1,2]`) get `[H, W]`. Both images are
 //! resized to `input_width` x (aspect-preserving height, a multiple of 16, MASt3R's patch size)
 //! computed from image `a`; static export sizes override that. Matching follows MASt3R's
 //! `fast_reciprocal_NNs` in spirit: L2-normalised descriptors sampled on a stride-8 grid, kept
@@ -14,7 +17,7 @@ use ort::value::TensorElementType;
 use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
-use crate::ort_runtime::{f32_input, take, OnnxModel};
+use crate::ort_runtime::{f32_input, i64_input, take, OnnxModel};
 use crate::{image_util, BackendError, Matcher, PixelMatch};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,6 +51,9 @@ pub struct Mast3rOnnx {
     cfg: Mast3rOnnxConfig,
     model: OnnxModel,
     static_hw: (Option<u32>, Option<u32>),
+    /// Descriptor output names: `desc1`/`desc2` or `desc_1`/`desc_2`.
+    desc: [&'static str; 2],
+    true_shape: bool,
 }
 
 const NAME: &str = "mast3r-onnx";
@@ -57,14 +63,59 @@ impl Mast3rOnnx {
         let model = OnnxModel::load(NAME, &cfg.model, cfg.ort_dylib.as_deref(), cfg.threads)?;
         let s = model.expect_input("img1", TensorElementType::Float32, 4, &[(0, 1), (1, 3)])?;
         model.expect_input("img2", TensorElementType::Float32, 4, &[(0, 1), (1, 3)])?;
-        model.expect_output("desc1", TensorElementType::Float32, &[4])?;
-        model.expect_output("desc2", TensorElementType::Float32, &[4])?;
+        let desc = if model.has_output("desc_1") && !model.has_output("desc1") {
+            ["desc_1", "desc_2"]
+        } else {
+            ["desc1", "desc2"]
+        };
+        for n in desc {
+            model.expect_output(n, TensorElementType::Float32, &[4])?;
+        }
+        let true_shape = model.has_input("true_shape1");
+        if true_shape {
+            for n in ["true_shape1", "true_shape2"] {
+                model.expect_input(n, TensorElementType::Int64, 2, &[(0, 1), (1, 2)])?;
+            }
+        }
+        let extra: Vec<&str> = model
+            .inputs
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .filter(|n| !["img1", "img2", "true_shape1", "true_shape2"].contains(n))
+            .collect();
+        if !extra.is_empty() {
+            return Err(model.err(format!(
+                "unexpected inputs {extra:?}; expected img1, img2 and optionally true_shape1, true_shape2"
+            )));
+        }
         let dim = |d: i64| (d > 0).then_some(d as u32);
         Ok(Mast3rOnnx {
             static_hw: (dim(s[2]), dim(s[3])),
             cfg,
             model,
+            desc,
+            true_shape,
         })
+    }
+
+    /// What was loaded, for `ras models check`.
+    pub fn summary(&self) -> String {
+        format!(
+            "{}: {}, descriptors {}/{}{}",
+            self.model
+                .file
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy(),
+            self.model.describe_input("img1"),
+            self.desc[0],
+            self.desc[1],
+            if self.true_shape {
+                ", true_shape inputs"
+            } else {
+                ""
+            }
+        )
     }
 
     pub fn input_size(&self, w: u32, h: u32) -> (u32, u32) {
@@ -127,13 +178,20 @@ impl Matcher for Mast3rOnnx {
         let (iw, ih) = self.input_size(a.width, a.height);
         let (iwu, ihu) = (iw as usize, ih as usize);
         let m = &self.model;
-        let mut outs = m.run(vec![
+        let mut inputs = vec![
             f32_input(m, "img1", vec![1, 3, ihu, iwu], Self::tensor(a, iw, ih))?,
             f32_input(m, "img2", vec![1, 3, ihu, iwu], Self::tensor(b, iw, ih))?,
-        ])?;
-        let d1 = take(m, &mut outs, "desc1")?;
-        let d2 = take(m, &mut outs, "desc2")?;
-        for (t, n) in [(&d1, "desc1"), (&d2, "desc2")] {
+        ];
+        if self.true_shape {
+            for n in ["true_shape1", "true_shape2"] {
+                inputs.push(i64_input(m, n, vec![1, 2], vec![ih as i64, iw as i64])?);
+            }
+        }
+        let mut outs = m.run(inputs)?;
+        let [n1, n2] = self.desc;
+        let d1 = take(m, &mut outs, n1)?;
+        let d2 = take(m, &mut outs, n2)?;
+        for (t, n) in [(&d1, n1), (&d2, n2)] {
             if t.shape.len() != 4 || t.shape[..3] != [1, ihu, iwu] || t.shape[3] != d1.shape[3] {
                 return Err(m.err(format!(
                     "output `{n}` has shape {:?}; expected [1,{ihu},{iwu},D]",

@@ -7,6 +7,10 @@
 //! before `ort::init_from`, because ort panics (rather than erroring) on a bad path.
 //!
 //! ORT can be initialised only once per process; later calls reuse the first library.
+//!
+//! Half-precision exports (common: MASt3R's and SAM3's community exporters default to fp16)
+//! are accepted wherever f32 is expected: [`f32_input`] converts to the declared element type
+//! and [`OnnxModel::run`] converts f16 outputs back, so backends are written once, in f32.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -192,6 +196,29 @@ impl OnnxModel {
             .join(", ")
     }
 
+    /// `name [d0,d1,..] type` of an input, `?` for dynamic axes: for human summaries.
+    pub fn describe_input(&self, name: &str) -> String {
+        self.inputs
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(n, vt)| {
+                let dims: Vec<String> = vt
+                    .tensor_shape()
+                    .map(|s| {
+                        s.iter()
+                            .map(|&d| if d < 0 { "?".into() } else { d.to_string() })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let ty = vt
+                    .tensor_type()
+                    .map(|t| t.to_string())
+                    .unwrap_or_else(|| "?".into());
+                format!("{n} [{}] {ty}", dims.join(","))
+            })
+            .unwrap_or_else(|| format!("{name} (absent)"))
+    }
+
     pub fn has_output(&self, name: &str) -> bool {
         self.outputs.iter().any(|(n, _)| n == name)
     }
@@ -250,7 +277,8 @@ impl OnnxModel {
         let (Some(t), Some(shape)) = (vt.tensor_type(), vt.tensor_shape()) else {
             return Err(self.err(format!("`{name}` is {vt}, not a tensor")));
         };
-        if t != ty || shape.len() != rank {
+        let float_ok = ty == TensorElementType::Float32 && t == TensorElementType::Float16;
+        if (t != ty && !float_ok) || shape.len() != rank {
             return Err(self.err(format!("`{name}` is {vt}; expected {ty} with rank {rank}")));
         }
         for &(i, d) in dims {
@@ -262,6 +290,22 @@ impl OnnxModel {
             }
         }
         Ok(shape.to_vec())
+    }
+
+    /// Runs the model and hands back its outputs as ORT values, in the model's output order:
+    /// for feeding another model without copying or converting them.
+    pub fn run_values(
+        &self,
+        inputs: Vec<(String, SessionInputValue<'_>)>,
+    ) -> Result<Vec<(String, ort::value::DynValue)>, BackendError> {
+        let mut session = self.session.lock().unwrap_or_else(|e| e.into_inner());
+        let outputs = session
+            .run(inputs)
+            .map_err(|e| self.err(format!("inference failed: {e}")))?;
+        Ok(outputs
+            .into_iter()
+            .map(|(n, v)| (n.to_string(), v))
+            .collect())
     }
 
     /// Runs the model and copies every output out as f32.
@@ -280,6 +324,11 @@ impl OnnxModel {
                 OutTensor {
                     shape: s.iter().map(|&x| x as usize).collect(),
                     data: d.to_vec(),
+                }
+            } else if let Ok((s, d)) = value.try_extract_tensor::<half::f16>() {
+                OutTensor {
+                    shape: s.iter().map(|&x| x as usize).collect(),
+                    data: d.iter().map(|h| h.to_f32()).collect(),
                 }
             } else if let Ok((s, d)) = value.try_extract_tensor::<bool>() {
                 OutTensor {
@@ -314,16 +363,29 @@ pub fn take(
         .ok_or_else(|| model.err(format!("inference produced no output `{name}`")))
 }
 
-/// Helper: an owned f32 tensor input.
+/// Helper: an owned float tensor input, converted to f16 when the model declares `name` so.
 pub fn f32_input(
     model: &OnnxModel,
     name: &str,
     shape: Vec<usize>,
     data: Vec<f32>,
 ) -> Result<(String, SessionInputValue<'static>), BackendError> {
-    let t = ort::value::Tensor::from_array((shape, data))
-        .map_err(|e| model.err(format!("input `{name}`: {e}")))?;
-    Ok((name.to_string(), t.into()))
+    let e = |e: ort::Error| model.err(format!("input `{name}`: {e}"));
+    let half = model
+        .inputs
+        .iter()
+        .any(|(n, vt)| n == name && vt.tensor_type() == Some(TensorElementType::Float16));
+    let v: SessionInputValue<'static> = if half {
+        let d: Vec<half::f16> = data.into_iter().map(half::f16::from_f32).collect();
+        ort::value::Tensor::from_array((shape, d))
+            .map_err(e)?
+            .into()
+    } else {
+        ort::value::Tensor::from_array((shape, data))
+            .map_err(e)?
+            .into()
+    };
+    Ok((name.to_string(), v))
 }
 
 pub fn u8_input(

@@ -1,23 +1,40 @@
-//! [`Sam3Onnx`]: SAM3 text-prompted segmentation from a three-file ONNX export.
+//! [`Sam3Onnx`]: SAM3 text-prompted segmentation from a three-file ONNX export of its image
+//! path (image encoder, language encoder, decoder).
 //!
-//! Model folder layout: `image_encoder.onnx` (input `image` u8 `[3,1008,1008]`),
-//! `language_encoder.onnx` (input `tokens` i64 `[1,32]`), `decoder.onnx`, and `tokenizer.json`
-//! (CLIP BPE, see [`crate::clip_tokenizer`]). Public exports name the intermediate tensors
-//! differently, so they are wired by name: every decoder input must be an output of one of the
-//! encoders (e.g. `vision_features` / `backbone_fpn_*` and `text_features` / `text_mask`);
-//! a decoder input found in neither is an error that lists what is available. The decoder must
-//! output `boxes` (`[1,N,4]` or `[N,4]`, xyxy, normalised to [0,1] if all values are <= 1.5,
-//! else pixels of the encoder input), `scores` (`[1,N]` or `[N]`; probabilities, or logits if any
-//! value lies outside [0,1]) and `masks` (`[.., N, h, w]`; logits thresholded at 0, or
-//! probabilities at 0.5 if all lie in [0,1]).
+//! WHY two layouts: SAM3's public ONNX exports come in two families, and a user should be able
+//! to point `dir` at either unchanged. Both are recognised by their file names (or given
+//! explicitly with `image_encoder` / `language_encoder` / `decoder`):
 //!
-//! The image is resized to the encoder's square input without padding (SAM3's own transform),
-//! so boxes and masks map back by a plain rescale. Track association across frames lives in the
-//! pipeline node, not here.
+//! | | `sam3_*` export (from the `sam3` package) | `transformers` export (`Sam3Model`) |
+//! | --- | --- | --- |
+//! | files | `sam3_image_encoder.onnx`, `sam3_language_encoder.onnx`, `sam3_decoder.onnx` | `vision-encoder.onnx`, `text-encoder.onnx`, `geo-encoder-mask-decoder.onnx` (or `decoder.onnx`) |
+//! | image | `image` u8 `[3,H,W]` (the graph normalises) | `images` f32 `[B,3,H,W]`, `x / 127.5 - 1` |
+//! | text | `tokens` i64 `[1,32]`, zero padded | `input_ids` (+ `attention_mask`) i64 `[B,32]`, padded with `<\|endoftext\|>` |
+//! | decoder | `boxes`, `scores`, `masks` (probabilities; the export's own score threshold already applied) | `pred_boxes`, `pred_logits`, `pred_masks` (logits), `presence_logits` |
+//!
+//! Decoder inputs are wired by name: an encoder output of the same name, a known alias
+//! (`language_mask` <- `text_attention_mask`, `language_features` <- `text_memory`,
+//! `language_embeds` <- `text_embeds`), or a prompt input this backend fills for "text prompt,
+//! no box" (`box_coords` / `input_boxes` zeros, `box_labels` 1 with `box_masks` true, i.e.
+//! padded, `input_boxes_labels` -10, SAM3's padding label, `original_height` /
+//! `original_width` the encoder size). Anything else is an error that lists what is available.
+//! Encoder outputs go to the decoder as ORT values, without a copy or a dtype change (the
+//! largest FPN level of the real model is 256 x 288 x 288 floats, 85 MB).
+//!
+//! Boxes are xyxy, normalised to [0,1] when every value is <= 1.5, else pixels of the encoder
+//! input. Scores are `sigmoid(pred_logits) * sigmoid(presence_logits)`, or `scores` taken as
+//! probabilities (as logits if any lies outside [0,1]). Masks are thresholded at 0 (logits) or
+//! 0.5 (when every value lies in [0,1]). The image is resized to the encoder's input without
+//! padding (SAM3's own transform), so boxes and masks map back by a plain rescale. Track
+//! association across frames lives in the pipeline node, not here.
+//!
+//! The tokenizer is `tokenizer` from config, else `tokenizer.json` or
+//! `bpe_simple_vocab_16e6.txt.gz` in `dir` (see [`crate::clip_tokenizer`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use ort::value::TensorElementType;
+use ort::session::SessionInputValue;
+use ort::value::{DynValue, TensorElementType, ValueType};
 use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
@@ -29,6 +46,12 @@ use crate::{image_util, BackendError, Detection, Segmenter};
 #[serde(default, deny_unknown_fields)]
 pub struct Sam3OnnxConfig {
     pub dir: PathBuf,
+    /// File names in `dir`; unset = recognise one of the public layouts (module docs).
+    pub image_encoder: Option<String>,
+    pub language_encoder: Option<String>,
+    pub decoder: Option<String>,
+    /// `tokenizer.json` or CLIP's merges file (relative to `dir`); unset = look in `dir`.
+    pub tokenizer: Option<PathBuf>,
     pub ort_dylib: Option<PathBuf>,
     /// Encoder input side when the export's axes are dynamic (1008 for SAM3).
     pub image_size: u32,
@@ -40,6 +63,10 @@ impl Default for Sam3OnnxConfig {
     fn default() -> Self {
         Sam3OnnxConfig {
             dir: "models/sam3-onnx".into(),
+            image_encoder: None,
+            language_encoder: None,
+            decoder: None,
+            tokenizer: None,
             ort_dylib: None,
             image_size: 1008,
             score_threshold: 0.5,
@@ -48,69 +75,284 @@ impl Default for Sam3OnnxConfig {
     }
 }
 
+const NAME: &str = "sam3-onnx";
+
+/// The public layouts, by file name: (label, image encoder, language encoder, decoders).
+const LAYOUTS: [(&str, &str, &str, &[&str]); 2] = [
+    (
+        "sam3_* export",
+        "sam3_image_encoder.onnx",
+        "sam3_language_encoder.onnx",
+        &["sam3_decoder.onnx"],
+    ),
+    (
+        "transformers export",
+        "vision-encoder.onnx",
+        "text-encoder.onnx",
+        &["geo-encoder-mask-decoder.onnx", "decoder.onnx"],
+    ),
+];
+
+const TOKENIZERS: [&str; 2] = ["tokenizer.json", "bpe_simple_vocab_16e6.txt.gz"];
+
+/// Decoder inputs that one of the language encoders produces under another name.
+const ALIASES: [(&str, &str); 3] = [
+    ("language_mask", "text_attention_mask"),
+    ("language_features", "text_memory"),
+    ("language_embeds", "text_embeds"),
+];
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ImageInput {
+    /// `[3,H,W]` u8, normalised inside the graph.
+    U8Chw,
+    /// `[1,3,H,W]` f32 in [-1,1].
+    F32Nchw,
+}
+
+#[derive(Clone, Debug)]
+enum TextInput {
+    /// `tokens`: zero padded.
+    Tokens,
+    /// `input_ids` padded with `<|endoftext|>`, plus `attention_mask` if the export has it.
+    InputIds { attention_mask: bool },
+}
+
+#[derive(Clone, Debug)]
+enum Source {
+    Vision(String),
+    Text(String),
+    /// Filled by this backend: element type, shape, value.
+    Prompt(TensorElementType, Vec<usize>, f64),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Outputs {
+    /// `boxes`, `scores`, `masks`.
+    Plain,
+    /// `pred_boxes`, `pred_logits`, `pred_masks` and optionally `presence_logits`.
+    Pred { presence: bool },
+}
+
 pub struct Sam3Onnx {
     cfg: Sam3OnnxConfig,
     image_encoder: OnnxModel,
     language_encoder: OnnxModel,
     decoder: OnnxModel,
     tokenizer: ClipTokenizer,
-    side: u32,
+    image_input: (String, ImageInput),
+    text_input: TextInput,
+    wiring: Vec<(String, Source)>,
+    outputs: Outputs,
+    /// Encoder input size (height, width).
+    size: (u32, u32),
     context: usize,
 }
 
-const NAME: &str = "sam3-onnx";
+/// The three model files: explicit names from config, else the first complete public layout.
+fn model_files(cfg: &Sam3OnnxConfig) -> Result<[PathBuf; 3], BackendError> {
+    let d = &cfg.dir;
+    if let (Some(i), Some(l), Some(dec)) = (&cfg.image_encoder, &cfg.language_encoder, &cfg.decoder)
+    {
+        return Ok([d.join(i), d.join(l), d.join(dec)]);
+    }
+    for (_, i, l, decs) in LAYOUTS {
+        let pick = |explicit: &Option<String>, default: &str| {
+            d.join(explicit.as_deref().unwrap_or(default))
+        };
+        let (ip, lp) = (pick(&cfg.image_encoder, i), pick(&cfg.language_encoder, l));
+        let dp = match &cfg.decoder {
+            Some(x) => Some(d.join(x)),
+            None => decs.iter().map(|x| d.join(x)).find(|p| p.is_file()),
+        };
+        if let Some(dp) = dp {
+            if ip.is_file() && lp.is_file() && dp.is_file() {
+                return Ok([ip, lp, dp]);
+            }
+        }
+    }
+    let expected: Vec<String> = LAYOUTS
+        .iter()
+        .map(|(label, i, l, decs)| format!("{label}: {i}, {l}, {}", decs.join(" or ")))
+        .collect();
+    let found: Vec<String> = std::fs::read_dir(d)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".onnx"))
+                .collect()
+        })
+        .unwrap_or_default();
+    Err(BackendError::Model {
+        backend: NAME.into(),
+        file: d.clone(),
+        message: format!(
+            "no SAM3 export found (model file does not exist). Expected one of [{}], or set \
+             `image_encoder`, `language_encoder` and `decoder`; the folder has ONNX files {found:?}",
+            expected.join("; ")
+        ),
+    })
+}
+
+fn tokenizer_path(cfg: &Sam3OnnxConfig) -> PathBuf {
+    if let Some(t) = &cfg.tokenizer {
+        return if t.is_absolute() {
+            t.clone()
+        } else {
+            cfg.dir.join(t)
+        };
+    }
+    TOKENIZERS
+        .iter()
+        .map(|t| cfg.dir.join(t))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| cfg.dir.join(TOKENIZERS[0]))
+}
+
+fn shape_of(vt: &ValueType) -> Vec<i64> {
+    vt.tensor_shape().map(|s| s.to_vec()).unwrap_or_default()
+}
 
 impl Sam3Onnx {
     pub fn new(cfg: Sam3OnnxConfig) -> Result<Self, BackendError> {
-        let load = |f: &str| {
-            OnnxModel::load(
-                NAME,
-                &cfg.dir.join(f),
-                cfg.ort_dylib.as_deref(),
-                cfg.threads,
-            )
+        let [ip, lp, dp] = model_files(&cfg)?;
+        let load = |f: &Path| OnnxModel::load(NAME, f, cfg.ort_dylib.as_deref(), cfg.threads);
+        let image_encoder = load(&ip)?;
+        let language_encoder = load(&lp)?;
+        let decoder = load(&dp)?;
+
+        // Image encoder: one image input, u8 CHW or f32 NCHW.
+        let (iname, ivt) = match image_encoder.inputs.as_slice() {
+            [one] => one.clone(),
+            other => {
+                return Err(image_encoder.err(format!(
+                    "expected exactly one image input, found {}",
+                    other.len()
+                )))
+            }
         };
-        let image_encoder = load("image_encoder.onnx")?;
-        let language_encoder = load("language_encoder.onnx")?;
-        let decoder = load("decoder.onnx")?;
-        let s = image_encoder.expect_input("image", TensorElementType::Uint8, 3, &[(0, 3)])?;
-        if s[1] > 0 && s[2] > 0 && s[1] != s[2] {
-            return Err(image_encoder.err(format!("`image` must be square, got {s:?}")));
-        }
-        let t = language_encoder.expect_input("tokens", TensorElementType::Int64, 2, &[(0, 1)])?;
+        let (kind, s) = match (ivt.tensor_type(), shape_of(&ivt).len()) {
+            (Some(TensorElementType::Uint8), 3) => (
+                ImageInput::U8Chw,
+                image_encoder.expect_input(&iname, TensorElementType::Uint8, 3, &[(0, 3)])?,
+            ),
+            (Some(TensorElementType::Float32), 4) => (
+                ImageInput::F32Nchw,
+                image_encoder.expect_input(&iname, TensorElementType::Float32, 4, &[(1, 3)])?,
+            ),
+            _ => {
+                return Err(image_encoder.err(format!(
+                    "image input `{iname}` is {ivt}; expected u8 [3,H,W] or f32 [B,3,H,W]"
+                )))
+            }
+        };
+        let (hd, wd) = (s[s.len() - 2], s[s.len() - 1]);
+        let side = |d: i64| if d > 0 { d as u32 } else { cfg.image_size };
+        let size = (side(hd), side(wd));
+
+        // Language encoder.
+        let (text_input, t) = if language_encoder.has_input("tokens") {
+            let t =
+                language_encoder.expect_input("tokens", TensorElementType::Int64, 2, &[(0, 1)])?;
+            (TextInput::Tokens, t)
+        } else if language_encoder.has_input("input_ids") {
+            let t = language_encoder.expect_input(
+                "input_ids",
+                TensorElementType::Int64,
+                2,
+                &[(0, 1)],
+            )?;
+            let attention_mask = language_encoder.has_input("attention_mask");
+            if attention_mask {
+                language_encoder.expect_input(
+                    "attention_mask",
+                    TensorElementType::Int64,
+                    2,
+                    &[(0, 1)],
+                )?;
+            }
+            (TextInput::InputIds { attention_mask }, t)
+        } else {
+            return Err(language_encoder.err(format!(
+                "expected an input `tokens` or `input_ids`; the model has inputs {:?}",
+                language_encoder
+                    .inputs
+                    .iter()
+                    .map(|(n, _)| n)
+                    .collect::<Vec<_>>()
+            )));
+        };
         let context = if t[1] > 0 { t[1] as usize } else { 32 };
-        for n in ["boxes", "scores", "masks"] {
-            decoder.expect_output(n, TensorElementType::Float32, &[1, 2, 3, 4, 5])?;
-        }
-        for (name, _) in &decoder.inputs {
-            if !image_encoder.has_output(name) && !language_encoder.has_output(name) {
+
+        // Decoder outputs.
+        let outputs = if decoder.has_output("pred_logits") {
+            for n in ["pred_boxes", "pred_logits", "pred_masks"] {
+                decoder.expect_output(n, TensorElementType::Float32, &[1, 2, 3, 4, 5])?;
+            }
+            Outputs::Pred {
+                presence: decoder.has_output("presence_logits"),
+            }
+        } else {
+            for n in ["boxes", "scores", "masks"] {
+                decoder.expect_output(n, TensorElementType::Float32, &[1, 2, 3, 4, 5])?;
+            }
+            Outputs::Plain
+        };
+
+        // Decoder inputs.
+        let mut wiring = Vec::new();
+        for (name, vt) in &decoder.inputs {
+            let alias = ALIASES
+                .iter()
+                .find(|(a, _)| a == name)
+                .map(|(_, b)| *b)
+                .filter(|b| language_encoder.has_output(b));
+            let src = if image_encoder.has_output(name) {
+                Source::Vision(name.clone())
+            } else if language_encoder.has_output(name) {
+                Source::Text(name.clone())
+            } else if let Some(b) = alias {
+                Source::Text(b.to_string())
+            } else if let Some(p) = prompt_input(name, vt, size) {
+                p
+            } else {
                 let avail: Vec<&str> = image_encoder
                     .outputs
                     .iter()
                     .chain(&language_encoder.outputs)
                     .map(|(n, _)| n.as_str())
                     .collect();
-                return Err(decoder.err(format!("decoder input `{name}` is produced by neither encoder (their outputs: {avail:?})")));
-            }
+                return Err(decoder.err(format!(
+                    "decoder input `{name}` ({vt}) is produced by neither encoder and is not a \
+                     known prompt input (encoder outputs: {avail:?}; prompt inputs: box_coords, \
+                     box_labels, box_masks, input_boxes, input_boxes_labels, original_height, \
+                     original_width)"
+                )));
+            };
+            wiring.push((name.clone(), src));
         }
-        let tk_path = cfg.dir.join("tokenizer.json");
-        let tokenizer = ClipTokenizer::from_file(&tk_path).map_err(|m| BackendError::Model {
+
+        let tk_path = tokenizer_path(&cfg);
+        let tokenizer = ClipTokenizer::from_path(&tk_path).map_err(|m| BackendError::Model {
             backend: NAME.into(),
             file: tk_path.clone(),
-            message: m,
+            message: format!(
+                "{m} (looked for `tokenizer` in config, then {} in {})",
+                TOKENIZERS.join(" or "),
+                cfg.dir.display()
+            ),
         })?;
-        let side = if s[1] > 0 {
-            s[1] as u32
-        } else {
-            cfg.image_size
-        };
         Ok(Sam3Onnx {
             cfg,
             image_encoder,
             language_encoder,
             decoder,
             tokenizer,
-            side,
+            image_input: (iname, kind),
+            text_input,
+            wiring,
+            outputs,
+            size,
             context,
         })
     }
@@ -118,14 +360,164 @@ impl Sam3Onnx {
     pub fn tokenizer(&self) -> &ClipTokenizer {
         &self.tokenizer
     }
+
+    /// What was loaded, for `ras models check`.
+    pub fn summary(&self) -> String {
+        let f = |m: &OnnxModel| {
+            m.file
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        };
+        let outs = match self.outputs {
+            Outputs::Plain => "boxes/scores/masks",
+            Outputs::Pred { .. } => "pred_boxes/pred_logits/pred_masks",
+        };
+        format!(
+            "{} + {} + {} ({outs}), input {}x{}, {} text tokens",
+            f(&self.image_encoder),
+            f(&self.language_encoder),
+            f(&self.decoder),
+            self.size.1,
+            self.size.0,
+            self.context
+        )
+    }
+
+    fn encode_image(&self, image: &Image) -> Result<Vec<(String, DynValue)>, BackendError> {
+        let (h, w) = self.size;
+        let (name, kind) = &self.image_input;
+        let input = match kind {
+            ImageInput::U8Chw => {
+                let r = image_util::resize_rgb(&image_util::to_rgb(image), w, h);
+                let n = (w * h) as usize;
+                let mut chw = vec![0u8; 3 * n];
+                for (i, px) in r.pixels().enumerate() {
+                    for c in 0..3 {
+                        chw[c * n + i] = px.0[c];
+                    }
+                }
+                u8_input(
+                    &self.image_encoder,
+                    name,
+                    vec![3, h as usize, w as usize],
+                    chw,
+                )?
+            }
+            ImageInput::F32Nchw => {
+                let mut chw = vec![0f32; 3 * (w * h) as usize];
+                image_util::write_chw(image, w, h, &mut chw, |v| v as f32 / 127.5 - 1.0);
+                f32_input(
+                    &self.image_encoder,
+                    name,
+                    vec![1, 3, h as usize, w as usize],
+                    chw,
+                )?
+            }
+        };
+        self.image_encoder.run_values(vec![input])
+    }
+
+    fn encode_text(&self, prompt: &str) -> Result<Vec<(String, DynValue)>, BackendError> {
+        let m = &self.language_encoder;
+        let c = self.context;
+        let inputs = match self.text_input {
+            TextInput::Tokens => {
+                vec![i64_input(
+                    m,
+                    "tokens",
+                    vec![1, c],
+                    self.tokenizer.encode(prompt, c),
+                )?]
+            }
+            TextInput::InputIds { attention_mask } => {
+                let ids = self
+                    .tokenizer
+                    .encode_padded(prompt, c, self.tokenizer.eot());
+                let mut v = vec![i64_input(m, "input_ids", vec![1, c], ids)?];
+                if attention_mask {
+                    let real = self.tokenizer.real_len(prompt, c);
+                    let mask = (0..c).map(|i| (i < real) as i64).collect();
+                    v.push(i64_input(m, "attention_mask", vec![1, c], mask)?);
+                }
+                v
+            }
+        };
+        m.run_values(inputs)
+    }
 }
 
-fn to_input(
+/// The value this backend gives a decoder prompt input for "text prompt, no box", shaped by
+/// the input's declared rank.
+fn prompt_input(name: &str, vt: &ValueType, (h, w): (u32, u32)) -> Option<Source> {
+    let ty = vt.tensor_type()?;
+    let rank = shape_of(vt).len();
+    let shape = |r: usize| -> Vec<usize> {
+        match r {
+            0 => vec![],
+            1 => vec![1],
+            2 => vec![1, 1],
+            _ => {
+                let mut s = vec![1; r];
+                s[r - 1] = 4;
+                s
+            }
+        }
+    };
+    let (value, want_rank) = match name {
+        "box_coords" | "input_boxes" => (0.0, rank.max(3)),
+        "box_labels" => (1.0, rank),
+        "input_boxes_labels" => (-10.0, rank),
+        "box_masks" => (1.0, rank),
+        "original_height" => (h as f64, rank),
+        "original_width" => (w as f64, rank),
+        _ => return None,
+    };
+    if want_rank != rank {
+        return None;
+    }
+    Some(Source::Prompt(ty, shape(rank), value))
+}
+
+fn prompt_value(
     m: &OnnxModel,
     name: &str,
-    t: &OutTensor,
-) -> Result<(String, ort::session::SessionInputValue<'static>), BackendError> {
-    f32_input(m, name, t.shape.clone(), t.data.clone())
+    ty: TensorElementType,
+    shape: &[usize],
+    v: f64,
+) -> Result<SessionInputValue<'static>, BackendError> {
+    let n: usize = shape.iter().product();
+    let shape = shape.to_vec();
+    let e = |e: ort::Error| m.err(format!("input `{name}`: {e}"));
+    let value: DynValue = match ty {
+        TensorElementType::Float32 => ort::value::Tensor::from_array((shape, vec![v as f32; n]))
+            .map_err(e)?
+            .into_dyn(),
+        TensorElementType::Int64 => ort::value::Tensor::from_array((shape, vec![v as i64; n]))
+            .map_err(e)?
+            .into_dyn(),
+        TensorElementType::Int32 => ort::value::Tensor::from_array((shape, vec![v as i32; n]))
+            .map_err(e)?
+            .into_dyn(),
+        TensorElementType::Bool => ort::value::Tensor::from_array((shape, vec![v != 0.0; n]))
+            .map_err(e)?
+            .into_dyn(),
+        other => {
+            return Err(m.err(format!(
+                "prompt input `{name}` has element type {other}; expected f32, i64, i32 or bool"
+            )))
+        }
+    };
+    Ok(value.into())
+}
+
+fn find<'a>(values: &'a [(String, DynValue)], name: &str) -> Option<&'a DynValue> {
+    values.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+}
+
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
 }
 
 impl Segmenter for Sam3Onnx {
@@ -134,94 +526,137 @@ impl Segmenter for Sam3Onnx {
     }
 
     fn segment(&self, image: &Image, prompts: &[String]) -> Result<Vec<Detection>, BackendError> {
-        let side = self.side;
-        let r = image_util::resize_rgb(&image_util::to_rgb(image), side, side);
-        let n = (side * side) as usize;
-        let mut chw = vec![0u8; 3 * n];
-        for (i, px) in r.pixels().enumerate() {
-            for c in 0..3 {
-                chw[c * n + i] = px.0[c];
-            }
-        }
-        let vis = self.image_encoder.run(vec![u8_input(
-            &self.image_encoder,
-            "image",
-            vec![3, side as usize, side as usize],
-            chw,
-        )?])?;
+        let (eh, ew) = self.size;
+        let vis = self.encode_image(image)?;
         let mut out = Vec::new();
         for prompt in prompts {
-            let ids = self.tokenizer.encode(prompt, self.context);
-            let txt = self.language_encoder.run(vec![i64_input(
-                &self.language_encoder,
-                "tokens",
-                vec![1, self.context],
-                ids,
-            )?])?;
-            let mut inputs = Vec::new();
-            for (name, _) in &self.decoder.inputs {
-                let t = vis
-                    .get(name)
-                    .or_else(|| txt.get(name))
-                    .ok_or_else(|| self.decoder.err(format!("missing `{name}`")))?;
-                inputs.push(to_input(&self.decoder, name, t)?);
+            let txt = self.encode_text(prompt)?;
+            let mut inputs: Vec<(String, SessionInputValue<'_>)> = Vec::new();
+            for (name, src) in &self.wiring {
+                let v = match src {
+                    Source::Vision(n) => find(&vis, n).map(|v| v.view().into()),
+                    Source::Text(n) => find(&txt, n).map(|v| v.view().into()),
+                    Source::Prompt(ty, shape, v) => {
+                        Some(prompt_value(&self.decoder, name, *ty, shape, *v)?)
+                    }
+                };
+                let v = v.ok_or_else(|| {
+                    self.decoder
+                        .err(format!("encoders produced no value for `{name}`"))
+                })?;
+                inputs.push((name.clone(), v));
             }
             let mut d = self.decoder.run(inputs)?;
-            let boxes = take(&self.decoder, &mut d, "boxes")?;
-            let scores = take(&self.decoder, &mut d, "scores")?;
-            let masks = take(&self.decoder, &mut d, "masks")?;
-            let count = scores.data.len();
-            if boxes.data.len() != count * 4 || masks.shape.len() < 2 {
-                return Err(self.decoder.err(format!(
-                    "inconsistent outputs: boxes {:?}, scores {:?}, masks {:?}",
-                    boxes.shape, scores.shape, masks.shape
-                )));
-            }
-            let (mh, mw) = (
-                masks.shape[masks.shape.len() - 2],
-                masks.shape[masks.shape.len() - 1],
-            );
-            if masks.data.len() != count * mh * mw {
-                return Err(self
-                    .decoder
-                    .err(format!("masks {:?} do not hold {count} masks", masks.shape)));
-            }
-            let logits = scores.data.iter().any(|&s| !(0.0..=1.0).contains(&s));
-            let mask_logits = masks.data.iter().any(|&s| !(0.0..=1.0).contains(&s));
-            let normalised = boxes.data.iter().all(|&v| v <= 1.5);
-            let (sx, sy) = if normalised {
-                (image.width as f32, image.height as f32)
-            } else {
-                (
-                    image.width as f32 / side as f32,
-                    image.height as f32 / side as f32,
-                )
-            };
-            for k in 0..count {
-                let s = scores.data[k];
-                let score = if logits { 1.0 / (1.0 + (-s).exp()) } else { s };
-                if score < self.cfg.score_threshold {
-                    continue;
-                }
-                let thr = if mask_logits { 0.0 } else { 0.5 };
-                let small = Mask {
-                    width: mw as u32,
-                    height: mh as u32,
-                    data: masks.data[k * mh * mw..(k + 1) * mh * mw]
+            let (boxes, scores, masks): (OutTensor, Vec<f32>, OutTensor) = match self.outputs {
+                Outputs::Plain => {
+                    let boxes = take(&self.decoder, &mut d, "boxes")?;
+                    let scores = take(&self.decoder, &mut d, "scores")?;
+                    let masks = take(&self.decoder, &mut d, "masks")?;
+                    let logits = scores.data.iter().any(|&s| !(0.0..=1.0).contains(&s));
+                    let p = scores
+                        .data
                         .iter()
-                        .map(|&v| (v > thr) as u8)
-                        .collect(),
-                };
-                let mask = image_util::resize_mask(&small, image.width, image.height);
-                let b = &boxes.data[k * 4..k * 4 + 4];
-                out.push(Detection {
-                    label: prompt.clone(),
-                    mask,
-                    bbox: [b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy],
-                    score,
-                });
-            }
+                        .map(|&s| if logits { sigmoid(s) } else { s })
+                        .collect();
+                    (boxes, p, masks)
+                }
+                Outputs::Pred { presence } => {
+                    let boxes = take(&self.decoder, &mut d, "pred_boxes")?;
+                    let logits = take(&self.decoder, &mut d, "pred_logits")?;
+                    let masks = take(&self.decoder, &mut d, "pred_masks")?;
+                    let pres =
+                        if presence {
+                            let p = take(&self.decoder, &mut d, "presence_logits")?;
+                            sigmoid(*p.data.first().ok_or_else(|| {
+                                self.decoder.err("`presence_logits` is empty".into())
+                            })?)
+                        } else {
+                            1.0
+                        };
+                    let p = logits.data.iter().map(|&l| sigmoid(l) * pres).collect();
+                    (boxes, p, masks)
+                }
+            };
+            detections(
+                &self.decoder,
+                prompt,
+                image,
+                (eh, ew),
+                &boxes,
+                &scores,
+                &masks,
+                self.cfg.score_threshold,
+                &mut out,
+            )?;
         }
         Ok(out)
     }
+}
+
+/// Turns decoded boxes / probabilities / masks into [`Detection`]s in frame pixels.
+#[allow(clippy::too_many_arguments)]
+fn detections(
+    m: &OnnxModel,
+    prompt: &str,
+    image: &Image,
+    (eh, ew): (u32, u32),
+    boxes: &OutTensor,
+    scores: &[f32],
+    masks: &OutTensor,
+    threshold: f32,
+    out: &mut Vec<Detection>,
+) -> Result<(), BackendError> {
+    let count = scores.len();
+    if boxes.data.len() != count * 4 || masks.shape.len() < 2 {
+        return Err(m.err(format!(
+            "inconsistent outputs: boxes {:?}, {count} scores, masks {:?}",
+            boxes.shape, masks.shape
+        )));
+    }
+    let (mh, mw) = (
+        masks.shape[masks.shape.len() - 2],
+        masks.shape[masks.shape.len() - 1],
+    );
+    if masks.data.len() != count * mh * mw {
+        return Err(m.err(format!("masks {:?} do not hold {count} masks", masks.shape)));
+    }
+    let mask_logits = masks.data.iter().any(|&s| !(0.0..=1.0).contains(&s));
+    let thr = if mask_logits { 0.0 } else { 0.5 };
+    let normalised = boxes.data.iter().all(|&v| v <= 1.5);
+    let (sx, sy) = if normalised {
+        (image.width as f32, image.height as f32)
+    } else {
+        (
+            image.width as f32 / ew as f32,
+            image.height as f32 / eh as f32,
+        )
+    };
+    for (k, &score) in scores.iter().enumerate() {
+        if score < threshold {
+            continue;
+        }
+        let small = Mask {
+            width: mw as u32,
+            height: mh as u32,
+            data: masks.data[k * mh * mw..(k + 1) * mh * mw]
+                .iter()
+                .map(|&v| (v > thr) as u8)
+                .collect(),
+        };
+        let mask = image_util::resize_mask(&small, image.width, image.height);
+        let b = &boxes.data[k * 4..k * 4 + 4];
+        let clamp = |v: f32, hi: f32| v.clamp(0.0, hi);
+        out.push(Detection {
+            label: prompt.to_string(),
+            mask,
+            bbox: [
+                clamp(b[0] * sx, image.width as f32),
+                clamp(b[1] * sy, image.height as f32),
+                clamp(b[2] * sx, image.width as f32),
+                clamp(b[3] * sy, image.height as f32),
+            ],
+            score,
+        });
+    }
+    Ok(())
 }

@@ -2,10 +2,12 @@
 //!
 //! Contract (see DESIGN.md): input `images` f32 `[S,3,H,W]` in [0,1]. Outputs either
 //! `extrinsics` `[S,3,4]` (OpenCV camera-from-world) + `intrinsics` `[S,3,3]`, or `pose_enc`
-//! `[S,9]` (translation, quaternion xyzw, fov_h, fov_w; decoded with fx = (W/2)/tan(fov_w/2),
-//! fy = (H/2)/tan(fov_h/2), principal point at the centre). Plus `depth_map` `[S,H,W,1]` or
-//! `[S,H,W]`, `depth_confidence`, `point_map` `[S,H,W,3]`, `point_confidence`. The variant is
-//! chosen from the session's output names.
+//! / `pose_encoding` `[S,9]` (translation, quaternion xyzw, fov_h, fov_w; decoded with
+//! fx = (W/2)/tan(fov_w/2), fy = (H/2)/tan(fov_h/2), principal point at the centre). Plus
+//! `depth_map` `[S,H,W,1]` or `[S,H,W]`, `depth_confidence`, `point_map` `[S,H,W,3]`,
+//! `point_confidence`. The variant is chosen from the session's output names; an export with
+//! both (the common community exporter emits `pose_encoding`, `extrinsics`, `intrinsics` and
+//! `unprojected_points` as well) uses the explicit matrices, and extra outputs are ignored.
 //!
 //! Preprocessing follows VGGT's own "crop"-mode loader: resize to width `input_width` (518) and
 //! height `round(h * 518 / w / 14) * 14`, i.e. a pure resize with a sub-14-pixel aspect change
@@ -59,7 +61,8 @@ impl Default for VggtOnnxConfig {
 pub struct VggtOnnx {
     cfg: VggtOnnxConfig,
     model: OnnxModel,
-    pose_enc: bool,
+    /// The pose-encoding output's name when the export has no explicit matrices.
+    pose_enc: Option<&'static str>,
     static_hw: (Option<u32>, Option<u32>),
 }
 
@@ -69,9 +72,12 @@ impl VggtOnnx {
     pub fn new(cfg: VggtOnnxConfig) -> Result<Self, BackendError> {
         let model = OnnxModel::load(NAME, &cfg.model, cfg.ort_dylib.as_deref(), cfg.threads)?;
         let shape = model.expect_input("images", TensorElementType::Float32, 4, &[(1, 3)])?;
-        let pose_enc = model.has_output("pose_enc");
-        if pose_enc {
-            model.expect_output("pose_enc", TensorElementType::Float32, &[2])?;
+        let explicit = model.has_output("extrinsics") && model.has_output("intrinsics");
+        let pose_enc = ["pose_enc", "pose_encoding"]
+            .into_iter()
+            .find(|n| !explicit && model.has_output(n));
+        if let Some(n) = pose_enc {
+            model.expect_output(n, TensorElementType::Float32, &[2])?;
         } else {
             model.expect_output("extrinsics", TensorElementType::Float32, &[3])?;
             model.expect_output("intrinsics", TensorElementType::Float32, &[3])?;
@@ -93,6 +99,20 @@ impl VggtOnnx {
             model,
             pose_enc,
         })
+    }
+
+    /// What was loaded, for `ras models check`.
+    pub fn summary(&self) -> String {
+        format!(
+            "{}: {}, cameras from {}",
+            self.model
+                .file
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy(),
+            self.model.describe_input("images"),
+            self.pose_enc.unwrap_or("extrinsics + intrinsics")
+        )
     }
 
     /// Model input size for a frame of `w x h`.
@@ -141,9 +161,9 @@ impl VggtOnnx {
             cy: 0.0,
         };
         let mut cameras = Vec::with_capacity(s);
-        if self.pose_enc {
-            let pe = take(m, &mut outs, "pose_enc")?;
-            check(&pe, "pose_enc", &[s, 9])?;
+        if let Some(name) = self.pose_enc {
+            let pe = take(m, &mut outs, name)?;
+            check(&pe, name, &[s, 9])?;
             for k in 0..s {
                 let p = &pe.data[k * 9..k * 9 + 9];
                 let q = UnitQuaternion::from_quaternion(Quaternion::new(

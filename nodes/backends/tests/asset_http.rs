@@ -103,3 +103,25 @@ fn service_errors_and_a_missing_service_are_clear() {
         "{err}"
     );
 }
+
+#[test]
+fn health_names_the_adapter_or_says_how_to_start_the_service() {
+    let svc = start();
+    let client = Sam3dHttp::new(Sam3dHttpConfig {
+        url: format!("http://127.0.0.1:{}/", svc.1),
+        timeout_s: 30.0,
+    });
+    assert_eq!(client.health().unwrap(), "fake");
+    drop(svc);
+    let err = Sam3dHttp::new(Sam3dHttpConfig {
+        url: "http://127.0.0.1:9".into(),
+        timeout_s: 5.0,
+    })
+    .health()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("127.0.0.1:9/v1/health") && err.contains("sam3d_service.py --port"),
+        "{err}"
+    );
+}

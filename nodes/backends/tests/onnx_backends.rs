@@ -250,47 +250,47 @@ fn mast3r_reciprocal_matches_recover_a_shift() {
         .all(|p| p.a[0] >= 3.0 && p.a[1] >= 3.0 && p.b[0] <= 93.0 && p.b[1] <= 61.0));
 }
 
-#[test]
-fn sam3_tokenizer_and_three_file_pipeline() {
-    use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
-    use ras_backends::Segmenter;
-    let dir = fixtures().join("sam3");
-    let vocab: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("tokenizer.json")).unwrap())
-            .unwrap();
-    let id = |t: &str| vocab["model"]["vocab"][t].as_i64().unwrap();
-    let s = Sam3Onnx::new(Sam3OnnxConfig {
-        dir: dir.clone(),
-        image_size: 16,
-        threads: 1,
-        ..Default::default()
-    })
-    .unwrap();
-    let toks = s.tokenizer().encode("Red  CHAIR", 32);
-    assert_eq!(
-        &toks[..4],
-        &[
-            id("<|startoftext|>"),
-            id("red</w>"),
-            id("chair</w>"),
-            id("<|endoftext|>")
-        ]
-    );
-    assert!(toks[4..].iter().all(|&t| t == 0) && toks.len() == 32);
-
-    // Left half red: the fixture decoder's mask is "red > 0.5"; its score rises with the
-    // number of tokens, so "red" (3 tokens) is below threshold and "red chair" (4) above.
-    let mut img = Image::new(40, 30, 3);
-    for y in 0..30u32 {
-        for x in 0..40u32 {
-            let p = ((y * 40 + x) * 3) as usize;
-            img.data[p..p + 3].copy_from_slice(if x < 20 {
+/// Left half red, right half blue: the fixture decoders' masks are "red > 0.5".
+fn half_red(w: u32, h: u32) -> Image {
+    let mut img = Image::new(w, h, 3);
+    for y in 0..h {
+        for x in 0..w {
+            let p = ((y * w + x) * 3) as usize;
+            img.data[p..p + 3].copy_from_slice(if x < w / 2 {
                 &[255, 10, 10]
             } else {
                 &[0, 90, 200]
             });
         }
     }
+    img
+}
+
+fn sam3(dir: &str) -> ras_backends::sam3_onnx::Sam3Onnx {
+    use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
+    Sam3Onnx::new(Sam3OnnxConfig {
+        dir: fixtures().join(dir),
+        image_size: 16,
+        threads: 1,
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+#[test]
+fn sam3_export_layout_tokenizer_wiring_and_prompt_inputs() {
+    use ras_backends::Segmenter;
+    // The `sam3_*` layout: CLIP merges-file tokenizer (ids by CLIP's construction: "red</w>"
+    // is merge 1 -> 513, "chair</w>" merge 5 -> 517, SOT 518, EOT 519), zero padding.
+    let s = sam3("sam3");
+    let toks = s.tokenizer().encode("Red  CHAIR", 32);
+    assert_eq!(&toks[..4], &[518, 513, 517, 519]);
+    assert!(toks[4..].iter().all(|&t| t == 0) && toks.len() == 32);
+
+    // The score rises with the number of real tokens (via language_mask <- text_attention_mask)
+    // and is gated by box_masks = true and box_labels = 1: "red" (3 tokens) is below the
+    // threshold, "red chair" (4) above.
+    let img = half_red(40, 30);
     let dets = s
         .segment(&img, &["red".into(), "red chair".into()])
         .unwrap();
@@ -303,10 +303,46 @@ fn sam3_tokenizer_and_three_file_pipeline() {
     let d = &dets[0];
     assert_eq!(d.label, "red chair");
     assert!((d.score - 1.0 / (1.0 + (-0.5f32).exp())).abs() < 1e-5);
+    // boxes = BOX_NORM + box_coords (zeros), normalised xyxy.
     assert_eq!(d.bbox, [10.0, 7.5, 30.0, 22.5]);
     assert_eq!((d.mask.width, d.mask.height), (40, 30));
     assert!(d.mask.get(5, 5) && d.mask.get(18, 25) && !d.mask.get(22, 5) && !d.mask.get(39, 29));
+}
 
+#[test]
+fn sam3_transformers_layout_eot_padding_attention_mask_and_presence() {
+    use ras_backends::Segmenter;
+    let s = sam3("sam3-transformers");
+    // tokenizer.json with the same vocabulary gives the same ids as the merges file.
+    assert_eq!(
+        &s.tokenizer().encode("red chair", 32)[..4],
+        &[518, 513, 517, 519]
+    );
+    assert_eq!(s.tokenizer().real_len("red chair", 32), 4);
+    let img = half_red(40, 30);
+    let dets = s
+        .segment(&img, &["red".into(), "red chair".into()])
+        .unwrap();
+    // Query 1 (logit -8) never passes; query 0 passes only for 4 real tokens AND EOT padding
+    // (else -20) AND presence from input_boxes_labels = -10 (else sigmoid(-10)).
+    assert_eq!(
+        dets.len(),
+        1,
+        "{:?}",
+        dets.iter().map(|d| (&d.label, d.score)).collect::<Vec<_>>()
+    );
+    let d = &dets[0];
+    assert_eq!(d.label, "red chair");
+    let sig = |x: f32| 1.0 / (1.0 + (-x).exp());
+    assert!((d.score - sig(0.5) * sig(10.0)).abs() < 1e-5, "{}", d.score);
+    assert_eq!(d.bbox, [10.0, 7.5, 30.0, 22.5]);
+    // The image went in as x / 127.5 - 1: the mask logits (10 * (red - 0.5)) split the halves.
+    assert!(d.mask.get(5, 5) && !d.mask.get(22, 5) && !d.mask.get(39, 29));
+}
+
+#[test]
+fn sam3_missing_export_lists_the_layouts() {
+    use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
     let e = Sam3Onnx::new(Sam3OnnxConfig {
         dir: fixtures().clone(),
         ..Default::default()
@@ -315,8 +351,79 @@ fn sam3_tokenizer_and_three_file_pipeline() {
     .unwrap()
     .to_string();
     assert!(
-        e.contains("sam3-onnx") && e.contains("image_encoder.onnx") && e.contains("does not exist"),
+        e.contains("sam3-onnx")
+            && e.contains("sam3_image_encoder.onnx")
+            && e.contains("vision-encoder.onnx")
+            && e.contains("does not exist")
+            && e.contains("mast3r.onnx"),
         "{e}"
+    );
+    // Explicit names that mix the layouts: the decoder's inputs cannot be wired.
+    let e = Sam3Onnx::new(Sam3OnnxConfig {
+        dir: fixtures().clone(),
+        image_encoder: Some("sam3-transformers/vision-encoder.onnx".into()),
+        language_encoder: Some("sam3-transformers/text-encoder.onnx".into()),
+        decoder: Some("sam3/sam3_decoder.onnx".into()),
+        tokenizer: Some(fixtures().join("sam3-transformers/tokenizer.json")),
+        ..Default::default()
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.contains("sam3_decoder.onnx") && e.contains("backbone_fpn_0") && e.contains("fpn_feat_0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn vggt_community_export_uses_explicit_matrices_and_static_size() {
+    // Static 56x42 input; `input_width` 518 is overridden by the export.
+    let v = vggt("vggt_community.onnx", |c| c.input_width = 518).unwrap();
+    assert_eq!(v.input_size(112, 84), (56, 42));
+    let est = v.estimate(&[grey_frame(112, 84, 51)]).unwrap();
+    // EXTRINSICS, not the (different) pose_encoding output.
+    let e = est.cameras[0].extrinsics_3x4();
+    assert!(
+        (e[0][1] + 1.0).abs() < 1e-6 && (e[2][3] - 2.0).abs() < 1e-6,
+        "{e:?}"
+    );
+    assert!((est.cameras[0].intrinsics.fx - 100.0).abs() < 1e-6);
+    assert!((est.depth[0].get(5, 7) - 1.4).abs() < 1e-5);
+}
+
+#[test]
+fn mast3r_community_export_fp16_and_true_shape() {
+    let m = Mast3rOnnx::new(Mast3rOnnxConfig {
+        model: fixtures().join("mast3r_community.onnx"),
+        threads: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    // Static 64x64: a 128x128 frame is halved, so a 16 px shift is 8 model px (one grid step).
+    assert_eq!(m.input_size(128, 128), (64, 64));
+    let a = texture(128, 128);
+    let mut b = Image::new(128, 128, 3);
+    b.data.fill(128);
+    for y in 0..128u32 {
+        for x in 16..128u32 {
+            let (d, s) = (
+                ((y * 128 + x) * 3) as usize,
+                ((y * 128 + x - 16) * 3) as usize,
+            );
+            b.data[d..d + 3].copy_from_slice(&a.data[s..s + 3]);
+        }
+    }
+    // A wrong true_shape would zero the descriptors (every match degenerate).
+    let matches = m.match_pair(&a, &b, None).unwrap();
+    let good = matches
+        .iter()
+        .filter(|p| (p.b[0] - p.a[0] - 16.0).abs() < 1.0 && (p.b[1] - p.a[1]).abs() < 1.0)
+        .count();
+    assert!(
+        good >= 10 && good as f64 > 0.8 * matches.len() as f64,
+        "{good}/{}",
+        matches.len()
     );
 }
 

@@ -222,9 +222,10 @@ pub fn check_all(config: &ras_engine::Config) -> Vec<BackendCheck> {
         };
         let result: Result<String, String> = match (section, backend.as_str()) {
             (_, "sim") | ("vlm", "sim-inprocess") => Ok("simulated backend: runs on C3DR-Synth scene inputs only (reads their ground truth)".into()),
-            ("geometry", "vggt-onnx") => real_config::<VggtOnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| VggtOnnx::new(c).map(|_| "model loaded, tensor names match the VGGT contract".to_string()).map_err(|e| e.to_string())),
-            ("segment", "sam3-onnx") => real_config::<Sam3OnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| Sam3Onnx::new(c).map(|_| "encoders, decoder and tokenizer loaded".to_string()).map_err(|e| e.to_string())),
-            ("asset", "sam3d-http") => real_config::<ras_backends::asset_http::Sam3dHttpConfig>(section, cfg, base).map_err(|e| e.to_string()).map(|c| format!("service configured at {} (contacted on first use)", c.url)),
+            ("geometry", "vggt-onnx") => real_config::<VggtOnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| VggtOnnx::new(c).map(|m| m.summary()).map_err(|e| e.to_string())),
+            ("segment", "sam3-onnx") => real_config::<Sam3OnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| Sam3Onnx::new(c).map(|m| m.summary()).map_err(|e| e.to_string())),
+            ("asset", "sam3d-http") => real_config::<ras_backends::asset_http::Sam3dHttpConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| ras_backends::asset_http::Sam3dHttp::new(c.clone()).health().map(|a| format!("service at {} is up (adapter {a})", c.url)).map_err(|e| e.to_string())),
+            ("match", "mast3r-onnx") => real_config::<ras_backends::mast3r_onnx::Mast3rOnnxConfig>(section, cfg, base).map_err(|e| e.to_string()).and_then(|c| ras_backends::mast3r_onnx::Mast3rOnnx::new(c).map(|m| m.summary()).map_err(|e| e.to_string())),
             ("match", _) => matcher(cfg, base).map(|_| "matcher ready".to_string()).map_err(|e| e.to_string()),
             ("vlm", "openai") => vlm(cfg, &None).map_err(|e| e.to_string()).and_then(|v| {
                 let img = ras_scene::Image::new(64, 48, 3);
