@@ -9,10 +9,16 @@ use serde_json::Value;
 
 /// Extracts and parses the JSON object in `reply`.
 ///
+/// Reasoning models (Qwen3-VL "Thinking", QwQ, DeepSeek-R1 style) put their chain of thought in
+/// `<think>...</think>` before the answer, and thoughts often contain braces; those blocks are
+/// dropped first (an unclosed `<think>` means the answer was cut off, so nothing after it counts).
+///
 /// Order: a ```` ```json ```` (or bare ```` ``` ````) fenced block, else the first balanced
 /// `{...}`; each candidate is tried as-is, then repaired (single-quoted strings -> double-quoted,
 /// trailing commas removed, Python `True`/`False`/`None` -> JSON literals).
 pub fn extract_json(reply: &str) -> Result<Value, String> {
+    let answer = strip_thinking(reply);
+    let reply = answer.as_str();
     let mut candidates: Vec<String> = Vec::new();
     if let Some(block) = fenced_block(reply) {
         if let Some(obj) = first_balanced_object(&block) {
@@ -41,6 +47,27 @@ pub fn extract_json(reply: &str) -> Result<Value, String> {
         "malformed JSON ({last_err}) in reply: {}",
         snippet(reply)
     ))
+}
+
+/// `reply` without its `<think>...</think>` blocks.
+fn strip_thinking(reply: &str) -> String {
+    let mut out = String::new();
+    let mut rest = reply;
+    while let Some(start) = rest.find("<think>") {
+        out.push_str(&rest[..start]);
+        match rest[start..].find("</think>") {
+            Some(end) => rest = &rest[start + end + "</think>".len()..],
+            None => return out,
+        }
+    }
+    // A server that strips the opening tag (some chat templates open it in the prompt) leaves
+    // a lone `</think>`: everything before it is thought.
+    if let Some(end) = rest.find("</think>") {
+        out.clear();
+        rest = &rest[end + "</think>".len()..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// The first 200 characters of a reply, for error messages.
@@ -230,6 +257,18 @@ mod tests {
             extract_json(r).unwrap(),
             json!({"objects": ["child's bed"]})
         );
+    }
+
+    #[test]
+    fn thinking_blocks_are_ignored() {
+        let r = "<think>The user wants {objects}. Maybe {\"objects\": [\"sofa\"]}?</think>\n{\"objects\": [\"lamp\"]}";
+        assert_eq!(extract_json(r).unwrap(), json!({"objects": ["lamp"]}));
+        // Opening tag eaten by the chat template: only the part after `</think>` counts.
+        let r = "I think {\"objects\": [\"sofa\"]} fits.</think>{\"objects\": [\"lamp\"]}";
+        assert_eq!(extract_json(r).unwrap(), json!({"objects": ["lamp"]}));
+        // Cut off while thinking: no answer, even though the thought holds JSON.
+        let e = extract_json("<think>{\"objects\": [\"sofa\"]} and then").unwrap_err();
+        assert!(e.contains("no JSON object"), "{e}");
     }
 
     #[test]
