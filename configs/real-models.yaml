@@ -14,8 +14,10 @@ backends:
   # e.g. quantised *-q4f16.onnx files):
   #  - exported from the `sam3` package: sam3_image_encoder.onnx (`image` uint8 [3,1008,1008]),
   #    sam3_language_encoder.onnx (`tokens` int64 [1,32]), sam3_decoder.onnx (boxes, scores,
-  #    masks), plus its tokenizer: copy bpe_simple_vocab_16e6.txt.gz from the sam3 package's
-  #    assets folder next to them (or set `tokenizer:`);
+  #    masks), plus CLIP's merges file bpe_simple_vocab_16e6.txt.gz next to them (or set
+  #    `tokenizer:`). Make them from a local checkpoint with
+  #      python3 scripts/export_sam3_onnx.py --checkpoint sam3.pt --bpe bpe_simple_vocab_16e6.txt.gz --out configs/models/sam3-onnx
+  #    The image encoder takes about 75 s per frame on 2 CPU cores: use a GPU build of ORT;
   #  - exported from `transformers` (Sam3Model): vision-encoder.onnx, text-encoder.onnx,
   #    geo-encoder-mask-decoder.onnx (or decoder.onnx), tokenizer.json.
   # Tracking across frames is ras's (mask IoU).

@@ -19,6 +19,8 @@ vggt_pose_enc.onnx     same, but `pose_enc` [S,9] = POSE_ENC instead of extrinsi
                         and depth_map as [S,H,W].
 sam3/                  the `sam3_*` export's layout (sam3_image_encoder.onnx, sam3_language_encoder.onnx,
                        sam3_decoder.onnx, bpe_simple_vocab_16e6.txt.gz); see sam3() for the outputs.
+sam3-newer/            the later revision of that exporter (opset 21, a fixed 16-box prompt slot, no
+                       original_height/width, normalised boxes, mask probabilities + mask_logits).
 sam3-transformers/     the `transformers` export's layout (vision-encoder.onnx, text-encoder.onnx,
                        geo-encoder-mask-decoder.onnx, tokenizer.json); see sam3_transformers().
 vggt_community.onnx    the community VGGT exporter's outputs (pose_encoding, extrinsics, intrinsics,
@@ -63,9 +65,9 @@ def ints(name, vals):
     return const(name, vals, np.int64)
 
 
-def save(graph, path):
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="ras-fixtures")
-    model.ir_version = 8
+def save(graph, path, opset=OPSET):
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="ras-fixtures")
+    model.ir_version = 8 if opset <= 18 else 10
     onnx.checker.check_model(model)
     onnx.save(model, path)
 
@@ -186,9 +188,11 @@ def sam3(dirname):
     """The `sam3_*` export's layout (three files exported from the `sam3` package's image model):
     the same file names, tensor names, dtypes and ranks, with small sizes. Encoder outputs are
     the normalised image itself; the decoder is closed-form:
-        masks  [1,1,H,W] probabilities = sigmoid(10 * (red - 0.5))
-        boxes  [1,4]     = BOX_NORM + box_coords (normalised xyxy)
+        masks  [1,1,oh,ow] bool = resize(sigmoid(10 * (red - 0.5)), original size) > 0.5
+        boxes  [1,4]     = [37, 11, 300, 200] + box_coords (pixels of a baked-in size, as the
+                           real export's boxes are: they do not follow original_height/width)
         scores [1]       = sigmoid(count(not language_mask) - 3.5) * box_masks * (box_labels == 1)
+                           * (original_height : original_width == 3 : 4, the test frames' aspect)
     so the prompt inputs, the alias wiring (language_mask <- text_attention_mask) and the zero
     padding of `tokens` all show in the outputs. The tokenizer is CLIP's merges-file format."""
     import gzip
@@ -227,7 +231,8 @@ def sam3(dirname):
     ]
     save(helper.make_graph(nodes, "sam3_language_encoder", [tokens], outs), os.path.join(dirname, "sam3_language_encoder.onnx"))
     # decoder: the inputs that survive in the real export's graph.
-    ins = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 3, "H", "W"]) for n in ("backbone_fpn_0", "backbone_fpn_1", "backbone_fpn_2", "vision_pos_enc_2")]
+    ins = [helper.make_tensor_value_info(n, TensorProto.INT64, []) for n in ("original_height", "original_width")]
+    ins += [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 3, "H", "W"]) for n in ("vision_pos_enc_2", "backbone_fpn_0", "backbone_fpn_1", "backbone_fpn_2")]
     ins += [
         helper.make_tensor_value_info("language_mask", TensorProto.BOOL, [1, 32]),
         helper.make_tensor_value_info("language_features", TensorProto.FLOAT, [32, 1, 1]),
@@ -243,7 +248,16 @@ def sam3(dirname):
         helper.make_node("Mul", ["r1", "half"], ["red"]),
         helper.make_node("Sub", ["red", "half"], ["r0"]),
         helper.make_node("Mul", ["r0", "ten"], ["ml"]),
-        helper.make_node("Sigmoid", ["ml"], ["masks"]),
+        helper.make_node("Sigmoid", ["ml"], ["mp"]),
+        # Upsampled to (original_height, original_width), then thresholded to bool, as the
+        # real export does.
+        ints("ones2", [1, 1]),
+        ints("shape1s", [1]),
+        helper.make_node("Reshape", ["original_height", "shape1s"], ["oh"]),
+        helper.make_node("Reshape", ["original_width", "shape1s"], ["ow"]),
+        helper.make_node("Concat", ["ones2", "oh", "ow"], ["sizes"], axis=0),
+        helper.make_node("Resize", ["mp", "", "", "sizes"], ["mpo"], mode="nearest"),
+        helper.make_node("Greater", ["mpo", "half"], ["masks"]),
         helper.make_node("Not", ["language_mask"], ["real"]),
         helper.make_node("Cast", ["real"], ["realf"], to=TensorProto.FLOAT),
         helper.make_node("ReduceSum", ["realf"], ["cnt"], keepdims=0),
@@ -254,11 +268,23 @@ def sam3(dirname):
         ints("one_i", 1),
         helper.make_node("Equal", ["box_labels", "one_i"], ["bl"]),
         helper.make_node("Cast", ["bl"], ["blf"], to=TensorProto.FLOAT),
-        helper.make_node("Mul", ["bm", "blf"], ["gate"]),  # [1,1]
+        helper.make_node("Mul", ["bm", "blf"], ["gate0"]),  # [1,1]
+        # Gated on original_height : original_width being 3 : 4 (the test frames' aspect), so a
+        # backend that passes the square encoder size instead of the frame's gets no detection.
+        ints("three", [3]), ints("four", [4]),
+        ints("shape1t", [1]),
+        helper.make_node("Reshape", ["original_height", "shape1t"], ["oh1"]),
+        helper.make_node("Reshape", ["original_width", "shape1t"], ["ow1"]),
+        helper.make_node("Mul", ["oh1", "four"], ["oh4"]),
+        helper.make_node("Mul", ["ow1", "three"], ["ow3"]),
+        helper.make_node("Equal", ["oh4", "ow3"], ["asp"]),
+        helper.make_node("Cast", ["asp"], ["aspf"], to=TensorProto.FLOAT),
+        helper.make_node("Mul", ["gate0", "aspf"], ["gate"]),
         helper.make_node("Mul", ["gate", "p"], ["sc"]),
         ints("shape1", [1]),
         helper.make_node("Reshape", ["sc", "shape1"], ["scores"]),
-        const("bn", [BOX_NORM]),
+        # Pixel boxes scaled by a constant baked in at export time (the real export's trap).
+        const("bn", [[37.0, 11.0, 300.0, 200.0]]),
         ints("shape14", [1, 4]),
         helper.make_node("Reshape", ["box_coords", "shape14"], ["bc"]),
         helper.make_node("Add", ["bn", "bc"], ["boxes"]),
@@ -266,13 +292,72 @@ def sam3(dirname):
     outs = [
         helper.make_tensor_value_info("boxes", TensorProto.FLOAT, [1, 4]),
         helper.make_tensor_value_info("scores", TensorProto.FLOAT, [1]),
-        helper.make_tensor_value_info("masks", TensorProto.FLOAT, [1, 1, "H", "W"]),
+        helper.make_tensor_value_info("masks", TensorProto.BOOL, [1, 1, "H", "W"]),
     ]
     save(helper.make_graph(nodes, "sam3_decoder", ins, outs), os.path.join(dirname, "sam3_decoder.onnx"))
     with gzip.open(os.path.join(dirname, "bpe_simple_vocab_16e6.txt.gz"), "wt", encoding="utf-8") as f:
         f.write('"bpe_simple_vocab_16e6.txt#version: 0.2\n')
         for a, b in FIXTURE_MERGES:
             f.write(f"{a} {b}\n")
+
+
+def sam3_newer(dirname, encoders_from):
+    """The later revision of the `sam3_*` exporter: the same encoders, opset 21, and a decoder
+    with a fixed 16-box prompt slot (box_coords [1,16,4], box_labels / box_masks [1,16]), no
+    original_height / original_width, normalised xyxy boxes, and low-resolution mask
+    probabilities beside `mask_logits`. Closed-form outputs:
+        boxes  [1,4]     = BOX_NORM + sum(box_coords)
+        scores [1]       = sigmoid(count(not language_mask) - 3.5) * all(box_masks) * all(box_labels == 1)
+        masks  [1,1,H,W] = sigmoid(10 * (red - 0.5)) (probabilities), mask_logits the logits."""
+    import shutil
+
+    os.makedirs(dirname, exist_ok=True)
+    for f in ("sam3_image_encoder.onnx", "sam3_language_encoder.onnx", "bpe_simple_vocab_16e6.txt.gz"):
+        shutil.copy(os.path.join(encoders_from, f), os.path.join(dirname, f))
+    ins = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 3, "H", "W"]) for n in ("vision_pos_enc_2", "backbone_fpn_0", "backbone_fpn_1", "backbone_fpn_2")]
+    ins += [
+        helper.make_tensor_value_info("language_mask", TensorProto.BOOL, [1, 32]),
+        helper.make_tensor_value_info("language_features", TensorProto.FLOAT, [32, 1, 1]),
+        helper.make_tensor_value_info("box_coords", TensorProto.FLOAT, [1, 16, 4]),
+        helper.make_tensor_value_info("box_labels", TensorProto.INT64, [1, 16]),
+        helper.make_tensor_value_info("box_masks", TensorProto.BOOL, [1, 16]),
+    ]
+    nodes = [
+        ints("s0", [0]), ints("e1", [1]), ints("ax1", [1]),
+        helper.make_node("Slice", ["backbone_fpn_2", "s0", "e1", "ax1"], ["red_n"]),
+        const("one", 1.0), const("half", 0.5), const("ten", 10.0),
+        helper.make_node("Add", ["red_n", "one"], ["r1"]),
+        helper.make_node("Mul", ["r1", "half"], ["red"]),
+        helper.make_node("Sub", ["red", "half"], ["r0"]),
+        helper.make_node("Mul", ["r0", "ten"], ["mask_logits"]),
+        helper.make_node("Sigmoid", ["mask_logits"], ["masks"]),
+        helper.make_node("Not", ["language_mask"], ["real"]),
+        helper.make_node("Cast", ["real"], ["realf"], to=TensorProto.FLOAT),
+        helper.make_node("ReduceSum", ["realf"], ["cnt"], keepdims=0),
+        const("off", 3.5),
+        helper.make_node("Sub", ["cnt", "off"], ["logit"]),
+        helper.make_node("Sigmoid", ["logit"], ["p"]),
+        helper.make_node("Cast", ["box_masks"], ["bm"], to=TensorProto.FLOAT),
+        helper.make_node("ReduceMin", ["bm"], ["bmin"], keepdims=0),
+        ints("one_i", 1),
+        helper.make_node("Equal", ["box_labels", "one_i"], ["bl"]),
+        helper.make_node("Cast", ["bl"], ["blf"], to=TensorProto.FLOAT),
+        helper.make_node("ReduceMin", ["blf"], ["blmin"], keepdims=0),
+        helper.make_node("Mul", ["bmin", "blmin"], ["gate"]),
+        helper.make_node("Mul", ["gate", "p"], ["sc"]),
+        ints("shape1", [1]),
+        helper.make_node("Reshape", ["sc", "shape1"], ["scores"]),
+        helper.make_node("ReduceSum", ["box_coords"], ["bcs"], keepdims=0),
+        const("bn", [BOX_NORM]),
+        helper.make_node("Add", ["bn", "bcs"], ["boxes"]),
+    ]
+    outs = [
+        helper.make_tensor_value_info("boxes", TensorProto.FLOAT, [1, 4]),
+        helper.make_tensor_value_info("scores", TensorProto.FLOAT, [1]),
+        helper.make_tensor_value_info("masks", TensorProto.FLOAT, [1, 1, "H", "W"]),
+        helper.make_tensor_value_info("mask_logits", TensorProto.FLOAT, [1, 1, "H", "W"]),
+    ]
+    save(helper.make_graph(nodes, "sam3_decoder_v2", ins, outs), os.path.join(dirname, "sam3_decoder.onnx"), opset=21)
 
 
 def sam3_transformers(dirname):
@@ -474,6 +559,7 @@ def main():
     vggt(os.path.join(out, "vggt_pose_enc.onnx"), pose_enc=True)
     vggt(os.path.join(out, "vggt_community.onnx"), pose_enc=False, community=True)
     sam3(os.path.join(out, "sam3"))
+    sam3_newer(os.path.join(out, "sam3-newer"), os.path.join(out, "sam3"))
     sam3_transformers(os.path.join(out, "sam3-transformers"))
     mast3r(os.path.join(out, "mast3r.onnx"))
     mast3r_community(os.path.join(out, "mast3r_community.onnx"))

@@ -2,7 +2,7 @@
 //! overlays). Kept here so each backend file stays about its model's contract.
 
 use image::{ImageBuffer, Luma, Rgb, RgbImage};
-use ras_scene::{Image, Mask};
+use ras_scene::{FloatMap, Image, Mask};
 
 /// The image as 8-bit RGB (grey is replicated, alpha dropped).
 pub fn to_rgb(img: &Image) -> RgbImage {
@@ -151,6 +151,31 @@ pub fn highlight_mask(img: &Image, mask: &Mask) -> Image {
         }
     }
     from_rgb(&rgb)
+}
+
+/// Bilinear resize of a single-channel map (pixel centres aligned, as image resizing does,
+/// i.e. `align_corners = False`).
+pub fn resize_f32(src: &[f32], sw: u32, sh: u32, dw: u32, dh: u32) -> FloatMap {
+    let mut out = FloatMap::new(dw, dh);
+    if (sw, sh) == (dw, dh) {
+        out.data.copy_from_slice(src);
+        return out;
+    }
+    for y in 0..dh {
+        let fy = ((y as f32 + 0.5) * sh as f32 / dh as f32 - 0.5).clamp(0.0, (sh - 1) as f32);
+        let (y0, ty) = (fy.floor() as usize, fy.fract());
+        let y1 = (y0 + 1).min(sh as usize - 1);
+        for x in 0..dw {
+            let fx = ((x as f32 + 0.5) * sw as f32 / dw as f32 - 0.5).clamp(0.0, (sw - 1) as f32);
+            let (x0, tx) = (fx.floor() as usize, fx.fract());
+            let x1 = (x0 + 1).min(sw as usize - 1);
+            let g = |yy: usize, xx: usize| src[yy * sw as usize + xx];
+            let top = g(y0, x0) * (1.0 - tx) + g(y0, x1) * tx;
+            let bot = g(y1, x0) * (1.0 - tx) + g(y1, x1) * tx;
+            out.data[(y * dw + x) as usize] = top * (1.0 - ty) + bot * ty;
+        }
+    }
+    out
 }
 
 #[cfg(test)]

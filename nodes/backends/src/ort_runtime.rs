@@ -253,6 +253,16 @@ impl OnnxModel {
         ty: TensorElementType,
         rank: &[usize],
     ) -> Result<Vec<i64>, BackendError> {
+        self.expect_output_of(name, &[ty], rank)
+    }
+
+    /// As [`Self::expect_output`], accepting any of `types` (e.g. masks as f32 or bool).
+    pub fn expect_output_of(
+        &self,
+        name: &str,
+        types: &[TensorElementType],
+        rank: &[usize],
+    ) -> Result<Vec<i64>, BackendError> {
         let Some((_, vt)) = self.outputs.iter().find(|(n, _)| n == name) else {
             return Err(self.err(format!(
                 "expected an output named `{name}`; the model has outputs [{}]",
@@ -263,6 +273,10 @@ impl OnnxModel {
         if !rank.contains(&r) {
             return Err(self.err(format!("output `{name}` is {vt}; expected rank {rank:?}")));
         }
+        let ty = vt
+            .tensor_type()
+            .filter(|t| types.contains(t))
+            .unwrap_or(types[0]);
         self.check(name, vt, ty, r, &[])
     }
 

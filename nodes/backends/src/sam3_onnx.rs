@@ -10,21 +10,23 @@
 //! | files | `sam3_image_encoder.onnx`, `sam3_language_encoder.onnx`, `sam3_decoder.onnx` | `vision-encoder.onnx`, `text-encoder.onnx`, `geo-encoder-mask-decoder.onnx` (or `decoder.onnx`) |
 //! | image | `image` u8 `[3,H,W]` (the graph normalises) | `images` f32 `[B,3,H,W]`, `x / 127.5 - 1` |
 //! | text | `tokens` i64 `[1,32]`, zero padded | `input_ids` (+ `attention_mask`) i64 `[B,32]`, padded with `<\|endoftext\|>` |
-//! | decoder | `boxes`, `scores`, `masks` (probabilities; the export's own score threshold already applied) | `pred_boxes`, `pred_logits`, `pred_masks` (logits), `presence_logits` |
+//! | decoder | `boxes` `[N,4]`, `scores` `[N]`, `masks` `[N,1,H,W]` (bool, or probabilities; the export's own score threshold already applied), plus scalar inputs `original_height` / `original_width` | `pred_boxes`, `pred_logits`, `pred_masks` (logits), `presence_logits` |
 //!
 //! Decoder inputs are wired by name: an encoder output of the same name, a known alias
 //! (`language_mask` <- `text_attention_mask`, `language_features` <- `text_memory`,
 //! `language_embeds` <- `text_embeds`), or a prompt input this backend fills for "text prompt,
 //! no box" (`box_coords` / `input_boxes` zeros, `box_labels` 1 with `box_masks` true, i.e.
 //! padded, `input_boxes_labels` -10, SAM3's padding label, `original_height` /
-//! `original_width` the encoder size). Anything else is an error that lists what is available.
+//! `original_width` the frame's size, so that SAM3 itself upsamples its mask logits to the frame
+//! before thresholding, as its own processor does). Anything else is an error that lists what
+//! is available.
 //! Encoder outputs go to the decoder as ORT values, without a copy or a dtype change (the
 //! largest FPN level of the real model is 256 x 288 x 288 floats, 85 MB).
 //!
 //! Boxes are xyxy, normalised to [0,1] when every value is <= 1.5, else pixels of the encoder
 //! input. Scores are `sigmoid(pred_logits) * sigmoid(presence_logits)`, or `scores` taken as
-//! probabilities (as logits if any lies outside [0,1]). Masks are thresholded at 0 (logits) or
-//! 0.5 (when every value lies in [0,1]). The image is resized to the encoder's input without
+//! probabilities (as logits if any lies outside [0,1]). Masks are bool, or thresholded at 0
+//! (logits) or 0.5 (when every value lies in [0,1]). The image is resized to the encoder's input without
 //! padding (SAM3's own transform), so boxes and masks map back by a plain rescale. Track
 //! association across frames lives in the pipeline node, not here.
 //!
@@ -124,6 +126,8 @@ enum Source {
     Text(String),
     /// Filled by this backend: element type, shape, value.
     Prompt(TensorElementType, Vec<usize>, f64),
+    /// The frame's height (`true`) or width (`false`): element type, shape.
+    FrameSize(TensorElementType, Vec<usize>, bool),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -286,16 +290,22 @@ impl Sam3Onnx {
 
         // Decoder outputs.
         let outputs = if decoder.has_output("pred_logits") {
-            for n in ["pred_boxes", "pred_logits", "pred_masks"] {
+            for n in ["pred_boxes", "pred_logits"] {
                 decoder.expect_output(n, TensorElementType::Float32, &[1, 2, 3, 4, 5])?;
             }
+            decoder.expect_output("pred_masks", TensorElementType::Float32, &[3, 4, 5])?;
             Outputs::Pred {
                 presence: decoder.has_output("presence_logits"),
             }
         } else {
-            for n in ["boxes", "scores", "masks"] {
+            for n in ["boxes", "scores"] {
                 decoder.expect_output(n, TensorElementType::Float32, &[1, 2, 3, 4, 5])?;
             }
+            decoder.expect_output_of(
+                "masks",
+                &[TensorElementType::Float32, TensorElementType::Bool],
+                &[2, 3, 4, 5],
+            )?;
             Outputs::Plain
         };
 
@@ -313,7 +323,7 @@ impl Sam3Onnx {
                 Source::Text(name.clone())
             } else if let Some(b) = alias {
                 Source::Text(b.to_string())
-            } else if let Some(p) = prompt_input(name, vt, size) {
+            } else if let Some(p) = prompt_input(name, vt) {
                 p
             } else {
                 let avail: Vec<&str> = image_encoder
@@ -450,34 +460,36 @@ impl Sam3Onnx {
 
 /// The value this backend gives a decoder prompt input for "text prompt, no box", shaped by
 /// the input's declared rank.
-fn prompt_input(name: &str, vt: &ValueType, (h, w): (u32, u32)) -> Option<Source> {
+fn prompt_input(name: &str, vt: &ValueType) -> Option<Source> {
     let ty = vt.tensor_type()?;
-    let rank = shape_of(vt).len();
-    let shape = |r: usize| -> Vec<usize> {
-        match r {
-            0 => vec![],
-            1 => vec![1],
-            2 => vec![1, 1],
-            _ => {
-                let mut s = vec![1; r];
-                s[r - 1] = 4;
-                s
+    let declared = shape_of(vt);
+    let rank = declared.len();
+    // Static axes keep their size (an exporter with a fixed box slot count, e.g. 16, gets 16
+    // padded boxes); dynamic ones get 1 (one padded box), the coordinate axis 4.
+    let shape: Vec<usize> = declared
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            if d > 0 {
+                d as usize
+            } else if i == rank - 1 && rank == 3 {
+                4
+            } else {
+                1
             }
+        })
+        .collect();
+    let value = match name {
+        "box_coords" | "input_boxes" if rank == 3 => 0.0,
+        "box_labels" if rank == 2 => 1.0,
+        "input_boxes_labels" if rank == 2 => -10.0,
+        "box_masks" if rank == 2 => 1.0,
+        "original_height" | "original_width" if rank <= 1 => {
+            return Some(Source::FrameSize(ty, shape, name == "original_height"));
         }
-    };
-    let (value, want_rank) = match name {
-        "box_coords" | "input_boxes" => (0.0, rank.max(3)),
-        "box_labels" => (1.0, rank),
-        "input_boxes_labels" => (-10.0, rank),
-        "box_masks" => (1.0, rank),
-        "original_height" => (h as f64, rank),
-        "original_width" => (w as f64, rank),
         _ => return None,
     };
-    if want_rank != rank {
-        return None;
-    }
-    Some(Source::Prompt(ty, shape(rank), value))
+    Some(Source::Prompt(ty, shape, value))
 }
 
 fn prompt_value(
@@ -539,6 +551,10 @@ impl Segmenter for Sam3Onnx {
                     Source::Prompt(ty, shape, v) => {
                         Some(prompt_value(&self.decoder, name, *ty, shape, *v)?)
                     }
+                    Source::FrameSize(ty, shape, height) => {
+                        let v = if *height { image.height } else { image.width };
+                        Some(prompt_value(&self.decoder, name, *ty, shape, v as f64)?)
+                    }
                 };
                 let v = v.ok_or_else(|| {
                     self.decoder
@@ -593,6 +609,22 @@ impl Segmenter for Sam3Onnx {
     }
 }
 
+/// The tight xyxy box (pixel edges) of a mask's set pixels, if any.
+fn mask_extent(m: &Mask) -> Option<[f32; 4]> {
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+    for y in 0..m.height {
+        for x in 0..m.width {
+            if m.data[(y * m.width + x) as usize] != 0 {
+                x0 = x0.min(x);
+                y0 = y0.min(y);
+                x1 = x1.max(x + 1);
+                y1 = y1.max(y + 1);
+            }
+        }
+    }
+    (x0 != u32::MAX).then_some([x0 as f32, y0 as f32, x1 as f32, y1 as f32])
+}
+
 /// Turns decoded boxes / probabilities / masks into [`Detection`]s in frame pixels.
 #[allow(clippy::too_many_arguments)]
 fn detections(
@@ -622,6 +654,9 @@ fn detections(
     }
     let mask_logits = masks.data.iter().any(|&s| !(0.0..=1.0).contains(&s));
     let thr = if mask_logits { 0.0 } else { 0.5 };
+    // Pixel boxes are not trusted for their frame: the `sam3_*` exporter traces the box scaling
+    // with the export-time image size baked in as a constant (measured: the boxes do not change
+    // when `original_height` / `original_width` do), so they are replaced by the mask's extent.
     let normalised = boxes.data.iter().all(|&v| v <= 1.5);
     let (sx, sy) = if normalised {
         (image.width as f32, image.height as f32)
@@ -635,26 +670,35 @@ fn detections(
         if score < threshold {
             continue;
         }
-        let small = Mask {
-            width: mw as u32,
-            height: mh as u32,
-            data: masks.data[k * mh * mw..(k + 1) * mh * mw]
-                .iter()
-                .map(|&v| (v > thr) as u8)
-                .collect(),
+        // Values are upsampled before thresholding, as SAM3's own post-processing does with its
+        // low-resolution logits (thresholding first would make stair-stepped edges).
+        let up = image_util::resize_f32(
+            &masks.data[k * mh * mw..(k + 1) * mh * mw],
+            mw as u32,
+            mh as u32,
+            image.width,
+            image.height,
+        );
+        let mask = Mask {
+            width: image.width,
+            height: image.height,
+            data: up.data.iter().map(|&v| (v > thr) as u8).collect(),
         };
-        let mask = image_util::resize_mask(&small, image.width, image.height);
         let b = &boxes.data[k * 4..k * 4 + 4];
         let clamp = |v: f32, hi: f32| v.clamp(0.0, hi);
-        out.push(Detection {
-            label: prompt.to_string(),
-            mask,
-            bbox: [
+        let bbox = match (normalised, mask_extent(&mask)) {
+            (false, Some(e)) => e,
+            _ => [
                 clamp(b[0] * sx, image.width as f32),
                 clamp(b[1] * sy, image.height as f32),
                 clamp(b[2] * sx, image.width as f32),
                 clamp(b[3] * sy, image.height as f32),
             ],
+        };
+        out.push(Detection {
+            label: prompt.to_string(),
+            mask,
+            bbox,
             score,
         });
     }

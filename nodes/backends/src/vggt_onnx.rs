@@ -217,7 +217,15 @@ impl VggtOnnx {
             let t = take(m, &mut outs, name)?;
             check(&t, name, &[s, ihu, iwu])?;
             Ok((0..s)
-                .map(|k| resize_map(&t.data[k * ihu * iwu..(k + 1) * ihu * iwu], iw, ih, w, h))
+                .map(|k| {
+                    image_util::resize_f32(
+                        &t.data[k * ihu * iwu..(k + 1) * ihu * iwu],
+                        iw,
+                        ih,
+                        w,
+                        h,
+                    )
+                })
                 .collect())
         };
         let depth = maps("depth_map")?;
@@ -232,7 +240,7 @@ impl VggtOnnx {
                     let plane: Vec<f32> = (0..ihu * iwu)
                         .map(|i| pm.data[(k * ihu * iwu + i) * 3 + c])
                         .collect();
-                    resize_map(&plane, iw, ih, w, h)
+                    image_util::resize_f32(&plane, iw, ih, w, h)
                 })
                 .collect();
             points.push(
@@ -249,30 +257,6 @@ impl VggtOnnx {
             point_confidence,
         })
     }
-}
-
-/// Bilinear resize of a single-channel map (pixel centres aligned, as image resizing does).
-fn resize_map(src: &[f32], sw: u32, sh: u32, dw: u32, dh: u32) -> FloatMap {
-    let mut out = FloatMap::new(dw, dh);
-    if (sw, sh) == (dw, dh) {
-        out.data.copy_from_slice(src);
-        return out;
-    }
-    for y in 0..dh {
-        let fy = ((y as f32 + 0.5) * sh as f32 / dh as f32 - 0.5).clamp(0.0, (sh - 1) as f32);
-        let (y0, ty) = (fy.floor() as usize, fy.fract());
-        let y1 = (y0 + 1).min(sh as usize - 1);
-        for x in 0..dw {
-            let fx = ((x as f32 + 0.5) * sw as f32 / dw as f32 - 0.5).clamp(0.0, (sw - 1) as f32);
-            let (x0, tx) = (fx.floor() as usize, fx.fract());
-            let x1 = (x0 + 1).min(sw as usize - 1);
-            let g = |yy: usize, xx: usize| src[yy * sw as usize + xx];
-            let top = g(y0, x0) * (1.0 - tx) + g(y0, x1) * tx;
-            let bot = g(y1, x0) * (1.0 - tx) + g(y1, x1) * tx;
-            out.data[(y * dw + x) as usize] = top * (1.0 - ty) + bot * ty;
-        }
-    }
-    out
 }
 
 /// Least-squares similarity `dst ~ s R src + t` (Umeyama 1991). `None` if degenerate.

@@ -303,10 +303,27 @@ fn sam3_export_layout_tokenizer_wiring_and_prompt_inputs() {
     let d = &dets[0];
     assert_eq!(d.label, "red chair");
     assert!((d.score - 1.0 / (1.0 + (-0.5f32).exp())).abs() < 1e-5);
-    // boxes = BOX_NORM + box_coords (zeros), normalised xyxy.
-    assert_eq!(d.bbox, [10.0, 7.5, 30.0, 22.5]);
+    // The export's pixel boxes use a baked-in size, so the box is the mask's extent; the mask
+    // came at the frame's size (original_height/width = 30/40) with no resize by ras.
+    assert_eq!(d.bbox, [0.0, 0.0, 20.0, 30.0]);
     assert_eq!((d.mask.width, d.mask.height), (40, 30));
     assert!(d.mask.get(5, 5) && d.mask.get(18, 25) && !d.mask.get(22, 5) && !d.mask.get(39, 29));
+}
+
+#[test]
+fn sam3_later_exporter_revision_with_a_fixed_box_slot() {
+    use ras_backends::Segmenter;
+    // 16 padded boxes (every box_masks true, every label 1) or the score is gated to 0.
+    let s = sam3("sam3-newer");
+    let dets = s
+        .segment(&half_red(40, 30), &["red".into(), "red chair".into()])
+        .unwrap();
+    assert_eq!(dets.len(), 1);
+    let d = &dets[0];
+    assert!((d.score - 1.0 / (1.0 + (-0.5f32).exp())).abs() < 1e-5);
+    // Normalised boxes are used as they are; probabilities thresholded at 0.5.
+    assert_eq!(d.bbox, [10.0, 7.5, 30.0, 22.5]);
+    assert!(d.mask.get(5, 5) && !d.mask.get(22, 5));
 }
 
 #[test]
@@ -371,7 +388,9 @@ fn sam3_missing_export_lists_the_layouts() {
     .unwrap()
     .to_string();
     assert!(
-        e.contains("sam3_decoder.onnx") && e.contains("backbone_fpn_0") && e.contains("fpn_feat_0"),
+        e.contains("sam3_decoder.onnx")
+            && e.contains("decoder input `vision_pos_enc_2`")
+            && e.contains("fpn_feat_0"),
         "{e}"
     );
 }

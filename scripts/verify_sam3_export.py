@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""Records ONNX Runtime's own outputs (from Python) for a `sam3_*` export, so that ras's Rust
+backend can be checked against them on the same files:
+
+    python3 scripts/verify_sam3_export.py --dir models/sam3-onnx --bpe models/sam3-onnx/bpe_simple_vocab_16e6.txt.gz
+    RAS_SAM3_EXPORT_DIR=models/sam3-onnx RAS_CLIP_BPE=models/sam3-onnx/bpe_simple_vocab_16e6.txt.gz \\
+        cargo test --release -p ras-backends --test real_exports -- --ignored
+
+Writes DIR/test.png (a deterministic 640x480 image) and DIR/reference.json: the prompt's tokens
+(from the `sam3` package's own tokenizer), and every returned query's score and mask coverage,
+with the prompt "chair" and no box (box_coords 0, box_labels 1, box_masks true), as the
+exporter's Python inference feeds the decoder. Needs numpy, pillow, onnxruntime, sam3.
+"""
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+import onnxruntime as ort
+from PIL import Image
+
+
+def test_image():
+    w, h = 640, 480
+    x = np.arange(w, dtype=np.float32)[None, :] / (w - 1)
+    y = np.arange(h, dtype=np.float32)[:, None] / (h - 1)
+    img = np.zeros((h, w, 3), dtype=np.float32)
+    img[..., 0] = 255 * x
+    img[..., 1] = 255 * y
+    img[..., 2] = 128 * x * y
+    img = img.round().clip(0, 255).astype(np.uint8)
+    for (x0, y0, x1, y1), col in [((60, 80, 220, 300), (220, 30, 30)), ((300, 200, 560, 420), (30, 200, 60)),
+                                  ((400, 40, 600, 150), (40, 60, 230)), ((120, 340, 260, 460), (240, 220, 40))]:
+        img[y0:y1, x0:x1] = col
+    return Image.fromarray(img, "RGB")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dir", required=True)
+    ap.add_argument("--bpe", required=True)
+    ap.add_argument("--prompt", default="chair")
+    a = ap.parse_args()
+    from sam3.model.tokenizer_ve import SimpleTokenizer
+
+    img = test_image()
+    img.save(os.path.join(a.dir, "test.png"))
+    chw = np.ascontiguousarray(np.asarray(img.resize((1008, 1008), Image.BILINEAR)).transpose(2, 0, 1))
+    tokens = SimpleTokenizer(bpe_path=a.bpe)([a.prompt], context_length=32).numpy().astype(np.int64)
+    sess = {n: ort.InferenceSession(os.path.join(a.dir, f"sam3_{n}.onnx"), providers=["CPUExecutionProvider"])
+            for n in ("image_encoder", "language_encoder", "decoder")}
+    t0 = time.time()
+    enc = dict(zip([o.name for o in sess["image_encoder"].get_outputs()], sess["image_encoder"].run(None, {"image": chw})))
+    t1 = time.time()
+    lang = dict(zip([o.name for o in sess["language_encoder"].get_outputs()], sess["language_encoder"].run(None, {"tokens": tokens})))
+    feeds_all = dict(enc)
+    feeds_all.update({
+        "original_height": np.array(img.height, dtype=np.int64), "original_width": np.array(img.width, dtype=np.int64),
+        "language_mask": lang["text_attention_mask"], "language_features": lang["text_memory"],
+        "language_embeds": lang["text_embeds"], "box_coords": np.zeros((1, 1, 4), np.float32),
+        "box_labels": np.ones((1, 1), np.int64), "box_masks": np.ones((1, 1), np.bool_),
+    })
+    feeds = {i.name: feeds_all[i.name] for i in sess["decoder"].get_inputs()}
+    t2 = time.time()
+    boxes, scores, masks = sess["decoder"].run(None, feeds)
+    t3 = time.time()
+    ref = {
+        "prompt": a.prompt,
+        "tokens_chair": tokens[0].tolist(),
+        "scores": scores.tolist(),
+        "mask_fraction": masks.reshape(masks.shape[0], -1).mean(1).astype(float).tolist(),
+        "masks_shape": list(masks.shape),
+        "seconds": {"image_encoder": round(t1 - t0, 2), "decoder": round(t3 - t2, 2)},
+        "onnxruntime": ort.__version__,
+    }
+    with open(os.path.join(a.dir, "reference.json"), "w") as f:
+        json.dump(ref, f)
+    print(f"{len(ref['scores'])} detections; image encoder {ref['seconds']['image_encoder']} s; wrote reference.json")
+
+
+if __name__ == "__main__":
+    main()
