@@ -4,9 +4,15 @@
 //! (supported by X, attached to a wall, embedded in a wall) and the other party. A target named
 //! by label resolves to the nearest object with that label (or a synonym); one that matches no
 //! object is left unresolved for `refine.apply_rules` to find by geometry.
+//!
+//! A query the VLM cannot answer (after the client's own retries) fails the node only with
+//! `on_vlm_error: fail`. By default the object gets relation `none` and a warning: this node runs
+//! last, once per object, and losing a finished scene to one bad reply is worse than one object
+//! placed by geometry alone (`refine.apply_rules` still grounds and separates it).
 
 use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+    ResourceClass,
 };
 use ras_scene::Mesh;
 
@@ -24,6 +30,7 @@ impl InferRelations {
                 .input("instances", PortType::list_of(PortType::Instance), "instances (their masks)")
                 .input("frames", PortType::Frames, "the video")
                 .output("relations", PortType::Relations, "the scene graph")
+                .param("on_vlm_error", ParamKind::Enum { choices: vec!["none".into(), "fail".into()] }, Some(serde_json::json!("none")), "a query the VLM cannot answer: `none` = that object gets no relation (warning), `fail` = the node fails")
                 .backend("vlm")
                 .resource(ResourceClass::Net),
         )
@@ -50,6 +57,7 @@ impl Node for InferRelations {
         let instances: Vec<Instance> = input_list(inputs, "instances")?;
         let frames: Frames = input(inputs, "frames")?;
         let vlm = backends::vlm(ctx.backend, &frames.scene_dir)?;
+        let fail_on_error = ctx.params.str("on_vlm_error")? == "fail";
         let labels: Vec<String> = objects.iter().map(|o| o.label.clone()).collect();
         let mut out = Vec::new();
         for (n, o) in objects.iter().enumerate() {
@@ -69,14 +77,25 @@ impl Node for InferRelations {
                 continue;
             };
             let others: Vec<String> = labels.iter().filter(|l| **l != o.label).cloned().collect();
-            let ans = vlm
-                .relation(
-                    &frames.images[o.view_frame],
-                    &obs.mask.to_mask(),
-                    &o.label,
-                    &others,
-                )
-                .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
+            let ans = match vlm.relation(
+                &frames.images[o.view_frame],
+                &obs.mask.to_mask(),
+                &o.label,
+                &others,
+            ) {
+                Ok(a) => a,
+                Err(e) if !fail_on_error => {
+                    tracing::warn!(object = o.id, label = %o.label, "no relation from the VLM (on_vlm_error: none): {e}");
+                    out.push(Relation {
+                        object: o.id,
+                        relation: "none".into(),
+                        target_object: None,
+                        target: String::new(),
+                    });
+                    continue;
+                }
+                Err(e) => return Err(NodeError::backend("vlm", None, e.to_string())),
+            };
             let target_object = if matches!(ans.target.as_str(), "floor" | "wall" | "") {
                 None
             } else {

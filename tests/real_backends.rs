@@ -1,0 +1,108 @@
+//! The full graph with every model node on its real backend code instead of a simulation:
+//! VGGT, SAM3 and MASt3R through ONNX Runtime (on the project's generated fixtures, each in a
+//! public exporter's layout), SAM 3D Objects through `sam3d-http` (the service script in
+//! `--fake` mode), and the VLM through the real OpenAI client (against the simulated server,
+//! the only VLM that can run here). The fixtures' outputs are not meaningful reconstructions, so
+//! this checks the wiring end to end: configs swap every backend with no graph edit, every node
+//! runs, and the exports and provenance say which backends made them.
+
+mod common;
+
+use common::{ok, ras, root};
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+
+struct Service(std::process::Child);
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn the_full_graph_runs_on_real_backends_swapped_in_by_config() {
+    let t = tempfile::tempdir().unwrap();
+    let gen = Command::new("python3")
+        .arg(root().join("scripts/make_onnx_fixtures.py"))
+        .arg(t.path().join("fx"))
+        .output()
+        .expect("python3 is needed");
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    let mut child = Command::new("python3")
+        .arg(root().join("scripts/sam3d_service.py"))
+        .args(["--fake", "--port", "0"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let _svc = Service(child);
+    let port = line.trim().trim_start_matches("listening on ").to_string();
+
+    let scene = t.path().join("scene");
+    ok(ras()
+        .args(["synth", "--seed", "1", "--frames", "16", "--out"])
+        .arg(&scene)
+        .output()
+        .unwrap());
+    let config = t.path().join("real.yaml");
+    // VGGT in chunks of 8 frames (2 shared), so the Sim3 chunk alignment runs too. The VLM client
+    // does not retry: the simulated server cannot recognise frames highlighted with the
+    // fixtures' arbitrary masks, and those relation queries must degrade to `none`.
+    std::fs::write(
+        &config,
+        format!(
+            "backends:\n  geometry: {{ backend: vggt-onnx, model: fx/vggt_pose_enc.onnx, input_width: 56, max_frames: 8, overlap: 2 }}\n  segment: {{ backend: sam3-onnx, dir: fx/sam3, image_size: 64, score_threshold: 0.3 }}\n  match: {{ backend: mast3r-onnx, model: fx/mast3r.onnx, input_width: 128 }}\n  asset: {{ backend: sam3d-http, url: \"http://127.0.0.1:{port}\" }}\n  vlm: {{ backend: sim, client: {{ max_retries: 0, timeout_s: 30 }} }}\nobjects: {{ concurrency: 2, on_failure: continue }}\n"
+        ),
+    )
+    .unwrap();
+    let out = t.path().join("out");
+    ok(ras()
+        .arg("run")
+        .arg(root().join("graphs/replicate.yaml"))
+        .arg("-i")
+        .arg(format!("video={}", scene.display()))
+        .arg("-o")
+        .arg(&out)
+        .arg("--config")
+        .arg(&config)
+        .arg("--cache-dir")
+        .arg(t.path().join("cache"))
+        .output()
+        .unwrap());
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["status"], "ok");
+    assert!(run["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|n| n["status"] == "computed"));
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
+    let b = &s["provenance"]["backends"];
+    for (section, name) in [
+        ("geometry", "vggt-onnx"),
+        ("segment", "sam3-onnx"),
+        ("match", "mast3r-onnx"),
+        ("asset", "sam3d-http"),
+    ] {
+        assert_eq!(b[section]["backend"], name, "{b}");
+    }
+    let objects = s["objects"].as_array().unwrap();
+    assert!(!objects.is_empty(), "SAM3 fixture masks gave no objects");
+    for o in objects {
+        assert!(out.join(o["file"].as_str().unwrap()).is_file(), "{o}");
+    }
+    assert_eq!(s["relations"].as_array().unwrap().len(), objects.len());
+    assert!(out.join("scene.glb").is_file());
+}
