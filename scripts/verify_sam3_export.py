@@ -1,10 +1,14 @@
 #!/usr/bin/env python3
-"""Records ONNX Runtime's own outputs (from Python) for a `sam3_*` export, so that ras's Rust
+"""Records ONNX Runtime's own outputs (from Python) for a SAM3 export, so that ras's Rust
 backend can be checked against them on the same files:
 
     python3 scripts/verify_sam3_export.py --dir models/sam3-onnx --bpe models/sam3-onnx/bpe_simple_vocab_16e6.txt.gz
     RAS_SAM3_EXPORT_DIR=models/sam3-onnx RAS_CLIP_BPE=models/sam3-onnx/bpe_simple_vocab_16e6.txt.gz \\
         cargo test --release -p ras-backends --test real_exports -- --ignored
+
+    # the `transformers` layout (vision-encoder / text-encoder / geo-encoder-mask-decoder + tokenizer.json)
+    python3 scripts/verify_sam3_export.py --dir models/sam3-hf --layout transformers
+    RAS_SAM3_HF_EXPORT_DIR=models/sam3-hf cargo test --release -p ras-backends --test real_exports -- --ignored
 
 Writes DIR/test.png (a deterministic 640x480 image) and DIR/reference.json: the prompt's tokens
 (from the `sam3` package's own tokenizer), and every returned query's score and mask coverage,
@@ -39,9 +43,12 @@ def test_image():
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dir", required=True)
-    ap.add_argument("--bpe", required=True)
+    ap.add_argument("--bpe", help="CLIP's merges file (sam3_* layout)")
+    ap.add_argument("--layout", choices=["sam3", "transformers"], default="sam3")
     ap.add_argument("--prompt", default="chair")
     a = ap.parse_args()
+    if a.layout == "transformers":
+        return transformers_reference(a)
     from sam3.model.tokenizer_ve import SimpleTokenizer
 
     img = test_image()
@@ -77,6 +84,50 @@ def main():
     with open(os.path.join(a.dir, "reference.json"), "w") as f:
         json.dump(ref, f)
     print(f"{len(ref['scores'])} detections; image encoder {ref['seconds']['image_encoder']} s; wrote reference.json")
+
+
+def upsample_bilinear(m, w, h):
+    """Bilinear resize of a [H,W] map with pixel centres aligned (align_corners = False)."""
+    sh, sw = m.shape
+    ys = np.clip((np.arange(h) + 0.5) * sh / h - 0.5, 0, sh - 1)
+    xs = np.clip((np.arange(w) + 0.5) * sw / w - 0.5, 0, sw - 1)
+    y0, x0 = np.floor(ys).astype(int), np.floor(xs).astype(int)
+    y1, x1 = np.minimum(y0 + 1, sh - 1), np.minimum(x0 + 1, sw - 1)
+    ty, tx = (ys - y0)[:, None], (xs - x0)[None, :]
+    top = m[y0][:, x0] * (1 - tx) + m[y0][:, x1] * tx
+    bot = m[y1][:, x0] * (1 - tx) + m[y1][:, x1] * tx
+    return top * (1 - ty) + bot * ty
+
+
+def transformers_reference(a):
+    from tokenizers import Tokenizer
+
+    img = test_image()
+    img.save(os.path.join(a.dir, "test.png"))
+    x = np.asarray(img.resize((1008, 1008), Image.BILINEAR)).astype(np.float32) / 127.5 - 1.0
+    x = np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+    tok = Tokenizer.from_file(os.path.join(a.dir, "tokenizer.json"))
+    ids = tok.encode(a.prompt).ids[:32]
+    n = len(ids)
+    input_ids = np.array([ids + [49407] * (32 - n)], np.int64)
+    mask = np.array([[1] * n + [0] * (32 - n)], np.int64)
+    run = lambda f, feeds: ort.InferenceSession(os.path.join(a.dir, f), providers=["CPUExecutionProvider"]).run(None, feeds)
+    t0 = time.time()
+    f0, f1, f2, p2 = run("vision-encoder.onnx", {"images": x})
+    t1 = time.time()
+    tf, tm = run("text-encoder.onnx", {"input_ids": input_ids, "attention_mask": mask})
+    masks, boxes, logits, presence = run("geo-encoder-mask-decoder.onnx", {
+        "fpn_feat_0": f0, "fpn_feat_1": f1, "fpn_feat_2": f2, "fpn_pos_2": p2, "text_features": tf, "text_mask": tm,
+        "input_boxes": np.zeros((1, 1, 4), np.float32), "input_boxes_labels": np.full((1, 1), -10, np.int64)})
+    sig = lambda v: 1 / (1 + np.exp(-v))
+    scores = sig(logits[0]) * sig(presence[0, 0])
+    frac = [float((upsample_bilinear(m, img.width, img.height) > 0).mean()) for m in masks[0]]
+    ref = {"prompt": a.prompt, "input_ids": input_ids[0].tolist(), "attention_mask": mask[0].tolist(),
+           "scores": scores.astype(float).tolist(), "mask_fraction": frac, "pred_masks_shape": list(masks.shape),
+           "seconds": {"vision_encoder": round(t1 - t0, 2)}, "onnxruntime": ort.__version__}
+    with open(os.path.join(a.dir, "reference.json"), "w") as f:
+        json.dump(ref, f)
+    print(f"{len(frac)} queries; vision encoder {ref['seconds']['vision_encoder']} s; wrote reference.json")
 
 
 if __name__ == "__main__":
