@@ -23,12 +23,14 @@
 //! Encoder outputs go to the decoder as ORT values, without a copy or a dtype change (the
 //! largest FPN level of the real model is 256 x 288 x 288 floats, 85 MB).
 //!
-//! Boxes are xyxy, normalised to [0,1] when every value is <= 1.5, else pixels of the encoder
-//! input. Scores are `sigmoid(pred_logits) * sigmoid(presence_logits)`, or `scores` taken as
-//! probabilities (as logits if any lies outside [0,1]). Masks are bool, or thresholded at 0
-//! (logits) or 0.5 (when every value lies in [0,1]). The image is resized to the encoder's input without
-//! padding (SAM3's own transform), so boxes and masks map back by a plain rescale. Track
-//! association across frames lives in the pipeline node, not here.
+//! Boxes are xyxy. Normalised ones (every value <= 1.5) are scaled to the frame; pixel ones are
+//! replaced by the mask's extent, because the `sam3_*` exporter freezes its box scaling at the
+//! export-time image size. Scores are `sigmoid(pred_logits) * sigmoid(presence_logits)`, or
+//! `scores` taken as probabilities (as logits if any lies outside [0,1]). Masks are bilinearly
+//! upsampled to the frame, then thresholded at 0 (logits) or 0.5 (bool, or every value in
+//! [0,1]). The image is resized to the encoder's input without padding (SAM3's own transform),
+//! so everything maps back by a plain rescale. Track association across frames lives in the
+//! pipeline node, not here.
 //!
 //! The tokenizer is `tokenizer` from config, else `tokenizer.json` or
 //! `bpe_simple_vocab_16e6.txt.gz` in `dir` (see [`crate::clip_tokenizer`]).
