@@ -26,9 +26,9 @@
 //! Boxes are xyxy. Normalised ones (every value <= 1.5) are scaled to the frame; pixel ones are
 //! replaced by the mask's extent, because the `sam3_*` exporter freezes its box scaling at the
 //! export-time image size. Scores are `sigmoid(pred_logits) * sigmoid(presence_logits)`, or
-//! `scores` taken as probabilities (as logits if any lies outside [0,1]). Masks are bilinearly
+//! `scores` taken as probabilities (as logits if any lies outside `[0, 1]`). Masks are bilinearly
 //! upsampled to the frame, then thresholded at 0 (logits) or 0.5 (bool, or every value in
-//! [0,1]). The image is resized to the encoder's input without padding (SAM3's own transform),
+//! `[0, 1]`). The image is resized to the encoder's input without padding (SAM3's own transform),
 //! so everything maps back by a plain rescale. Track association across frames lives in the
 //! pipeline node, not here.
 //!

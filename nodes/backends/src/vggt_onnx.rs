@@ -1,6 +1,6 @@
 //! [`VggtOnnx`]: VGGT geometry (cameras, depth, world points) through ONNX Runtime.
 //!
-//! Contract (see DESIGN.md): input `images` f32 `[S,3,H,W]` in [0,1]. Outputs either
+//! Contract (see DESIGN.md): input `images` f32 `[S,3,H,W]` in `[0, 1]`. Outputs either
 //! `extrinsics` `[S,3,4]` (OpenCV camera-from-world) + `intrinsics` `[S,3,3]`, or `pose_enc`
 //! / `pose_encoding` `[S,9]` (translation, quaternion xyzw, fov_h, fov_w; decoded with
 //! fx = (W/2)/tan(fov_w/2), fy = (H/2)/tan(fov_h/2), principal point at the centre). Plus
