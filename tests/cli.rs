@@ -473,30 +473,10 @@ fn inputs_are_bound_and_checked() {
 /// fixtures (each in a public exporter's layout) and its SAM 3D service in `--fake` mode.
 #[test]
 fn models_check_loads_every_configured_backend_and_names_what_fails() {
-    use std::io::{BufRead, BufReader};
     let t = tempfile::tempdir().unwrap();
-    let fx = t.path().join("fx");
-    let gen = Command::new("python3")
-        .arg(root().join("scripts/make_onnx_fixtures.py"))
-        .arg(&fx)
-        .output()
-        .expect("python3 is needed");
-    assert!(
-        gen.status.success(),
-        "{}",
-        String::from_utf8_lossy(&gen.stderr)
-    );
-    let mut svc = Command::new("python3")
-        .arg(root().join("scripts/sam3d_service.py"))
-        .args(["--fake", "--port", "0"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(svc.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let port = line.trim().trim_start_matches("listening on ").to_string();
+    common::onnx_fixtures(&t.path().join("fx"));
+    let svc = common::FakeSam3d::start();
+    let port = &svc.port;
     let config = |segment_dir: &str| {
         format!(
             "backends:\n  geometry: {{ backend: vggt-onnx, model: fx/vggt_community.onnx }}\n  segment: {{ backend: sam3-onnx, dir: {segment_dir} }}\n  match: {{ backend: mast3r-onnx, model: fx/mast3r_community.onnx }}\n  asset: {{ backend: sam3d-http, url: \"http://127.0.0.1:{port}\" }}\n  vlm: {{ backend: sim }}\n"
@@ -533,8 +513,7 @@ fn models_check_loads_every_configured_backend_and_names_what_fails() {
         .arg(&bad)
         .output()
         .unwrap();
-    let _ = svc.kill();
-    let _ = svc.wait();
+    drop(svc);
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert_eq!(out.status.code(), Some(1), "{text}");
     let fail: Vec<&str> = text.lines().filter(|l| l.starts_with("FAIL")).collect();

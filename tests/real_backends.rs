@@ -10,43 +10,12 @@ mod common;
 
 use common::{ok, ras, root};
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-
-struct Service(std::process::Child);
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 #[test]
 fn the_full_graph_runs_on_real_backends_swapped_in_by_config() {
     let t = tempfile::tempdir().unwrap();
-    let gen = Command::new("python3")
-        .arg(root().join("scripts/make_onnx_fixtures.py"))
-        .arg(t.path().join("fx"))
-        .output()
-        .expect("python3 is needed");
-    assert!(
-        gen.status.success(),
-        "{}",
-        String::from_utf8_lossy(&gen.stderr)
-    );
-    let mut child = Command::new("python3")
-        .arg(root().join("scripts/sam3d_service.py"))
-        .args(["--fake", "--port", "0"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let _svc = Service(child);
-    let port = line.trim().trim_start_matches("listening on ").to_string();
+    common::onnx_fixtures(&t.path().join("fx"));
+    let svc = common::FakeSam3d::start();
+    let port = &svc.port;
 
     let scene = t.path().join("scene");
     ok(ras()

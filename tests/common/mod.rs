@@ -27,3 +27,48 @@ pub fn ok(out: Output) -> Output {
     );
     out
 }
+
+/// Writes the project's tiny ONNX fixtures (scripts/make_onnx_fixtures.py) into `dir`.
+pub fn onnx_fixtures(dir: &Path) {
+    let gen = Command::new("python3")
+        .arg(root().join("scripts/make_onnx_fixtures.py"))
+        .arg(dir)
+        .output()
+        .expect("python3 is needed");
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+}
+
+/// `scripts/sam3d_service.py --fake` on a free port; stopped when dropped (also on panic).
+pub struct FakeSam3d {
+    child: std::process::Child,
+    pub port: String,
+}
+
+impl FakeSam3d {
+    pub fn start() -> FakeSam3d {
+        use std::io::{BufRead, BufReader};
+        let mut child = Command::new("python3")
+            .arg(root().join("scripts/sam3d_service.py"))
+            .args(["--fake", "--port", "0"])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("python3 is needed");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let port = line.trim().trim_start_matches("listening on ").to_string();
+        FakeSam3d { child, port }
+    }
+}
+
+impl Drop for FakeSam3d {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

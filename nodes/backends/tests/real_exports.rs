@@ -58,7 +58,6 @@ fn clip_merges_file_gives_the_sam3_tokenizer_ids() {
 #[ignore = "needs RAS_SAM3_EXPORT_DIR (a sam3_* export + test.png + reference.json) and RAS_CLIP_BPE"]
 fn sam3_real_export_matches_the_python_reference() {
     use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
-    use ras_backends::Segmenter;
     let dir = env_path("RAS_SAM3_EXPORT_DIR");
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
@@ -71,38 +70,37 @@ fn sam3_real_export_matches_the_python_reference() {
     })
     .unwrap();
     assert!(s.summary().contains("sam3_decoder.onnx"), "{}", s.summary());
-    let want_tokens: Vec<i64> = reference["tokens_chair"]
-        .as_array()
-        .unwrap()
+    let want_tokens: Vec<i64> = json_f64s(&reference["tokens_chair"])
         .iter()
-        .map(|v| v.as_i64().unwrap())
+        .map(|&v| v as i64)
         .collect();
     assert_eq!(s.tokenizer().encode("chair", 32), want_tokens);
 
+    // Differences come only from the resize to 1008x1008 (ras's bilinear vs PIL's).
+    matches_reference(&s, &dir, &reference);
+}
+
+/// Segments DIR/test.png with "chair" and compares every detection's score and mask coverage
+/// with `reference` (ONNX Runtime's outputs from Python on the same files).
+fn matches_reference(
+    s: &ras_backends::sam3_onnx::Sam3Onnx,
+    dir: &std::path::Path,
+    reference: &serde_json::Value,
+) {
+    use ras_backends::Segmenter;
     let img = ras_backends::image_util::decode_png(&std::fs::read(dir.join("test.png")).unwrap())
         .unwrap();
-    let t = std::time::Instant::now();
+    let start = std::time::Instant::now();
     let dets = s.segment(&img, &["chair".into()]).unwrap();
     eprintln!(
         "segment: {:.1} s, {} detections",
-        t.elapsed().as_secs_f64(),
+        start.elapsed().as_secs_f64(),
         dets.len()
     );
-    let scores: Vec<f64> = reference["scores"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    let fractions: Vec<f64> = reference["mask_fraction"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let scores = json_f64s(&reference["scores"]);
+    let fractions = json_f64s(&reference["mask_fraction"]);
     assert_eq!(dets.len(), scores.len());
-    let mut worst_score = 0f64;
-    let mut worst_fraction = 0f64;
+    let (mut worst_score, mut worst_fraction) = (0f64, 0f64);
     for (k, d) in dets.iter().enumerate() {
         assert_eq!((d.mask.width, d.mask.height), (img.width, img.height));
         let f = d.mask.data.iter().filter(|&&v| v != 0).count() as f64 / d.mask.data.len() as f64;
@@ -110,7 +108,6 @@ fn sam3_real_export_matches_the_python_reference() {
         worst_fraction = worst_fraction.max((f - fractions[k]).abs());
     }
     eprintln!("max |score - reference| = {worst_score:.2e}, max |mask coverage - reference| = {worst_fraction:.2e}");
-    // Differences come only from the resize to 1008x1008 (ras's bilinear vs PIL's).
     assert!(worst_score < 1e-3, "{worst_score}");
     assert!(worst_fraction < 0.02, "{worst_fraction}");
 }
@@ -131,7 +128,6 @@ fn json_f64s(v: &serde_json::Value) -> Vec<f64> {
 #[ignore = "needs RAS_SAM3_HF_EXPORT_DIR (a transformers-layout export + tokenizer.json + test.png + reference.json)"]
 fn sam3_transformers_export_matches_the_python_reference() {
     use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
-    use ras_backends::Segmenter;
     let dir = env_path("RAS_SAM3_HF_EXPORT_DIR");
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
@@ -156,25 +152,5 @@ fn sam3_transformers_export_matches_the_python_reference() {
     let real = json_f64s(&reference["attention_mask"]).iter().sum::<f64>() as usize;
     assert_eq!(t.real_len("chair", 32), real);
 
-    let img = ras_backends::image_util::decode_png(&std::fs::read(dir.join("test.png")).unwrap())
-        .unwrap();
-    let start = std::time::Instant::now();
-    let dets = s.segment(&img, &["chair".into()]).unwrap();
-    eprintln!(
-        "segment: {:.1} s, {} detections",
-        start.elapsed().as_secs_f64(),
-        dets.len()
-    );
-    let scores = json_f64s(&reference["scores"]);
-    let fractions = json_f64s(&reference["mask_fraction"]);
-    assert_eq!(dets.len(), scores.len());
-    let (mut worst_score, mut worst_fraction) = (0f64, 0f64);
-    for (k, d) in dets.iter().enumerate() {
-        let f = d.mask.data.iter().filter(|&&v| v != 0).count() as f64 / d.mask.data.len() as f64;
-        worst_score = worst_score.max((d.score as f64 - scores[k]).abs());
-        worst_fraction = worst_fraction.max((f - fractions[k]).abs());
-    }
-    eprintln!("max |score - reference| = {worst_score:.2e}, max |mask coverage - reference| = {worst_fraction:.2e}");
-    assert!(worst_score < 1e-3, "{worst_score}");
-    assert!(worst_fraction < 0.02, "{worst_fraction}");
+    matches_reference(&s, &dir, &reference);
 }

@@ -47,6 +47,16 @@ pub fn centre(mesh: &Mesh, pose: &ras_scene::Sim3) -> nalgebra::Point3<f64> {
     pose.apply(&mesh.bbox_center())
 }
 
+/// The relation of an object the VLM could not be asked about (no view) or did not answer.
+fn no_relation(object: usize) -> Relation {
+    Relation {
+        object,
+        relation: "none".into(),
+        target_object: None,
+        target: String::new(),
+    }
+}
+
 impl Node for InferRelations {
     fn manifest(&self) -> &NodeManifest {
         &self.0
@@ -68,12 +78,7 @@ impl Node for InferRelations {
                 .find(|i| i.id == o.id)
                 .and_then(|i| i.observations.iter().find(|ob| ob.frame == o.view_frame))
             else {
-                out.push(Relation {
-                    object: o.id,
-                    relation: "none".into(),
-                    target_object: None,
-                    target: String::new(),
-                });
+                out.push(no_relation(o.id));
                 continue;
             };
             let others: Vec<String> = labels.iter().filter(|l| **l != o.label).cloned().collect();
@@ -86,12 +91,7 @@ impl Node for InferRelations {
                 Ok(a) => a,
                 Err(e) if !fail_on_error => {
                     tracing::warn!(object = o.id, label = %o.label, "no relation from the VLM (on_vlm_error: none): {e}");
-                    out.push(Relation {
-                        object: o.id,
-                        relation: "none".into(),
-                        target_object: None,
-                        target: String::new(),
-                    });
+                    out.push(no_relation(o.id));
                     continue;
                 }
                 Err(e) => return Err(NodeError::backend("vlm", None, e.to_string())),
