@@ -24,12 +24,15 @@ backends:
   segment:  { backend: sam3-onnx, dir: models/sam3-onnx/, score_threshold: 0.5 }
   # MASt3R exported to ONNX (`img1`, `img2` -> `desc1`, `desc2`, f32 or f16); the community
   # exporter's file (`true_shape1/2` inputs, `desc_1`, `desc_2` outputs) also drops in.
-  # Reciprocal NN on a stride-8 grid.
+  # Matching is MASt3R's own fast_reciprocal_NNs (stride-8 start grid, dense reciprocal search,
+  # 3 px border filter in model pixels).
   # `backend: classical` needs no weights (Shi-Tomasi + BRIEF + mutual check).
   match:    { backend: mast3r-onnx, model: models/mast3r.onnx, input_width: 512, stride: 8, border_px: 3 }
-  # SAM 3D Objects runs as a Python service beside its weights:
-  #   python3 scripts/sam3d_service.py --port 8765 --adapter my_sam3d_adapter:generate
-  # (the adapter calls your SAM 3D Objects install; see the script's docstring for the contract).
+  # SAM 3D Objects runs as a Python service beside its weights, in SAM 3D's own environment:
+  #   SAM3D_OBJECTS_DIR=/path/to/sam-3d-objects \
+  #     python3 scripts/sam3d_service.py --port 8765 --adapter sam3d_objects_adapter:generate
+  # (scripts/sam3d_objects_adapter.py calls its public Inference API and converts the frames;
+  # another adapter module:function works too, see sam3d_service.py's docstring).
   asset:    { backend: sam3d-http, url: "http://127.0.0.1:8765", timeout_s: 600 }
   # Any OpenAI-compatible server: vLLM (`vllm serve Qwen/Qwen3-VL-8B-Instruct`), SGLang,
   # llama.cpp server (with --mmproj), or Ollama (`base_url: http://127.0.0.1:11434/v1`).

@@ -3,7 +3,8 @@
 
 Run it beside your SAM 3D Objects installation (its weights never leave your machine):
 
-    python3 scripts/sam3d_service.py --port 8765 --adapter my_sam3d_adapter:generate
+    SAM3D_OBJECTS_DIR=/path/to/sam-3d-objects \
+        python3 scripts/sam3d_service.py --port 8765 --adapter sam3d_objects_adapter:generate
 
 and point ras at it in a config:
 
@@ -22,8 +23,9 @@ Contract (see nodes/backends/src/asset_http.rs):
 The adapter is `module:function`, called as
     function(image_rgb: numpy uint8 HxWx3, mask: numpy bool HxW, pointmap: numpy float32 HxWx3 | None)
       -> (glb_bytes, rotation_xyzw, translation_xyz, scale)
-so the few lines that call your SAM 3D Objects version (its inference API changes between
-releases) live in your adapter, not here.
+so the lines that call a SAM 3D Objects version live in the adapter, not here.
+`scripts/sam3d_objects_adapter.py` is the one for SAM 3D Objects' public `notebook/inference.py`
+API (frame conversions documented and tested there); write another for a different release.
 
 `--fake` answers every request with a cube placed on the masked point map (no model needed):
 it exists to test the protocol end to end.
@@ -34,6 +36,7 @@ import base64
 import importlib
 import io
 import json
+import os
 import struct
 import sys
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -171,6 +174,8 @@ def main():
         generate = fake_generate
     else:
         mod, _, fn = args.adapter.partition(":")
+        # Adapters shipped beside this script (sam3d_objects_adapter) import without PYTHONPATH.
+        sys.path.insert(1, os.path.dirname(os.path.abspath(__file__)))
         generate = adapter_generate(getattr(importlib.import_module(mod), fn or "generate"))
 
     class Handler(BaseHTTPRequestHandler):

@@ -99,7 +99,7 @@ impl Sam3dHttp {
             .into();
         let resp = agent.get(&url).call().map_err(|e| {
             err(format!(
-                "{e} (start it with: python3 scripts/sam3d_service.py --port PORT --adapter module:function)"
+                "{e} (start it with: python3 scripts/sam3d_service.py --port PORT --adapter sam3d_objects_adapter:generate)"
             ))
         })?;
         let status = resp.status().as_u16();

@@ -9,11 +9,15 @@
 //! both (the common community exporter emits `pose_encoding`, `extrinsics`, `intrinsics` and
 //! `unprojected_points` as well) uses the explicit matrices, and extra outputs are ignored.
 //!
-//! Preprocessing follows VGGT's own "crop"-mode loader: resize to width `input_width` (518) and
-//! height `round(h * 518 / w / 14) * 14`, i.e. a pure resize with a sub-14-pixel aspect change
-//! (no padding, so every output pixel maps back by a plain rescale). If the export has static
-//! H/W, those are used instead. Intrinsics are rescaled back to the original frame size, and
-//! depth / confidences / points are bilinearly resized back.
+//! Preprocessing follows VGGT's own loader (`load_and_preprocess_images`). With dynamic spatial
+//! axes it is the "crop" mode without a crop: resize to width `input_width` (518) and height
+//! `round(h * 518 / w / 14) * 14`, a pure resize with a sub-14-pixel aspect change, so every
+//! output pixel maps back by a plain rescale. An export with a static size (the community
+//! exporter's default is 518x518) gets VGGT's "pad" mode instead of a squash: the frame is
+//! resized so that it fills the side it is longest along (the other side rounded to a multiple
+//! of 14) and centred on white (1.0), which is how VGGT itself feeds a square input; the
+//! padding is cut off the outputs again. Intrinsics are shifted by the padding and rescaled to
+//! the original frame size, and depth / confidences / points are bilinearly resized back.
 //!
 //! Long videos: frames go through in chunks of at most `max_frames` with `overlap` shared
 //! frames; each chunk's world frame is aligned to the previous one by a Umeyama similarity fit
@@ -64,6 +68,18 @@ pub struct VggtOnnx {
     /// The pose-encoding output's name when the export has no explicit matrices.
     pose_enc: Option<&'static str>,
     static_hw: (Option<u32>, Option<u32>),
+}
+
+/// Where a frame sits in the model input: a `content_width x content_height` resize of it at
+/// (`left`, `top`) in a `width x height` tensor, the rest white.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InputLayout {
+    pub width: u32,
+    pub height: u32,
+    pub content_width: u32,
+    pub content_height: u32,
+    pub left: u32,
+    pub top: u32,
 }
 
 const NAME: &str = "vggt-onnx";
@@ -117,22 +133,66 @@ impl VggtOnnx {
 
     /// Model input size for a frame of `w x h`.
     pub fn input_size(&self, w: u32, h: u32) -> (u32, u32) {
-        let iw = self.static_hw.1.unwrap_or(self.cfg.input_width);
-        let ih = self.static_hw.0.unwrap_or_else(|| {
-            let raw = h as f64 * iw as f64 / w as f64;
-            (((raw / 14.0).round() as u32).max(1)) * 14
-        });
-        (iw, ih)
+        let l = self.layout(w, h);
+        (l.width, l.height)
+    }
+
+    /// Where a `w x h` frame lands in the model input.
+    pub fn layout(&self, w: u32, h: u32) -> InputLayout {
+        let round14 = |v: f64| (((v / 14.0).round() as u32).max(1)) * 14;
+        match self.static_hw {
+            (Some(sh), Some(sw)) => {
+                // VGGT's "pad" mode, generalised from a 518x518 square to any static size.
+                let (cw, ch) = if w as f64 * sh as f64 >= h as f64 * sw as f64 {
+                    (sw, round14(h as f64 * sw as f64 / w as f64).min(sh))
+                } else {
+                    (round14(w as f64 * sh as f64 / h as f64).min(sw), sh)
+                };
+                InputLayout {
+                    width: sw,
+                    height: sh,
+                    content_width: cw,
+                    content_height: ch,
+                    left: (sw - cw) / 2,
+                    top: (sh - ch) / 2,
+                }
+            }
+            (sh, sw) => {
+                let iw = sw.unwrap_or(self.cfg.input_width);
+                let ih = sh.unwrap_or_else(|| round14(h as f64 * iw as f64 / w as f64));
+                InputLayout {
+                    width: iw,
+                    height: ih,
+                    content_width: iw,
+                    content_height: ih,
+                    left: 0,
+                    top: 0,
+                }
+            }
+        }
     }
 
     fn run_chunk(&self, frames: &[Image]) -> Result<GeometryEstimate, BackendError> {
         let (w, h) = (frames[0].width, frames[0].height);
-        let (iw, ih) = self.input_size(w, h);
+        let l = self.layout(w, h);
+        let (iw, ih) = (l.width, l.height);
         let (iwu, ihu) = (iw as usize, ih as usize);
+        let (cwu, chu) = (l.content_width as usize, l.content_height as usize);
         let s = frames.len();
-        let mut data = vec![0f32; s * 3 * ihu * iwu];
+        // White padding, as VGGT pads (1.0 in [0, 1]).
+        let mut data = vec![1f32; s * 3 * ihu * iwu];
+        let mut content = vec![0f32; 3 * cwu * chu];
         for (f, out) in frames.iter().zip(data.chunks_mut(3 * ihu * iwu)) {
-            image_util::write_chw(f, iw, ih, out, |x| x as f32 / 255.0);
+            image_util::write_chw(f, l.content_width, l.content_height, &mut content, |x| {
+                x as f32 / 255.0
+            });
+            for c in 0..3 {
+                for y in 0..chu {
+                    let src = &content[(c * chu + y) * cwu..(c * chu + y + 1) * cwu];
+                    let row = (c * ihu + y + l.top as usize) * iwu + l.left as usize;
+                    out[row..row + cwu].copy_from_slice(src);
+                }
+            }
         }
         let mut outs = self.model.run(vec![f32_input(
             &self.model,
@@ -151,6 +211,17 @@ impl VggtOnnx {
                     t.shape, want
                 )))
             }
+        };
+        // Model-input intrinsics -> the frame's: undo the padding, then the resize.
+        let to_frame = |k: Intrinsics| {
+            Intrinsics {
+                width: l.content_width,
+                height: l.content_height,
+                cx: k.cx - l.left as f64,
+                cy: k.cy - l.top as f64,
+                ..k
+            }
+            .scaled(w, h)
         };
         let base = Intrinsics {
             width: iw,
@@ -185,7 +256,7 @@ impl VggtOnnx {
                     q,
                 );
                 cameras.push(Camera {
-                    intrinsics: k_in.scaled(w, h),
+                    intrinsics: to_frame(k_in),
                     world_to_camera: iso,
                 });
             }
@@ -210,22 +281,23 @@ impl VggtOnnx {
                     cy: kk[5] as f64,
                     ..base
                 };
-                cameras.push(Camera::from_extrinsics_3x4(k_in.scaled(w, h), &m34));
+                cameras.push(Camera::from_extrinsics_3x4(to_frame(k_in), &m34));
             }
         }
+        // The content box of one `[H, W]` plane, resized back to the frame.
+        let unpad = |plane: &[f32]| {
+            let mut c = Vec::with_capacity(cwu * chu);
+            for y in 0..chu {
+                let row = (y + l.top as usize) * iwu + l.left as usize;
+                c.extend_from_slice(&plane[row..row + cwu]);
+            }
+            image_util::resize_f32(&c, l.content_width, l.content_height, w, h)
+        };
         let mut maps = |name: &str| -> Result<Vec<FloatMap>, BackendError> {
             let t = take(m, &mut outs, name)?;
             check(&t, name, &[s, ihu, iwu])?;
             Ok((0..s)
-                .map(|k| {
-                    image_util::resize_f32(
-                        &t.data[k * ihu * iwu..(k + 1) * ihu * iwu],
-                        iw,
-                        ih,
-                        w,
-                        h,
-                    )
-                })
+                .map(|k| unpad(&t.data[k * ihu * iwu..(k + 1) * ihu * iwu]))
                 .collect())
         };
         let depth = maps("depth_map")?;
@@ -240,7 +312,7 @@ impl VggtOnnx {
                     let plane: Vec<f32> = (0..ihu * iwu)
                         .map(|i| pm.data[(k * ihu * iwu + i) * 3 + c])
                         .collect();
-                    image_util::resize_f32(&plane, iw, ih, w, h)
+                    unpad(&plane)
                 })
                 .collect();
             points.push(

@@ -412,6 +412,36 @@ fn vggt_community_export_uses_explicit_matrices_and_static_size() {
 }
 
 #[test]
+fn vggt_static_export_pads_a_frame_of_another_aspect_like_vggt() {
+    // A square frame into the static 56x42 export: VGGT's "pad" mode puts a 42x42 resize of
+    // it in the middle (7 white columns each side) instead of squashing it to 56x42.
+    let v = vggt("vggt_community.onnx", |_| {}).unwrap();
+    let l = v.layout(84, 84);
+    assert_eq!(
+        (l.content_width, l.content_height, l.left, l.top),
+        (42, 42, 7, 0)
+    );
+    let est = v.estimate(&[grey_frame(84, 84, 0)]).unwrap();
+    let k = est.cameras[0].intrinsics;
+    // K_FIXTURE (fx 50, fy 48, cx 28, cy 21 at 56x42): cx loses the 7 padding columns, then
+    // everything doubles from 42x42 to 84x84. A squash would give fx = 50 * 84 / 56 = 75.
+    assert!(
+        (k.fx - 100.0).abs() < 1e-9 && (k.fy - 96.0).abs() < 1e-9,
+        "{k:?}"
+    );
+    assert!(
+        (k.cx - 42.0).abs() < 1e-9 && (k.cy - 42.0).abs() < 1e-9,
+        "{k:?}"
+    );
+    // depth = 2 * mean(rgb) + 1: 1.0 on the black frame, 3.0 on the white padding, which must
+    // not leak into any frame pixel.
+    let d = &est.depth[0];
+    assert_eq!((d.width, d.height), (84, 84));
+    let worst = d.data.iter().map(|x| (x - 1.0).abs()).fold(0f32, f32::max);
+    assert!(worst < 1e-6, "padding leaked: {worst}");
+}
+
+#[test]
 fn mast3r_community_export_fp16_and_true_shape() {
     let m = Mast3rOnnx::new(Mast3rOnnxConfig {
         model: fixtures().join("mast3r_community.onnx"),

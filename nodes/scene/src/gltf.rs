@@ -3,8 +3,11 @@
 //! Why our own: the project needs byte-identical output for identical input (ground-truth files
 //! are compared by hash), and only a small subset of glTF — one primitive per mesh with
 //! POSITION / NORMAL / COLOR_0 / TEXCOORD_0, u32 indices, an optional embedded PNG base-colour
-//! texture, and nodes with names, matrices and `extras`. The reader reads back exactly that
-//! subset (it is not a general glTF loader).
+//! texture, and nodes with names, matrices and `extras`. The reader takes that subset as other
+//! writers lay it out too: any glTF component type an attribute may have (normalised u8/u16
+//! vertex colours in RGB or RGBA, as trimesh and so SAM 3D Objects write them; u8/u16/u32
+//! indices), interleaved buffer views (`byteStride`), and optional JSON fields left out. It is
+//! still not a general glTF loader (one primitive per mesh, embedded PNG textures only).
 //!
 //! Layout written: one buffer (the GLB BIN chunk); each attribute, the indices and each PNG get
 //! their own buffer view, 4-byte aligned. POSITION accessors carry exact `min`/`max` (the
@@ -181,6 +184,7 @@ struct Attributes {
 }
 
 #[derive(Serialize, Deserialize, Default)]
+#[serde(default)]
 struct MaterialJ {
     name: String,
     #[serde(rename = "pbrMetallicRoughness")]
@@ -190,6 +194,7 @@ struct MaterialJ {
 }
 
 #[derive(Serialize, Deserialize, Default)]
+#[serde(default)]
 struct PbrJ {
     #[serde(
         rename = "baseColorTexture",
@@ -209,12 +214,14 @@ struct TexRefJ {
 }
 
 #[derive(Serialize, Deserialize, Default)]
+#[serde(default)]
 struct TextureJ {
     sampler: usize,
     source: usize,
 }
 
 #[derive(Serialize, Deserialize, Default)]
+#[serde(default)]
 struct ImageJ {
     #[serde(rename = "bufferView")]
     buffer_view: usize,
@@ -223,6 +230,7 @@ struct ImageJ {
 }
 
 #[derive(Serialize, Deserialize, Default)]
+#[serde(default)]
 struct SamplerJ {
     #[serde(rename = "magFilter")]
     mag_filter: u32,
@@ -242,6 +250,8 @@ struct AccessorJ {
     byte_offset: usize,
     #[serde(rename = "componentType")]
     component_type: u32,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    normalized: bool,
     count: usize,
     #[serde(rename = "type")]
     kind: String,
@@ -258,6 +268,12 @@ struct BufferViewJ {
     byte_offset: usize,
     #[serde(rename = "byteLength")]
     byte_length: usize,
+    #[serde(
+        rename = "byteStride",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    byte_stride: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     target: Option<u32>,
 }
@@ -291,6 +307,7 @@ impl BinBuilder {
             buffer: 0,
             byte_offset: self.bin.len(),
             byte_length: bytes.len(),
+            byte_stride: None,
             target,
         });
         self.bin.extend_from_slice(bytes);
@@ -325,6 +342,7 @@ impl BinBuilder {
             buffer_view: view,
             byte_offset: 0,
             component_type: FLOAT,
+            normalized: false,
             count: data.len(),
             kind: format!("VEC{N}"),
             min,
@@ -433,6 +451,7 @@ pub fn write_glb(scene: &GltfScene) -> Result<Vec<u8>, GltfError> {
             buffer_view: iview,
             byte_offset: 0,
             component_type: UNSIGNED_INT,
+            normalized: false,
             count: mesh.indices.len() * 3,
             kind: "SCALAR".into(),
             min: None,
@@ -558,28 +577,118 @@ fn view_bytes<'a>(root: &Root, bin: &'a [u8], view: usize) -> Result<&'a [u8], G
         .ok_or_else(|| GltfError::Format(format!("bufferView {view} out of range")))
 }
 
-fn read_floats<const N: usize>(
+/// The elements of accessor `acc` as f32 components (`N` of them; a wider element, e.g. RGBA
+/// for an RGB attribute, is cut to `N` when `allow_wider`). Normalised integers map to
+/// [0, 1] / [-1, 1] as glTF defines; `byteStride` is honoured.
+fn read_elements<const N: usize>(
     root: &Root,
     bin: &[u8],
     acc: usize,
+    allow_wider: bool,
 ) -> Result<Vec<[f32; N]>, GltfError> {
+    let (width, vals) = read_accessor(root, bin, acc)?;
+    if width != N && !(allow_wider && width > N) {
+        return Err(GltfError::Format(format!(
+            "accessor {acc}: {width} components per element, expected {N}"
+        )));
+    }
+    Ok(vals
+        .chunks_exact(width)
+        .map(|c| std::array::from_fn(|k| c[k]))
+        .collect())
+}
+
+/// (components per element, all components) of accessor `acc`.
+fn read_accessor(root: &Root, bin: &[u8], acc: usize) -> Result<(usize, Vec<f32>), GltfError> {
     let a = root
         .accessors
         .get(acc)
         .ok_or_else(|| GltfError::Format(format!("accessor {acc} missing")))?;
-    if a.component_type != FLOAT || a.kind != format!("VEC{N}") {
+    let width = match a.kind.as_str() {
+        "SCALAR" => 1,
+        "VEC2" => 2,
+        "VEC3" => 3,
+        "VEC4" => 4,
+        k => {
+            return Err(GltfError::Format(format!(
+                "accessor {acc}: unsupported type {k}"
+            )))
+        }
+    };
+    let size = match a.component_type {
+        5120 | 5121 => 1,
+        5122 | 5123 => 2,
+        UNSIGNED_INT | FLOAT => 4,
+        c => {
+            return Err(GltfError::Format(format!(
+                "accessor {acc}: unknown componentType {c}"
+            )))
+        }
+    };
+    let view = root
+        .buffer_views
+        .get(a.buffer_view)
+        .ok_or_else(|| GltfError::Format(format!("bufferView {} missing", a.buffer_view)))?;
+    let bytes = view_bytes(root, bin, a.buffer_view)?;
+    let elem = width * size;
+    let stride = view.byte_stride.unwrap_or(elem);
+    if stride < elem {
         return Err(GltfError::Format(format!(
-            "accessor {acc}: expected float VEC{N}"
+            "accessor {acc}: byteStride {stride} is smaller than an element ({elem} bytes)"
         )));
     }
+    let (ty, norm) = (a.component_type, a.normalized);
+    let comp = |c: &[u8]| -> f32 {
+        match (ty, norm) {
+            (FLOAT, _) => f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+            (5121, true) => c[0] as f32 / 255.0,
+            (5123, true) => u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0,
+            (5120, true) => (c[0] as i8 as f32 / 127.0).max(-1.0),
+            (5122, true) => (i16::from_le_bytes([c[0], c[1]]) as f32 / 32767.0).max(-1.0),
+            (5121, false) => c[0] as f32,
+            (5123, false) => u16::from_le_bytes([c[0], c[1]]) as f32,
+            (5120, false) => c[0] as i8 as f32,
+            (5122, false) => i16::from_le_bytes([c[0], c[1]]) as f32,
+            _ => u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32,
+        }
+    };
+    let mut out = Vec::with_capacity(a.count * width);
+    for i in 0..a.count {
+        let at = a.byte_offset + i * stride;
+        let e = bytes
+            .get(at..at + elem)
+            .ok_or_else(|| GltfError::Format(format!("accessor {acc} out of range")))?;
+        out.extend(e.chunks_exact(size).map(comp));
+    }
+    Ok((width, out))
+}
+
+/// Triangle indices: u8, u16 or u32 scalars (exact, not through f32).
+fn read_indices(root: &Root, bin: &[u8], acc: usize) -> Result<Vec<u32>, GltfError> {
+    let a = root
+        .accessors
+        .get(acc)
+        .ok_or_else(|| GltfError::Format(format!("accessor {acc} missing")))?;
+    let size = match a.component_type {
+        5121 => 1,
+        5123 => 2,
+        UNSIGNED_INT => 4,
+        c => {
+            return Err(GltfError::Format(format!(
+                "index accessor {acc}: componentType {c} is not u8, u16 or u32"
+            )))
+        }
+    };
     let bytes = view_bytes(root, bin, a.buffer_view)?;
     let bytes = bytes
-        .get(a.byte_offset..a.byte_offset + a.count * N * 4)
-        .ok_or_else(|| GltfError::Format(format!("accessor {acc} out of range")))?;
+        .get(a.byte_offset..a.byte_offset + a.count * size)
+        .ok_or_else(|| GltfError::Format("index accessor out of range".into()))?;
     Ok(bytes
-        .chunks_exact(N * 4)
-        .map(|c| {
-            std::array::from_fn(|k| f32::from_le_bytes(c[k * 4..k * 4 + 4].try_into().unwrap()))
+        .chunks_exact(size)
+        .map(|c| match size {
+            1 => c[0] as u32,
+            2 => u16::from_le_bytes([c[0], c[1]]) as u32,
+            _ => u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
         })
         .collect())
 }
@@ -640,32 +749,21 @@ pub fn read_glb(bytes: &[u8]) -> Result<GltfScene, GltfError> {
             .first()
             .ok_or_else(|| GltfError::Format(format!("mesh '{}' has no primitive", m.name)))?;
         let mut mesh = Mesh {
-            positions: read_floats::<3>(&root, bin, p.attributes.position)?,
+            positions: read_elements::<3>(&root, bin, p.attributes.position, false)?,
             ..Default::default()
         };
         if let Some(a) = p.attributes.normal {
-            mesh.normals = read_floats::<3>(&root, bin, a)?;
+            mesh.normals = read_elements::<3>(&root, bin, a, false)?;
         }
         if let Some(a) = p.attributes.color {
-            mesh.colors = read_floats::<3>(&root, bin, a)?;
+            // RGBA colours (trimesh writes u8 RGBA) lose their alpha.
+            mesh.colors = read_elements::<3>(&root, bin, a, true)?;
         }
         if let Some(a) = p.attributes.texcoord {
-            mesh.uvs = read_floats::<2>(&root, bin, a)?;
+            mesh.uvs = read_elements::<2>(&root, bin, a, false)?;
         }
         let flat: Vec<u32> = match p.indices {
-            Some(ia) => {
-                let a = &root.accessors[ia];
-                if a.component_type != UNSIGNED_INT {
-                    return Err(GltfError::Format("only u32 indices are supported".into()));
-                }
-                let bytes = view_bytes(&root, bin, a.buffer_view)?;
-                bytes
-                    .get(a.byte_offset..a.byte_offset + a.count * 4)
-                    .ok_or_else(|| GltfError::Format("index accessor out of range".into()))?
-                    .chunks_exact(4)
-                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect()
-            }
+            Some(ia) => read_indices(&root, bin, ia)?,
             None => (0..mesh.positions.len() as u32).collect(),
         };
         mesh.indices = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
