@@ -8,6 +8,11 @@ backends:
   # `point_map`, `point_confidence`; extra outputs are ignored, so the common community exporter's
   # file (static 518x518, also `unprojected_points`) drops in. Long videos run in chunks of
   # max_frames, aligned by Sim3 on `overlap` frames.
+  # A static-size export (the exporter's default 518x518) gets VGGT's own "pad" preprocessing
+  # (frame centred on white), not a squash. If ONNX Runtime refuses a dynamo-exported file with
+  # "Einsum bound to different types (tensor(float) and tensor(double))", the exporter dropped
+  # the float32 -> float64 promotion of VGGT's DPT sin/cos position embedding: cast the float32
+  # operand of those Einsum nodes to double (what PyTorch computes) and save the graph again.
   geometry: { backend: vggt-onnx, model: models/vggt-1b.onnx, input_width: 518, max_frames: 32, overlap: 4 }
   # SAM3 image path, a three-file export + CLIP tokenizer in one folder. Either public layout works
   # unchanged (recognised by file name; set image_encoder / language_encoder / decoder for others,

@@ -19,9 +19,10 @@
 //! cosine instead of by descriptor length. Then
 //! MASt3R's border filter drops matches within `border_px` (3) model pixels of either image's
 //! edge. A mask on `b` restricts `b`'s side of the search to the mask. A grid-only search (both
-//! sides on the stride grid) was this backend's first version; it found far fewer matches than
-//! MASt3R on the same descriptors, so it is gone. The dense search is done as blocked matrix
-//! products, ~2·N_grid·H·W·D flops a round (a few seconds a pair at 512x384 on 2 cores).
+//! sides on the stride grid) was this backend's first version; on the descriptors of MASt3R's
+//! real architecture (random weights, 512x512) it kept 7 pairs, none of them among the 78 that
+//! MASt3R's own matcher returns, while this port returns exactly those 78 (`tests/real_exports.rs`).
+//! The dense search is done as blocked matrix products, ~2·N_grid·H·W·D flops a round.
 
 use std::path::PathBuf;
 
