@@ -21,7 +21,6 @@ import os
 import time
 
 import numpy as np
-import onnxruntime as ort
 from PIL import Image
 
 
@@ -41,6 +40,8 @@ def test_image():
 
 
 def main():
+    import onnxruntime as ort  # here, so that test_image() imports without it
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dir", required=True)
     ap.add_argument("--bpe", help="CLIP's merges file (sam3_* layout)")
@@ -100,6 +101,8 @@ def upsample_bilinear(m, w, h):
 
 
 def transformers_reference(a):
+    import onnxruntime as ort
+
     from tokenizers import Tokenizer
 
     img = test_image()

@@ -13,6 +13,10 @@
 //! `RAS_SAM3_EXPORT_DIR` is a `sam3_*` three-file export plus `reference.json`, written by
 //! `scripts/verify_sam3_export.py` (which exports SAM3's real image model, with its trained
 //! weights if given a checkpoint, and records ONNX Runtime's outputs from Python).
+//! `RAS_VGGT_EXPORT_DIR` / `RAS_MAST3R_EXPORT_DIR` hold what `scripts/verify_vggt_export.py` /
+//! `scripts/verify_mast3r_export.py` record from the models' own PyTorch code (frames or image
+//! pair + `reference.json`), plus the ONNX export of the same weights as `vggt.onnx` /
+//! `mast3r.onnx`.
 
 use std::path::PathBuf;
 
