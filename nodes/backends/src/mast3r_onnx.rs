@@ -249,7 +249,7 @@ fn reciprocal_nns(
         let q: Vec<&[f32]> = todo.iter().map(|&i| set1.row(xy1[i])).collect();
         for (&i, nn) in todo.iter().zip(set2.nearest(&q)) {
             xy2[i] = nn.unwrap_or(UNSET);
-            // Nothing searchable in 2: leave it unconverged.
+            // Nothing searchable in 2: the seed stops here and is dropped below (xy2 unset).
             notyet[i] = nn.is_some() && old2[i] != xy2[i];
         }
         let todo: Vec<usize> = (0..n).filter(|&i| notyet[i]).collect();
