@@ -37,7 +37,9 @@ backends:
   #   SAM3D_OBJECTS_DIR=/path/to/sam-3d-objects \
   #     python3 scripts/sam3d_service.py --port 8765 --adapter sam3d_objects_adapter:generate
   # (scripts/sam3d_objects_adapter.py calls its public Inference API and converts the frames;
-  # another adapter module:function works too, see sam3d_service.py's docstring).
+  # `python3 scripts/verify_sam3d_adapter.py --sam3d-objects /path/to/sam-3d-objects` checks
+  # those conversions against SAM 3D's own code; another adapter module:function works too,
+  # see sam3d_service.py's docstring).
   asset:    { backend: sam3d-http, url: "http://127.0.0.1:8765", timeout_s: 600 }
   # Any OpenAI-compatible server: vLLM (`vllm serve Qwen/Qwen3-VL-8B-Instruct`), SGLang,
   # llama.cpp server (with --mmproj), or Ollama (`base_url: http://127.0.0.1:11434/v1`).

@@ -15,7 +15,9 @@
 //! cap (a runaway list otherwise costs seconds of GPU time). We do not send `response_format`,
 //! because support for it differs between these servers; the reply is parsed leniently instead
 //! (see [`crate::vlm_json`]), and a reply that is still malformed gets exactly one follow-up asking
-//! for valid JSON only.
+//! for valid JSON only. A reply cut off at `max_tokens` (`finish_reason: "length"`, typical of
+//! reasoning models that think first) gets no follow-up, which would stop at the same place; the
+//! error names the setting to raise.
 //!
 //! Transport failures (timeouts, refused or reset connections) and HTTP 429 / 5xx are retried
 //! with exponential backoff, because model servers shed load that way while warming up or under
@@ -122,6 +124,18 @@ pub struct OpenAiVlm {
     sem: Arc<Semaphore>,
 }
 
+/// One completion's answer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reply {
+    /// `choices[0].message.content` (parts joined; empty when the server sent none).
+    pub content: String,
+    /// `finish_reason` was `"length"`: generation stopped at `max_tokens`. Reasoning models
+    /// (Qwen3-VL-Thinking, ...) spend tokens thinking first, and vLLM / SGLang with a reasoning
+    /// parser then return `content: null` with the thoughts beside it; asking again would be cut
+    /// off at the same place, so such a reply is reported, not retried.
+    pub cut_off: bool,
+}
+
 /// One failed attempt, classified for the retry loop.
 enum Attempt {
     Retryable(String),
@@ -217,8 +231,8 @@ impl OpenAiVlm {
         Ok(json!({"role": "user", "content": parts}))
     }
 
-    /// Sends one chat completion with retries; returns `choices[0].message.content`.
-    pub fn complete(&self, messages: &[Value]) -> Result<String, BackendError> {
+    /// Sends one chat completion with retries.
+    pub fn complete(&self, messages: &[Value]) -> Result<Reply, BackendError> {
         let body = json!({
             "model": self.cfg.model,
             "messages": messages,
@@ -251,7 +265,7 @@ impl OpenAiVlm {
         }
     }
 
-    fn send_once(&self, body: &Value, key: Option<&str>) -> Result<String, Attempt> {
+    fn send_once(&self, body: &Value, key: Option<&str>) -> Result<Reply, Attempt> {
         let mut req = self
             .agent
             .post(&self.url)
@@ -288,18 +302,38 @@ impl OpenAiVlm {
                 vlm_json::snippet(&text)
             ))
         })?;
-        match v.pointer("/choices/0/message/content") {
-            Some(Value::String(s)) => Ok(s.clone()),
+        let cut_off = v
+            .pointer("/choices/0/finish_reason")
+            .and_then(Value::as_str)
+            == Some("length");
+        let content = match v.pointer("/choices/0/message/content") {
+            Some(Value::String(s)) => s.clone(),
             // Some servers return content as a list of parts.
-            Some(Value::Array(parts)) => Ok(parts
+            Some(Value::Array(parts)) => parts
                 .iter()
                 .filter_map(|p| p.get("text").and_then(Value::as_str))
                 .collect::<Vec<_>>()
-                .join("")),
-            _ => Err(Attempt::Fatal(format!(
-                "response has no choices[0].message.content: {}",
-                vlm_json::snippet(&text)
-            ))),
+                .join(""),
+            Some(Value::Null) | None if cut_off => String::new(),
+            _ => {
+                return Err(Attempt::Fatal(format!(
+                    "response has no choices[0].message.content: {}",
+                    vlm_json::snippet(&text)
+                )))
+            }
+        };
+        Ok(Reply { content, cut_off })
+    }
+
+    fn cut_off_err(&self, parse_err: &str) -> BackendError {
+        BackendError::Failed {
+            backend: self.name.clone(),
+            message: format!(
+                "the reply from {} stopped at max_tokens = {} (finish_reason \"length\") before \
+                 its JSON was complete ({parse_err}); raise `max_tokens` in the vlm config \
+                 (reasoning models spend tokens thinking before they answer)",
+                self.url, self.cfg.max_tokens
+            ),
         }
     }
 
@@ -316,22 +350,31 @@ impl OpenAiVlm {
             self.user_message(images, text)?,
         ];
         let first = self.complete(&messages)?;
-        let first_err = match vlm_json::extract_json(&first).and_then(|v| decode(&v)) {
+        let first_err = match vlm_json::extract_json(&first.content).and_then(|v| decode(&v)) {
             Ok(t) => return Ok(t),
             Err(e) => e,
         };
+        if first.cut_off {
+            return Err(self.cut_off_err(&first_err));
+        }
         tracing::warn!(backend = %self.name, "malformed reply, asking again: {first_err}");
-        messages.push(json!({"role": "assistant", "content": first}));
+        messages.push(json!({"role": "assistant", "content": first.content}));
         messages.push(json!({"role": "user", "content": vlm_prompts::JSON_ONLY_FOLLOW_UP}));
         let second = self.complete(&messages)?;
-        vlm_json::extract_json(&second)
+        vlm_json::extract_json(&second.content)
             .and_then(|v| decode(&v))
-            .map_err(|e| BackendError::Failed {
-                backend: self.name.clone(),
-                message: format!(
-                "no valid JSON from {} after a follow-up: first reply: {first_err}; second: {e}",
-                self.url
-            ),
+            .map_err(|e| {
+                if second.cut_off {
+                    return self.cut_off_err(&e);
+                }
+                BackendError::Failed {
+                    backend: self.name.clone(),
+                    message: format!(
+                        "no valid JSON from {} after a follow-up: first reply: {first_err}; \
+                         second: {e}",
+                        self.url
+                    ),
+                }
             })
     }
 }

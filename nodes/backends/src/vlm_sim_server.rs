@@ -58,6 +58,10 @@ pub enum Malformed {
     Repairable,
     /// Prose with no JSON at all; the client must ask again.
     Unrepairable,
+    /// What vLLM / SGLang with a reasoning parser send when a thinking model reaches
+    /// `max_tokens` before answering: `content: null`, the thoughts in `reasoning_content`,
+    /// `finish_reason: "length"`. The client must say to raise `max_tokens`, not ask again.
+    CutOffWhileThinking,
 }
 
 /// Fault injection, counted over completion requests (GET /v1/models is never faulted).
@@ -290,7 +294,8 @@ fn handle(sh: &Shared, mut rq: tiny_http::Request) {
                 Err(m) => return respond_json(rq, 500, &error_body(&m, "server_error", 500), &[]),
             };
             let k = sh.ok_count.fetch_add(1, Ordering::SeqCst);
-            let content = if k < f.malformed_first {
+            let faulted = k < f.malformed_first;
+            let content = if faulted {
                 corrupt(&content, f.malformed)
             } else {
                 content
@@ -298,6 +303,14 @@ fn handle(sh: &Shared, mut rq: tiny_http::Request) {
             sh.stats.completions_ok.fetch_add(1, Ordering::SeqCst);
             let prompt_tokens = body.len() / 4;
             let completion_tokens = content.len().div_ceil(4);
+            let (message, finish_reason) = if faulted
+                && f.malformed == Malformed::CutOffWhileThinking
+            {
+                let m = json!({"role": "assistant", "content": null, "reasoning_content": content});
+                (m, "length")
+            } else {
+                (json!({"role": "assistant", "content": content}), "stop")
+            };
             let out = json!({
                 "id": format!("chatcmpl-sim-{n}"),
                 "object": "chat.completion",
@@ -305,9 +318,9 @@ fn handle(sh: &Shared, mut rq: tiny_http::Request) {
                 "model": sh.model,
                 "choices": [{
                     "index": 0,
-                    "message": {"role": "assistant", "content": content},
+                    "message": message,
                     "logprobs": null,
-                    "finish_reason": "stop"
+                    "finish_reason": finish_reason
                 }],
                 "usage": {
                     "prompt_tokens": prompt_tokens,
@@ -332,6 +345,9 @@ fn corrupt(content: &str, kind: Malformed) -> String {
     match kind {
         Malformed::Unrepairable => {
             "Sorry, I am not able to describe this image in the requested format.".into()
+        }
+        Malformed::CutOffWhileThinking => {
+            format!("The user wants a JSON answer. Candidates so far: {content}. Let me check")
         }
         Malformed::Repairable => {
             let mut s = content.replace('"', "'");

@@ -228,6 +228,26 @@ fn unrepairable_json_is_retried_once_with_follow_up_then_errors() {
 }
 
 #[test]
+fn reply_cut_off_at_max_tokens_names_the_setting_and_is_not_asked_again() {
+    let srv = server(SimFaults {
+        malformed_first: 10,
+        malformed: Malformed::CutOffWhileThinking,
+        ..Default::default()
+    });
+    let vlm = client(&srv, |c| c.max_tokens = 64);
+    let e = vlm.discover(&frame(), &[]).unwrap_err().to_string();
+    assert!(
+        e.contains("max_tokens = 64") && e.contains("finish_reason") && e.contains("raise"),
+        "{e}"
+    );
+    assert_eq!(
+        srv.stats().requests.load(Ordering::SeqCst),
+        1,
+        "a cut-off reply is not followed up: it would stop at the same place"
+    );
+}
+
+#[test]
 fn timeouts_are_retried_then_reported() {
     // First request stalls past the client timeout; the retry succeeds.
     let srv = server(SimFaults {
