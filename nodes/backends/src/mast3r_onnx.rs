@@ -30,7 +30,7 @@ use ort::value::TensorElementType;
 use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
-use crate::ort_runtime::{f32_input, i64_input, take, OnnxModel};
+use crate::ort_runtime::{default_providers, f32_input, i64_input, take, OnnxModel, Provider};
 use crate::{image_util, BackendError, Matcher, PixelMatch};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -47,6 +47,9 @@ pub struct Mast3rOnnxConfig {
     /// Rounds of the reciprocal search (MASt3R's `max_iter`, 10).
     pub max_rounds: usize,
     pub threads: usize,
+    /// Execution providers, tried in order (`cpu`, `cuda`, `cuda:N`, `tensorrt`); unset:
+    /// env `RAS_ORT_PROVIDERS`, else `cpu` (see [`crate::ort_runtime`]).
+    pub providers: Vec<Provider>,
 }
 
 impl Default for Mast3rOnnxConfig {
@@ -59,6 +62,7 @@ impl Default for Mast3rOnnxConfig {
             border_px: 3.0,
             max_rounds: 10,
             threads: 0,
+            providers: default_providers(),
         }
     }
 }
@@ -76,7 +80,13 @@ const NAME: &str = "mast3r-onnx";
 
 impl Mast3rOnnx {
     pub fn new(cfg: Mast3rOnnxConfig) -> Result<Self, BackendError> {
-        let model = OnnxModel::load(NAME, &cfg.model, cfg.ort_dylib.as_deref(), cfg.threads)?;
+        let model = OnnxModel::load(
+            NAME,
+            &cfg.model,
+            cfg.ort_dylib.as_deref(),
+            cfg.threads,
+            &cfg.providers,
+        )?;
         let s = model.expect_input("img1", TensorElementType::Float32, 4, &[(0, 1), (1, 3)])?;
         model.expect_input("img2", TensorElementType::Float32, 4, &[(0, 1), (1, 3)])?;
         let desc = if model.has_output("desc_1") && !model.has_output("desc1") {
@@ -117,7 +127,7 @@ impl Mast3rOnnx {
     /// What was loaded, for `ras models check`.
     pub fn summary(&self) -> String {
         format!(
-            "{}: {}, descriptors {}/{}{}",
+            "{}: {}, descriptors {}/{}{}, on {}",
             self.model
                 .file
                 .file_name()
@@ -130,7 +140,8 @@ impl Mast3rOnnx {
                 ", true_shape inputs"
             } else {
                 ""
-            }
+            },
+            self.model.provider
         )
     }
 

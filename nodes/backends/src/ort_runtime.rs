@@ -8,6 +8,15 @@
 //!
 //! ORT can be initialised only once per process; later calls reuse the first library.
 //!
+//! Execution providers: each ONNX backend's config has `providers`, tried in order. Unset, they
+//! come from env `RAS_ORT_PROVIDERS` (comma-separated, e.g. `cuda,cpu`: one switch for every
+//! backend when moving between a laptop and a GPU server), else `cpu`. `cuda` / `cuda:N` and `tensorrt` / `tensorrt:N` need a libonnxruntime built with them
+//! (the PyPI wheel `onnxruntime-gpu`: point `ORT_DYLIB_PATH` or `ort_dylib` at its
+//! `capi/libonnxruntime.so.*`) and the CUDA libraries it links. A provider that cannot be used is
+//! an error naming the backend, the file and the reason, unless a later entry (e.g. `cpu`) takes
+//! over, which is logged: a silent fallback would make a GPU run quietly 100x slower.
+//! [`OnnxModel::provider`] says which one a session got (`ras models check` prints it).
+//!
 //! Half-precision exports (common: MASt3R's and SAM3's community exporters default to fp16)
 //! are accepted wherever f32 is expected: [`f32_input`] converts to the declared element type
 //! and [`OnnxModel::run`] converts f16 outputs back, so backends are written once, in f32.
@@ -16,8 +25,11 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
+use ort::ep::ExecutionProvider;
+use ort::session::builder::SessionBuilder;
 use ort::session::{Session, SessionInputValue};
 use ort::value::{TensorElementType, ValueType};
+use serde::{Deserialize, Serialize};
 
 use crate::BackendError;
 
@@ -110,6 +122,131 @@ pub fn environment(
     }
 }
 
+/// Where a session runs, as written in a backend config's `providers` list.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum Provider {
+    Cpu,
+    /// CUDA on this device index.
+    Cuda(i32),
+    /// TensorRT on this device index (ORT falls back to CUDA/CPU per node where TensorRT cannot).
+    TensorRt(i32),
+}
+
+impl Provider {
+    /// ONNX Runtime's own name, as `GetAvailableProviders` lists it.
+    pub fn ort_name(self) -> &'static str {
+        match self {
+            Provider::Cpu => "CPUExecutionProvider",
+            Provider::Cuda(_) => ort::ep::CUDA::NAME,
+            Provider::TensorRt(_) => ort::ep::TensorRT::NAME,
+        }
+    }
+}
+
+impl std::fmt::Display for Provider {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Provider::Cpu => f.write_str("cpu"),
+            Provider::Cuda(d) => write!(f, "cuda:{d}"),
+            Provider::TensorRt(d) => write!(f, "tensorrt:{d}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Provider {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, dev) =
+            match s.split_once(':') {
+                Some((k, d)) => {
+                    let d = d.trim().parse::<i32>().ok().filter(|d| *d >= 0).ok_or_else(|| {
+                    format!("execution provider `{s}`: the device after `:` must be an index >= 0")
+                })?;
+                    (k.trim(), Some(d))
+                }
+                None => (s.trim(), None),
+            };
+        match (kind.to_ascii_lowercase().as_str(), dev) {
+            ("cpu", None) => Ok(Provider::Cpu),
+            ("cuda", d) => Ok(Provider::Cuda(d.unwrap_or(0))),
+            ("tensorrt" | "trt", d) => Ok(Provider::TensorRt(d.unwrap_or(0))),
+            _ => Err(format!(
+                "unknown execution provider `{s}` (expected cpu, cuda, cuda:N, tensorrt or tensorrt:N)"
+            )),
+        }
+    }
+}
+
+impl TryFrom<String> for Provider {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<Provider> for String {
+    fn from(p: Provider) -> String {
+        p.to_string()
+    }
+}
+
+/// The default `providers` list of the ONNX backends' configs: empty, i.e. [`effective_providers`].
+pub fn default_providers() -> Vec<Provider> {
+    Vec::new()
+}
+
+/// What a `providers` list means: itself, or when empty env `RAS_ORT_PROVIDERS`, else `[cpu]`.
+pub fn effective_providers(configured: &[Provider]) -> Result<Vec<Provider>, String> {
+    if !configured.is_empty() {
+        return Ok(configured.to_vec());
+    }
+    match std::env::var("RAS_ORT_PROVIDERS") {
+        Ok(v) if !v.trim().is_empty() => v
+            .split(',')
+            .map(|p| p.parse::<Provider>())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| format!("env RAS_ORT_PROVIDERS={v:?}: {e}")),
+        _ => Ok(vec![Provider::Cpu]),
+    }
+}
+
+/// Registers `p` on `b`. CPU needs no registration (ORT always has it, and places there what
+/// another provider cannot run).
+fn register(b: &mut SessionBuilder, p: Provider) -> Result<(), String> {
+    match p {
+        Provider::Cpu => Ok(()),
+        Provider::Cuda(d) => register_one(b, p, ort::ep::CUDA::default().with_device_id(d)),
+        Provider::TensorRt(d) => register_one(b, p, ort::ep::TensorRT::default().with_device_id(d)),
+    }
+}
+
+fn register_one<E: ExecutionProvider>(
+    b: &mut SessionBuilder,
+    p: Provider,
+    ep: E,
+) -> Result<(), String> {
+    let dylib = ENV
+        .get()
+        .and_then(|r| r.as_ref().ok())
+        .map(|(path, _)| path.display().to_string())
+        .unwrap_or_default();
+    match E::is_available() {
+        Ok(true) => {}
+        Ok(false) => {
+            return Err(format!(
+                "the ONNX Runtime library {dylib} was built without {} (the onnxruntime-gpu \
+                 wheel's capi/libonnxruntime.so.* has it)",
+                p.ort_name()
+            ))
+        }
+        Err(e) => return Err(format!("cannot list ONNX Runtime's providers: {e}")),
+    }
+    ep.register(b).map_err(|e| {
+        format!("registration failed (are the CUDA / cuDNN libraries it needs on the library path?): {e}")
+    })
+}
+
 /// An output tensor copied out of ORT, converted to f32 (bool/int outputs become numbers).
 #[derive(Clone, Debug)]
 pub struct OutTensor {
@@ -125,6 +262,8 @@ pub struct OnnxModel {
     session: Mutex<Session>,
     pub inputs: Vec<(String, ValueType)>,
     pub outputs: Vec<(String, ValueType)>,
+    /// The execution provider the session got (the first usable one of the config's list).
+    pub provider: Provider,
 }
 
 impl std::fmt::Debug for OnnxModel {
@@ -137,12 +276,14 @@ impl std::fmt::Debug for OnnxModel {
 }
 
 impl OnnxModel {
-    /// Loads `file`; `threads` = 0 leaves ORT's default intra-op thread count.
+    /// Loads `file`; `threads` = 0 leaves ORT's default intra-op thread count; `providers` are
+    /// tried in order (empty: see [`effective_providers`]).
     pub fn load(
         backend: &str,
         file: &Path,
         ort_dylib: Option<&Path>,
         threads: usize,
+        providers: &[Provider],
     ) -> Result<Self, BackendError> {
         let err = |message: String| BackendError::Model {
             backend: backend.into(),
@@ -153,15 +294,49 @@ impl OnnxModel {
             return Err(err("model file does not exist".into()));
         }
         let env = environment(ort_dylib).map_err(&err)?;
-        let mut b = Session::builder(env).map_err(|e| err(format!("session builder: {e}")))?;
-        if threads > 0 {
-            b = b
-                .with_intra_threads(threads)
-                .map_err(|e| err(format!("threads: {e}")))?;
+        let list = effective_providers(providers).map_err(&err)?;
+        // One whole session build per provider: some failures (a device index that does not
+        // exist, a CUDA library that does not load) only surface when the session is created.
+        let mut failed: Vec<String> = Vec::new();
+        let mut built = None;
+        for &p in &list {
+            let mut b = Session::builder(env).map_err(|e| err(format!("session builder: {e}")))?;
+            if threads > 0 {
+                b = b
+                    .with_intra_threads(threads)
+                    .map_err(|e| err(format!("threads: {e}")))?;
+            }
+            if let Err(e) = register(&mut b, p) {
+                failed.push(format!("{p}: {e}"));
+                continue;
+            }
+            match b.commit_from_file(file) {
+                Ok(s) => {
+                    built = Some((s, p));
+                    break;
+                }
+                Err(e) if p == Provider::Cpu => {
+                    return Err(err(format!("ONNX Runtime cannot load it: {e}")))
+                }
+                Err(e) => failed.push(format!("{p}: ONNX Runtime cannot load it there: {e}")),
+            }
         }
-        let session = b
-            .commit_from_file(file)
-            .map_err(|e| err(format!("ONNX Runtime cannot load it: {e}")))?;
+        let Some((session, provider)) = built else {
+            return Err(err(format!(
+                "no execution provider in {:?} could be used ({}); add `cpu` to `providers` to \
+                 fall back",
+                list.iter().map(|p| p.to_string()).collect::<Vec<_>>(),
+                failed.join("; ")
+            )));
+        };
+        if !failed.is_empty() {
+            tracing::warn!(
+                backend,
+                file = %file.display(),
+                "execution provider {provider} used instead of: {}",
+                failed.join("; ")
+            );
+        }
         let inputs = session
             .inputs()
             .iter()
@@ -178,6 +353,7 @@ impl OnnxModel {
             session: Mutex::new(session),
             inputs,
             outputs,
+            provider,
         })
     }
 

@@ -58,7 +58,7 @@ pub struct LpipsOnnx {
 
 impl LpipsOnnx {
     pub fn new(file: &Path, ort_dylib: Option<&Path>) -> Result<Self, BackendError> {
-        let model = OnnxModel::load(LPIPS, file, ort_dylib, 0)?;
+        let model = OnnxModel::load(LPIPS, file, ort_dylib, 0, &[])?;
         let s = model.expect_input("in0", TensorElementType::Float32, 4, &[(1, 3)])?;
         model.expect_input("in1", TensorElementType::Float32, 4, &[(1, 3)])?;
         model.expect_output("distance", TensorElementType::Float32, &[1, 4])?;
@@ -105,7 +105,7 @@ pub struct MusiqOnnx {
 
 impl MusiqOnnx {
     pub fn new(file: &Path, ort_dylib: Option<&Path>) -> Result<Self, BackendError> {
-        let model = OnnxModel::load(MUSIQ, file, ort_dylib, 0)?;
+        let model = OnnxModel::load(MUSIQ, file, ort_dylib, 0, &[])?;
         let s = model.expect_input("image", TensorElementType::Float32, 4, &[(1, 3)])?;
         model.expect_output("score", TensorElementType::Float32, &[1, 2])?;
         Ok(MusiqOnnx {

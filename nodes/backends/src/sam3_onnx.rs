@@ -43,7 +43,9 @@ use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
 use crate::clip_tokenizer::ClipTokenizer;
-use crate::ort_runtime::{f32_input, i64_input, take, u8_input, OnnxModel, OutTensor};
+use crate::ort_runtime::{
+    default_providers, f32_input, i64_input, take, u8_input, OnnxModel, OutTensor, Provider,
+};
 use crate::{image_util, BackendError, Detection, Segmenter};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -61,6 +63,9 @@ pub struct Sam3OnnxConfig {
     pub image_size: u32,
     pub score_threshold: f32,
     pub threads: usize,
+    /// Execution providers, tried in order (`cpu`, `cuda`, `cuda:N`, `tensorrt`); unset:
+    /// env `RAS_ORT_PROVIDERS`, else `cpu` (see [`crate::ort_runtime`]).
+    pub providers: Vec<Provider>,
 }
 
 impl Default for Sam3OnnxConfig {
@@ -75,6 +80,7 @@ impl Default for Sam3OnnxConfig {
             image_size: 1008,
             score_threshold: 0.5,
             threads: 0,
+            providers: default_providers(),
         }
     }
 }
@@ -222,7 +228,15 @@ fn shape_of(vt: &ValueType) -> Vec<i64> {
 impl Sam3Onnx {
     pub fn new(cfg: Sam3OnnxConfig) -> Result<Self, BackendError> {
         let [ip, lp, dp] = model_files(&cfg)?;
-        let load = |f: &Path| OnnxModel::load(NAME, f, cfg.ort_dylib.as_deref(), cfg.threads);
+        let load = |f: &Path| {
+            OnnxModel::load(
+                NAME,
+                f,
+                cfg.ort_dylib.as_deref(),
+                cfg.threads,
+                &cfg.providers,
+            )
+        };
         let image_encoder = load(&ip)?;
         let language_encoder = load(&lp)?;
         let decoder = load(&dp)?;
@@ -387,13 +401,14 @@ impl Sam3Onnx {
             Outputs::Pred { .. } => "pred_boxes/pred_logits/pred_masks",
         };
         format!(
-            "{} + {} + {} ({outs}), input {}x{}, {} text tokens",
+            "{} + {} + {} ({outs}), input {}x{}, {} text tokens, on {}",
             f(&self.image_encoder),
             f(&self.language_encoder),
             f(&self.decoder),
             self.size.1,
             self.size.0,
-            self.context
+            self.context,
+            self.image_encoder.provider
         )
     }
 

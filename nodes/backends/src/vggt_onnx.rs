@@ -30,7 +30,7 @@ use ort::value::TensorElementType;
 use ras_scene::{Camera, FloatMap, Image, Intrinsics, Sim3};
 use serde::{Deserialize, Serialize};
 
-use crate::ort_runtime::{f32_input, take, OnnxModel, OutTensor};
+use crate::ort_runtime::{default_providers, f32_input, take, OnnxModel, OutTensor, Provider};
 use crate::{image_util, BackendError, GeometryBackend, GeometryEstimate};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -47,6 +47,9 @@ pub struct VggtOnnxConfig {
     pub overlap: usize,
     /// ORT intra-op threads (0 = ORT default).
     pub threads: usize,
+    /// Execution providers, tried in order (`cpu`, `cuda`, `cuda:N`, `tensorrt`); unset:
+    /// env `RAS_ORT_PROVIDERS`, else `cpu` (see [`crate::ort_runtime`]).
+    pub providers: Vec<Provider>,
 }
 
 impl Default for VggtOnnxConfig {
@@ -58,6 +61,7 @@ impl Default for VggtOnnxConfig {
             max_frames: 32,
             overlap: 4,
             threads: 0,
+            providers: default_providers(),
         }
     }
 }
@@ -86,7 +90,13 @@ const NAME: &str = "vggt-onnx";
 
 impl VggtOnnx {
     pub fn new(cfg: VggtOnnxConfig) -> Result<Self, BackendError> {
-        let model = OnnxModel::load(NAME, &cfg.model, cfg.ort_dylib.as_deref(), cfg.threads)?;
+        let model = OnnxModel::load(
+            NAME,
+            &cfg.model,
+            cfg.ort_dylib.as_deref(),
+            cfg.threads,
+            &cfg.providers,
+        )?;
         let shape = model.expect_input("images", TensorElementType::Float32, 4, &[(1, 3)])?;
         let explicit = model.has_output("extrinsics") && model.has_output("intrinsics");
         let pose_enc = ["pose_enc", "pose_encoding"]
@@ -120,14 +130,15 @@ impl VggtOnnx {
     /// What was loaded, for `ras models check`.
     pub fn summary(&self) -> String {
         format!(
-            "{}: {}, cameras from {}",
+            "{}: {}, cameras from {}, on {}",
             self.model
                 .file
                 .file_name()
                 .unwrap_or_default()
                 .to_string_lossy(),
             self.model.describe_input("images"),
-            self.pose_enc.unwrap_or("extrinsics + intrinsics")
+            self.pose_enc.unwrap_or("extrinsics + intrinsics"),
+            self.model.provider
         )
     }
 

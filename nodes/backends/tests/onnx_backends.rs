@@ -188,6 +188,64 @@ fn missing_file_and_wrong_names_are_clear_errors() {
     );
 }
 
+#[test]
+fn execution_providers_are_tried_in_order_and_a_missing_one_is_named() {
+    use ort::ep::ExecutionProvider;
+    use ras_backends::ort_runtime::effective_providers;
+    use ras_backends::ort_runtime::Provider;
+    // Unset: env RAS_ORT_PROVIDERS, else cpu (the device run sets it to run this file on CUDA).
+    let default = effective_providers(&[]).unwrap()[0];
+    let v = vggt("vggt_extrinsics.onnx", |_| {}).unwrap();
+    assert!(
+        v.summary().ends_with(&format!("on {default}")),
+        "{}",
+        v.summary()
+    );
+    // A later entry takes over from one this runtime lacks, and the summary says which ran.
+    let v = vggt("vggt_extrinsics.onnx", |c| {
+        c.providers = vec![Provider::Cuda(1), Provider::Cpu];
+    })
+    .unwrap();
+    let cuda_here = ort::ep::CUDA::is_available().unwrap();
+    if !cuda_here {
+        assert!(v.summary().ends_with("on cpu"), "{}", v.summary());
+        // Without a fallback, the error names the backend, the file, the provider and the fix.
+        let e = vggt("vggt_extrinsics.onnx", |c| {
+            c.providers = vec![Provider::Cuda(0)]
+        })
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(
+            e.contains("vggt-onnx")
+                && e.contains("vggt_extrinsics.onnx")
+                && e.contains("cuda:0")
+                && e.contains("CUDAExecutionProvider")
+                && e.contains("onnxruntime-gpu")
+                && e.contains("add `cpu`"),
+            "{e}"
+        );
+    }
+    // The config spelling, as YAML writes it.
+    let cfg: VggtOnnxConfig =
+        serde_json::from_str(r#"{"providers": ["cuda:1", "TensorRT", "cpu"]}"#).unwrap();
+    assert_eq!(
+        cfg.providers,
+        vec![Provider::Cuda(1), Provider::TensorRt(0), Provider::Cpu]
+    );
+    let e = serde_json::from_str::<VggtOnnxConfig>(r#"{"providers": ["gpu"]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("unknown execution provider `gpu`") && e.contains("cuda:N"),
+        "{e}"
+    );
+    let e = serde_json::from_str::<VggtOnnxConfig>(r#"{"providers": ["cuda:-1"]}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("index >= 0"), "{e}");
+}
+
 fn texture(w: u32, h: u32) -> Image {
     let mut img = Image::new(w, h, 3);
     let mut s: u64 = 99;
