@@ -8,10 +8,18 @@ use crate::common;
 
 #[derive(Subcommand)]
 pub enum ModelsCmd {
-    /// Load every backend a config names, as the pipeline would: ONNX models are opened and
-    /// their tensor names checked against the contract, servers are sent a small request.
+    /// Load every backend a config names, as the pipeline would: ONNX models are opened on
+    /// their execution provider (each line ends with where it runs: `on cpu`, `on cuda:0`) and
+    /// their tensor names checked against the contract; servers are sent a small request.
     /// Exit code 1 if any backend fails.
+    ///
+    /// Example: ras models check --config configs/real-models.yaml
+    ///
+    /// A GPU needs ONNX Runtime's GPU build: point ORT_DYLIB_PATH at the onnxruntime-gpu
+    /// wheel's capi/libonnxruntime.so.* and set `providers: [cuda, cpu]` on the backend (or
+    /// RAS_ORT_PROVIDERS=cuda,cpu).
     Check {
+        /// Backends config; relative model paths resolve against its folder.
         #[arg(long)]
         config: PathBuf,
     },
