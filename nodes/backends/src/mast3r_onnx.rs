@@ -30,7 +30,7 @@ use ort::value::TensorElementType;
 use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
-use crate::ort_runtime::{default_providers, f32_input, i64_input, take, OnnxModel, Provider};
+use crate::ort_runtime::{f32_input, i64_input, take, OnnxModel, Provider};
 use crate::{image_util, BackendError, Matcher, PixelMatch};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -62,7 +62,7 @@ impl Default for Mast3rOnnxConfig {
             border_px: 3.0,
             max_rounds: 10,
             threads: 0,
-            providers: default_providers(),
+            providers: Vec::new(),
         }
     }
 }

@@ -10,9 +10,10 @@
 //!
 //! Execution providers: each ONNX backend's config has `providers`, tried in order. Unset, they
 //! come from env `RAS_ORT_PROVIDERS` (comma-separated, e.g. `cuda,cpu`: one switch for every
-//! backend when moving between a laptop and a GPU server), else `cpu`. `cuda` / `cuda:N` and `tensorrt` / `tensorrt:N` need a libonnxruntime built with them
-//! (the PyPI wheel `onnxruntime-gpu`: point `ORT_DYLIB_PATH` or `ort_dylib` at its
-//! `capi/libonnxruntime.so.*`) and the CUDA libraries it links. A provider that cannot be used is
+//! backend when moving between a laptop and a GPU server), else `cpu`. `cuda` / `cuda:N` and
+//! `tensorrt` / `tensorrt:N` need a libonnxruntime built with them (the PyPI wheel
+//! `onnxruntime-gpu`: point `ORT_DYLIB_PATH` or `ort_dylib` at its `capi/libonnxruntime.so.*`)
+//! and the CUDA libraries it links. A provider that cannot be used is
 //! an error naming the backend, the file and the reason, unless a later entry (e.g. `cpu`) takes
 //! over, which is logged: a silent fallback would make a GPU run quietly 100x slower.
 //! [`OnnxModel::provider`] says which one a session got (`ras models check` prints it).
@@ -133,17 +134,6 @@ pub enum Provider {
     TensorRt(i32),
 }
 
-impl Provider {
-    /// ONNX Runtime's own name, as `GetAvailableProviders` lists it.
-    pub fn ort_name(self) -> &'static str {
-        match self {
-            Provider::Cpu => "CPUExecutionProvider",
-            Provider::Cuda(_) => ort::ep::CUDA::NAME,
-            Provider::TensorRt(_) => ort::ep::TensorRT::NAME,
-        }
-    }
-}
-
 impl std::fmt::Display for Provider {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -157,17 +147,22 @@ impl std::fmt::Display for Provider {
 impl std::str::FromStr for Provider {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let (kind, dev) =
-            match s.split_once(':') {
-                Some((k, d)) => {
-                    let d = d.trim().parse::<i32>().ok().filter(|d| *d >= 0).ok_or_else(|| {
+        let (kind, dev) = match s.split_once(':') {
+            Some((k, d)) => {
+                let bad = || {
                     format!("execution provider `{s}`: the device after `:` must be an index >= 0")
-                })?;
-                    (k.trim(), Some(d))
-                }
-                None => (s.trim(), None),
-            };
-        match (kind.to_ascii_lowercase().as_str(), dev) {
+                };
+                let d = d
+                    .trim()
+                    .parse::<i32>()
+                    .ok()
+                    .filter(|d| *d >= 0)
+                    .ok_or_else(bad)?;
+                (k, Some(d))
+            }
+            None => (s, None),
+        };
+        match (kind.trim().to_ascii_lowercase().as_str(), dev) {
             ("cpu", None) => Ok(Provider::Cpu),
             ("cuda", d) => Ok(Provider::Cuda(d.unwrap_or(0))),
             ("tensorrt" | "trt", d) => Ok(Provider::TensorRt(d.unwrap_or(0))),
@@ -191,11 +186,6 @@ impl From<Provider> for String {
     }
 }
 
-/// The default `providers` list of the ONNX backends' configs: empty, i.e. [`effective_providers`].
-pub fn default_providers() -> Vec<Provider> {
-    Vec::new()
-}
-
 /// What a `providers` list means: itself, or when empty env `RAS_ORT_PROVIDERS`, else `[cpu]`.
 pub fn effective_providers(configured: &[Provider]) -> Result<Vec<Provider>, String> {
     if !configured.is_empty() {
@@ -216,29 +206,25 @@ pub fn effective_providers(configured: &[Provider]) -> Result<Vec<Provider>, Str
 fn register(b: &mut SessionBuilder, p: Provider) -> Result<(), String> {
     match p {
         Provider::Cpu => Ok(()),
-        Provider::Cuda(d) => register_one(b, p, ort::ep::CUDA::default().with_device_id(d)),
-        Provider::TensorRt(d) => register_one(b, p, ort::ep::TensorRT::default().with_device_id(d)),
+        Provider::Cuda(d) => register_one(b, ort::ep::CUDA::default().with_device_id(d)),
+        Provider::TensorRt(d) => register_one(b, ort::ep::TensorRT::default().with_device_id(d)),
     }
 }
 
-fn register_one<E: ExecutionProvider>(
-    b: &mut SessionBuilder,
-    p: Provider,
-    ep: E,
-) -> Result<(), String> {
-    let dylib = ENV
-        .get()
-        .and_then(|r| r.as_ref().ok())
-        .map(|(path, _)| path.display().to_string())
-        .unwrap_or_default();
+fn register_one<E: ExecutionProvider>(b: &mut SessionBuilder, ep: E) -> Result<(), String> {
     match E::is_available() {
         Ok(true) => {}
         Ok(false) => {
+            let dylib = ENV
+                .get()
+                .and_then(|r| r.as_ref().ok())
+                .map(|(path, _)| path.display().to_string())
+                .unwrap_or_default();
             return Err(format!(
                 "the ONNX Runtime library {dylib} was built without {} (the onnxruntime-gpu \
                  wheel's capi/libonnxruntime.so.* has it)",
-                p.ort_name()
-            ))
+                E::NAME
+            ));
         }
         Err(e) => return Err(format!("cannot list ONNX Runtime's providers: {e}")),
     }

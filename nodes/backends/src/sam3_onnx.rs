@@ -43,9 +43,7 @@ use ras_scene::{Image, Mask};
 use serde::{Deserialize, Serialize};
 
 use crate::clip_tokenizer::ClipTokenizer;
-use crate::ort_runtime::{
-    default_providers, f32_input, i64_input, take, u8_input, OnnxModel, OutTensor, Provider,
-};
+use crate::ort_runtime::{f32_input, i64_input, take, u8_input, OnnxModel, OutTensor, Provider};
 use crate::{image_util, BackendError, Detection, Segmenter};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -80,7 +78,7 @@ impl Default for Sam3OnnxConfig {
             image_size: 1008,
             score_threshold: 0.5,
             threads: 0,
-            providers: default_providers(),
+            providers: Vec::new(),
         }
     }
 }

@@ -30,7 +30,7 @@ use ort::value::TensorElementType;
 use ras_scene::{Camera, FloatMap, Image, Intrinsics, Sim3};
 use serde::{Deserialize, Serialize};
 
-use crate::ort_runtime::{default_providers, f32_input, take, OnnxModel, OutTensor, Provider};
+use crate::ort_runtime::{f32_input, take, OnnxModel, OutTensor, Provider};
 use crate::{image_util, BackendError, GeometryBackend, GeometryEstimate};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -61,7 +61,7 @@ impl Default for VggtOnnxConfig {
             max_frames: 32,
             overlap: 4,
             threads: 0,
-            providers: default_providers(),
+            providers: Vec::new(),
         }
     }
 }

@@ -18,12 +18,21 @@
 //! pair + `reference.json`), plus the ONNX export of the same weights as `vggt.onnx` /
 //! `mast3r.onnx`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use ras_backends::clip_tokenizer::ClipTokenizer;
 
 fn env_path(var: &str) -> PathBuf {
     PathBuf::from(std::env::var_os(var).unwrap_or_else(|| panic!("set {var} (see module docs)")))
+}
+
+/// `dir/reference.json`, as the recorder scripts write it.
+fn reference(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap()).unwrap()
+}
+
+fn png(path: &Path) -> ras_scene::Image {
+    ras_backends::image_util::decode_png(&std::fs::read(path).unwrap()).unwrap()
 }
 
 /// Ids from the `sam3` package's own `SimpleTokenizer` (sam3 0.1.4, context length 32) on CLIP's
@@ -65,9 +74,7 @@ fn clip_merges_file_gives_the_sam3_tokenizer_ids() {
 fn sam3_real_export_matches_the_python_reference() {
     use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
     let dir = env_path("RAS_SAM3_EXPORT_DIR");
-    let reference: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
-            .unwrap();
+    let reference = reference(&dir);
     let s = Sam3Onnx::new(Sam3OnnxConfig {
         dir: dir.clone(),
         tokenizer: Some(env_path("RAS_CLIP_BPE")),
@@ -90,12 +97,11 @@ fn sam3_real_export_matches_the_python_reference() {
 /// with `reference` (ONNX Runtime's outputs from Python on the same files).
 fn matches_reference(
     s: &ras_backends::sam3_onnx::Sam3Onnx,
-    dir: &std::path::Path,
+    dir: &Path,
     reference: &serde_json::Value,
 ) {
     use ras_backends::Segmenter;
-    let img = ras_backends::image_util::decode_png(&std::fs::read(dir.join("test.png")).unwrap())
-        .unwrap();
+    let img = png(&dir.join("test.png"));
     let start = std::time::Instant::now();
     let dets = s.segment(&img, &["chair".into()]).unwrap();
     eprintln!(
@@ -135,9 +141,7 @@ fn json_f64s(v: &serde_json::Value) -> Vec<f64> {
 fn sam3_transformers_export_matches_the_python_reference() {
     use ras_backends::sam3_onnx::{Sam3Onnx, Sam3OnnxConfig};
     let dir = env_path("RAS_SAM3_HF_EXPORT_DIR");
-    let reference: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
-            .unwrap();
+    let reference = reference(&dir);
     let s = Sam3Onnx::new(Sam3OnnxConfig {
         dir: dir.clone(),
         score_threshold: 0.0,
@@ -173,13 +177,8 @@ fn mast3r_real_export_matches_mast3rs_own_matcher() {
     use ras_backends::mast3r_onnx::{Mast3rOnnx, Mast3rOnnxConfig};
     use ras_backends::Matcher;
     let dir = env_path("RAS_MAST3R_EXPORT_DIR");
-    let reference: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
-            .unwrap();
-    let load = |key: &str| {
-        let p = dir.join(reference[key].as_str().unwrap());
-        ras_backends::image_util::decode_png(&std::fs::read(p).unwrap()).unwrap()
-    };
+    let reference = reference(&dir);
+    let load = |key: &str| png(&dir.join(reference[key].as_str().unwrap()));
     let (a, b) = (load("image_a"), load("image_b"));
     let start = std::time::Instant::now();
     let m = Mast3rOnnx::new(Mast3rOnnxConfig {
@@ -244,17 +243,12 @@ fn vggt_real_export_matches_vggts_own_code() {
     use ras_backends::vggt_onnx::{VggtOnnx, VggtOnnxConfig};
     use ras_backends::GeometryBackend;
     let dir = env_path("RAS_VGGT_EXPORT_DIR");
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
-            .unwrap();
+    let r = reference(&dir);
     let frames: Vec<_> = r["frames"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|f| {
-            let p = dir.join("frames").join(f.as_str().unwrap());
-            ras_backends::image_util::decode_png(&std::fs::read(p).unwrap()).unwrap()
-        })
+        .map(|f| png(&dir.join("frames").join(f.as_str().unwrap())))
         .collect();
     let start = std::time::Instant::now();
     let v = VggtOnnx::new(VggtOnnxConfig {

@@ -284,8 +284,12 @@ struct BufferJ {
     byte_length: usize,
 }
 
-const FLOAT: u32 = 5126;
+const BYTE: u32 = 5120;
+const UNSIGNED_BYTE: u32 = 5121;
+const SHORT: u32 = 5122;
+const UNSIGNED_SHORT: u32 = 5123;
 const UNSIGNED_INT: u32 = 5125;
+const FLOAT: u32 = 5126;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const GLB_MAGIC: u32 = 0x4654_6C67;
@@ -616,8 +620,8 @@ fn read_accessor(root: &Root, bin: &[u8], acc: usize) -> Result<(usize, Vec<f32>
         }
     };
     let size = match a.component_type {
-        5120 | 5121 => 1,
-        5122 | 5123 => 2,
+        BYTE | UNSIGNED_BYTE => 1,
+        SHORT | UNSIGNED_SHORT => 2,
         UNSIGNED_INT | FLOAT => 4,
         c => {
             return Err(GltfError::Format(format!(
@@ -641,14 +645,14 @@ fn read_accessor(root: &Root, bin: &[u8], acc: usize) -> Result<(usize, Vec<f32>
     let comp = |c: &[u8]| -> f32 {
         match (ty, norm) {
             (FLOAT, _) => f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
-            (5121, true) => c[0] as f32 / 255.0,
-            (5123, true) => u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0,
-            (5120, true) => (c[0] as i8 as f32 / 127.0).max(-1.0),
-            (5122, true) => (i16::from_le_bytes([c[0], c[1]]) as f32 / 32767.0).max(-1.0),
-            (5121, false) => c[0] as f32,
-            (5123, false) => u16::from_le_bytes([c[0], c[1]]) as f32,
-            (5120, false) => c[0] as i8 as f32,
-            (5122, false) => i16::from_le_bytes([c[0], c[1]]) as f32,
+            (UNSIGNED_BYTE, true) => c[0] as f32 / 255.0,
+            (UNSIGNED_SHORT, true) => u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0,
+            (BYTE, true) => (c[0] as i8 as f32 / 127.0).max(-1.0),
+            (SHORT, true) => (i16::from_le_bytes([c[0], c[1]]) as f32 / 32767.0).max(-1.0),
+            (UNSIGNED_BYTE, false) => c[0] as f32,
+            (UNSIGNED_SHORT, false) => u16::from_le_bytes([c[0], c[1]]) as f32,
+            (BYTE, false) => c[0] as i8 as f32,
+            (SHORT, false) => i16::from_le_bytes([c[0], c[1]]) as f32,
             _ => u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32,
         }
     };
@@ -670,8 +674,8 @@ fn read_indices(root: &Root, bin: &[u8], acc: usize) -> Result<Vec<u32>, GltfErr
         .get(acc)
         .ok_or_else(|| GltfError::Format(format!("accessor {acc} missing")))?;
     let size = match a.component_type {
-        5121 => 1,
-        5123 => 2,
+        UNSIGNED_BYTE => 1,
+        UNSIGNED_SHORT => 2,
         UNSIGNED_INT => 4,
         c => {
             return Err(GltfError::Format(format!(
