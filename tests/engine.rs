@@ -380,3 +380,36 @@ fn map_elements_are_cached_individually() {
     assert_eq!(s["each/twice#5"], NodeStatus::Computed);
     assert_eq!(r.outputs["total"].as_scalar(), Some(24.0));
 }
+
+#[test]
+fn degraded_outputs_are_used_but_not_cached() {
+    // `fb` falls back when its input is 4; `after` reads it. The run uses the fallback answer
+    // and says so; the next run asks again instead of serving the fallback from the cache.
+    const SRC: &str = "version: 1\nparams: { v: 4 }\nnodes:\n  a: { type: debug.constant, params: { value: $v } }\n  fb: { type: debug.fallback, inputs: { x: a.out }, params: { value: 4 } }\n  after: { type: debug.add, inputs: { a: fb.out, b: fb.out } }\noutputs: { r: after.out }\n";
+    let h = Harness::new();
+    let first = h.run(SRC, &[]);
+    assert_eq!(first.report.status, RunStatus::Degraded);
+    assert_eq!(first.outputs["r"].as_scalar(), Some(8.0));
+    let s = statuses(&first);
+    assert_eq!(s["fb"], NodeStatus::Degraded);
+    let fb = first.report.nodes.iter().find(|n| n.id == "fb").unwrap();
+    assert!(
+        fb.error.as_deref().unwrap_or("").contains("fallback"),
+        "{fb:?}"
+    );
+    let second = h.run(SRC, &[]);
+    let s = statuses(&second);
+    assert_eq!(s["a"], NodeStatus::Cached);
+    assert_eq!(
+        s["fb"],
+        NodeStatus::Degraded,
+        "a degraded result was served from cache"
+    );
+    // Its output did not change, so what reads it is a normal hit (early cutoff still works).
+    assert_eq!(s["after"], NodeStatus::Cached);
+    // Once the fallback is no longer needed, the real result is cached like any other.
+    let third = h.run(SRC, &[("v", serde_json::json!(5))]);
+    assert_eq!(third.report.status, RunStatus::Ok);
+    let fourth = h.run(SRC, &[("v", serde_json::json!(5))]);
+    assert!(statuses(&fourth).values().all(|s| *s == NodeStatus::Cached));
+}

@@ -228,3 +228,92 @@ fn all_errors_are_reported_at_once() {
     let errs = check("version: 1\nnodes:\n  a: { type: nope.a }\n  b: { type: nope.b }\n  c: { type: debug.add }\n").unwrap_err();
     assert_eq!(errs.0.len(), 4, "{errs}");
 }
+
+#[test]
+fn duplicate_param_keys_are_errors() {
+    let errs = check(
+        "version: 1\nnodes:\n  r:\n    type: debug.range\n    params:\n      n: 3\n      n: 4\n",
+    )
+    .unwrap_err();
+    let e = errs
+        .0
+        .iter()
+        .find(|e| matches!(&e.kind, ErrorKind::DuplicateKey { key } if key == "params.n"))
+        .unwrap_or_else(|| panic!("duplicate param reported: {errs}"));
+    assert_eq!((e.node.as_deref(), e.line), (Some("r"), Some(7)));
+    // Flow style and graph-level params too.
+    let errs = check("version: 1\nparams: { k: 1, k: 2 }\nnodes:\n  r: { type: debug.range, params: { n: 1, n: 2 } }\n").unwrap_err();
+    assert_eq!(
+        errs.0
+            .iter()
+            .filter(|e| matches!(e.kind, ErrorKind::DuplicateKey { .. }))
+            .count(),
+        2,
+        "{errs}"
+    );
+}
+
+/// Hostile input costs milliseconds: before the limits, 80 KB of nested `{a: ` took 296 s and
+/// 11 GB, and 200 KB of `[` took 94 s. (The bound is 1000x the measured time; it only catches
+/// a return to super-linear behaviour.)
+#[test]
+fn deep_and_oversized_graphs_are_refused_before_parsing() {
+    let cases = [
+        (
+            "nested flow maps",
+            format!("version: 1\nnodes: {}", "{a: ".repeat(20_000)),
+        ),
+        (
+            "nested flow lists",
+            format!("version: 1\nnodes: {}", "[".repeat(200_000)),
+        ),
+        (
+            "nested block maps",
+            (0..200).fold("version: 1\nnodes:\n".to_string(), |s, d| {
+                s + &" ".repeat(2 * d + 2) + "a:\n"
+            }),
+        ),
+        (
+            "oversized",
+            format!(
+                "version: 1\nnodes:\n{}",
+                "  # padding padding padding padding padding padding padding\n".repeat(80_000)
+            ),
+        ),
+    ];
+    for (what, src) in cases {
+        let t = std::time::Instant::now();
+        let errs = check(&src).expect_err(what);
+        let elapsed = t.elapsed();
+        assert!(
+            matches!(errs.0[0].kind, ErrorKind::TooLarge(_)),
+            "{what}: {errs}"
+        );
+        assert!(elapsed.as_secs_f64() < 1.0, "{what}: took {elapsed:?}");
+    }
+    // Files are refused by size before they are read.
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.yaml");
+    std::fs::write(&big, vec![b'#'; 5 << 20]).unwrap();
+    let reg = ras_nodes::builtin_registry();
+    let errs = ras_engine::graph::load_graph(&big, &reg, &Overrides::default()).unwrap_err();
+    assert!(errs.to_string().contains("limited to 4 MiB"), "{errs}");
+    assert!(errs.to_string().contains("big.yaml"), "{errs}");
+}
+
+#[test]
+fn a_normal_graph_is_within_the_limits() {
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../graphs/replicate.yaml"
+    ))
+    .unwrap();
+    let reg = ras_nodes::builtin_registry();
+    load_graph_str(
+        &src,
+        Path::new("graphs/replicate.yaml"),
+        &reg,
+        &Overrides::default(),
+    )
+    .expect("the shipped pipeline loads");
+}

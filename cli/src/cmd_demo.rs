@@ -14,7 +14,8 @@ ground truth and add the errors real models make (they are simulations, document
 
 OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (prediction | ground truth)
 run.json and report.json (the C3DR metrics against the scene's ground truth, schema
-ras.eval/1); the scene itself is written to OUT/input-scene.";
+ras.eval/1). The scene itself is written beside OUT, to OUT-scene (for example out/demo-scene),
+because an output folder never holds its own input: OUT is replaced whole by each run.";
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -32,6 +33,15 @@ pub struct DemoArgs {
     pub root: Option<PathBuf>,
     #[arg(long, short = 'q')]
     pub quiet: bool,
+}
+
+/// `out/demo` -> `out/demo-scene`: the generated input lives next to the output, not in it.
+pub fn scene_beside(out: &Path) -> PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "demo".into());
+    out.with_file_name(format!("{name}-scene"))
 }
 
 fn find_root(start: &Path) -> Option<PathBuf> {
@@ -65,11 +75,10 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
         None => find_root(&std::env::current_dir()?)
             .context("cannot find graphs/replicate.yaml above the current folder; pass --root")?,
     };
-    std::fs::create_dir_all(&a.out)?;
     let scene = match a.scene.clone() {
         Some(s) => s,
         None => {
-            let s = a.out.join("input-scene");
+            let s = scene_beside(&a.out);
             if !s.join("gt/scene.json").exists() {
                 let args = cmd_synth::SynthArgs {
                     seed: a.seed,
@@ -96,6 +105,9 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
         a.quiet,
     ))?;
     t.pipeline = t0.elapsed().as_secs_f64() - t.synth;
+    if code != ExitCode::SUCCESS {
+        return Ok((code, t));
+    }
     // The C3DR metrics of this run against the scene's ground truth.
     let report = ras_eval::evaluate(&a.out, &scene, &ras_eval::EvalOptions::default())
         .context("evaluating the demo reconstruction")?;
@@ -108,8 +120,10 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
             ras_eval::markdown_table(&[("replicate".to_string(), report)])
         );
         eprintln!(
-            "wrote {}/{{scene.glb, scene.json, objects/, previews/, report.json, run.json}}",
-            a.out.display()
+            "wrote {}/{{scene.glb, scene.json, objects/, previews/, report.json, run.json}} \
+             (input scene: {})",
+            a.out.display(),
+            scene.display()
         );
     }
     Ok((code, t))

@@ -65,7 +65,36 @@ pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The report may sit inside the prediction folder (`--out PRED/report.json`), but it must not
+/// replace the ground truth, the prediction folder itself, or a file the evaluation reads.
+fn refuse_inputs_as_report(a: &EvalArgs) -> Result<()> {
+    crate::output::refuse_overlap(&a.out, std::slice::from_ref(&a.gt), "--out")?;
+    let out = crate::output::absolute(&a.out);
+    let pred = crate::output::absolute(&a.pred);
+    let read_by_eval = out == pred
+        || pred.starts_with(&out)
+        || out
+            .strip_prefix(&pred)
+            .map(|rel| {
+                rel.starts_with("objects")
+                    || rel == Path::new("scene.json")
+                    || rel == Path::new("scene.glb")
+                    || rel == Path::new("run.json")
+            })
+            .unwrap_or(false);
+    if read_by_eval {
+        anyhow::bail!(
+            "--out {}: refusing to write the report over the prediction {} (it would replace what              is evaluated); use for example --out {}/report.json",
+            a.out.display(),
+            a.pred.display(),
+            a.pred.display()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
+    refuse_inputs_as_report(&a)?;
     let r = evaluate(&a.pred, &a.gt, &options(&a.metrics))
         .with_context(|| format!("evaluating {} against {}", a.pred.display(), a.gt.display()))?;
     write_report(&r, &a.out)?;

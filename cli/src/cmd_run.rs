@@ -8,10 +8,11 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use ras_engine::cache::Cache;
-use ras_engine::exec::{path_input, Executor, RunOptions};
+use ras_engine::exec::{path_input, path_of, Executor, RunOptions};
 use ras_engine::report::RunStatus;
 use ras_engine::{PortType, Value};
 
+use crate::output::{self, OutputDir};
 use crate::{common, PluginArgs};
 
 pub const LONG_ABOUT: &str = "\
@@ -30,7 +31,14 @@ The cache lives in --cache-dir, else RAS_CACHE_DIR, else the user's cache folder
 computes everything and stores nothing. Ctrl-C stops scheduling new nodes and keeps everything
 finished so far: rerun the same command to resume. A second Ctrl-C exits at once.
 
-Exit codes: 0 ok, 1 error before running (bad graph, bad input), 2 some node failed, 130 interrupted.";
+OUT is written as a unit: the run fills a staging folder beside it and swaps it in when done,
+so OUT is always the previous complete output or the new one, never a mix, and holds no stale
+files of an earlier run. OUT may not be, contain or lie inside an input, and an existing OUT
+must be an earlier ras output or empty. A node that falls back (a VLM query that failed) is
+reported as degraded: the run succeeds, but that result is not cached, so a rerun retries it.
+
+Exit codes: 0 ok (also degraded), 1 error before running (bad graph, config or input),
+2 usage error (bad command line), 3 some node failed, 130 interrupted (Ctrl-C or SIGTERM).";
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -59,6 +67,10 @@ pub struct RunArgs {
     /// No progress bar and no summary table.
     #[arg(long, short = 'q')]
     pub quiet: bool,
+    /// Treat damaged input as an error: a video that decodes to fewer frames than its container
+    /// declares fails the run instead of warning (sets `strict` on every io.load_frames node).
+    #[arg(long)]
+    pub strict: bool,
     #[command(flatten)]
     pub plugins: PluginArgs,
 }
@@ -83,6 +95,7 @@ impl RunArgs {
             no_cache: false,
             jobs: None,
             quiet,
+            strict: false,
             plugins: Default::default(),
         }
     }
@@ -98,7 +111,17 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let plan = common::graph(&a.graph, &reg, &ov)?;
     // Exporters record provenance (graph hash, node versions, backends) through their
     // `provenance` param, so it is part of their cache key like any other input.
-    let plan = match provenance_overrides(&plan, &cfg) {
+    let mut extra = provenance_overrides(&plan, &cfg);
+    if a.strict {
+        extra.extend(
+            plan.root
+                .nodes
+                .iter()
+                .filter(|n| matches!(&n.kind, ras_engine::graph::PlanKind::Task { type_name, .. } if type_name == "io.load_frames"))
+                .map(|n| (format!("{}.strict", n.id), serde_json::json!(true))),
+        );
+    }
+    let plan = match extra {
         extra if extra.is_empty() => plan,
         extra => {
             ov.0.extend(extra);
@@ -106,16 +129,27 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     };
     let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
+    // Everything the run reads is protected from its output, and the output folder is checked
+    // (and staged) before any node runs.
+    let mut read_paths: Vec<PathBuf> = inputs.values().filter_map(path_of).collect();
+    read_paths.push(a.graph.clone());
+    read_paths.extend(a.config.clone());
+    let staged = OutputDir::prepare(&a.out, &read_paths)?;
     let cache = if a.no_cache {
         None
     } else {
-        Some(Arc::new(Cache::open(&Cache::default_dir(
-            a.cache_dir.as_deref(),
-        ))?))
+        let dir = Cache::default_dir(a.cache_dir.as_deref());
+        output::refuse_overlap(
+            &a.out,
+            std::slice::from_ref(&dir),
+            "--out (the cache folder)",
+        )?;
+        let cache = Cache::open(&dir)?;
+        ras_engine::hash::set_digest_memo_dir(Some(dir.join("digests")));
+        Some(Arc::new(cache))
     };
-    let scratch = a.out.join(".scratch");
+    let out_dir = staged.staging().to_path_buf();
+    let scratch = out_dir.join(".scratch");
     let exec = Executor::new(RunOptions {
         config: cfg,
         cache,
@@ -128,25 +162,28 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .worker_threads(2)
         .build()?;
     let result = rt.block_on(async {
-        tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                eprintln!("\ninterrupted: finishing running nodes; everything finished is cached (Ctrl-C again to exit now)");
-                cancel.store(true, Ordering::Relaxed);
-                if tokio::signal::ctrl_c().await.is_ok() {
-                    std::process::exit(130);
-                }
-            }
-        });
+        tokio::spawn(stop_on_signals(cancel));
         exec.run(&plan, inputs).await
     })?;
     let _ = std::fs::remove_dir_all(&scratch);
     for (name, v) in &result.outputs {
-        write_output(&a.out, name, v).with_context(|| format!("writing graph output `{name}`"))?;
+        write_output(&out_dir, name, v)
+            .with_context(|| format!("writing graph output `{name}`"))?;
     }
     result
         .report
-        .write(&a.out.join("run.json"))
+        .write(&out_dir.join("run.json"))
         .context("writing run.json")?;
+    // Only a run that produced its outputs replaces the previous ones: an interrupted or
+    // failed run leaves the last complete output in place (its records are in the cache).
+    if matches!(result.report.status, RunStatus::Ok | RunStatus::Degraded) {
+        staged.commit()?;
+    } else {
+        eprintln!(
+            "{} was left as it was: this run did not finish (rerun the same command to resume)",
+            a.out.display()
+        );
+    }
     if !a.quiet {
         eprint!("{}", result.report.summary_table());
     }
@@ -167,11 +204,62 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             n.error.as_deref().unwrap_or("")
         );
     }
+    for n in result
+        .report
+        .nodes
+        .iter()
+        .filter(|n| n.status == ras_engine::report::NodeStatus::Degraded)
+    {
+        eprintln!(
+            "degraded: node `{}`{}: {} (not cached; the next run tries again)",
+            n.id,
+            n.object
+                .as_ref()
+                .map(|o| format!(" object {o}"))
+                .unwrap_or_default(),
+            n.error.as_deref().unwrap_or("")
+        );
+    }
     Ok(match result.report.status {
-        RunStatus::Ok => ExitCode::SUCCESS,
-        RunStatus::Failed => ExitCode::from(2),
-        RunStatus::Interrupted => ExitCode::from(130),
+        RunStatus::Ok | RunStatus::Degraded => ExitCode::SUCCESS,
+        RunStatus::Failed => ExitCode::from(crate::exit::NODE_FAILED),
+        RunStatus::Interrupted => ExitCode::from(crate::exit::INTERRUPTED),
     })
+}
+
+/// Ctrl-C and SIGTERM (what `kill`, Slurm and container runtimes send) both stop scheduling
+/// and let running nodes finish, so everything finished is cached; a second signal exits now.
+async fn stop_on_signals(cancel: Arc<std::sync::atomic::AtomicBool>) {
+    #[cfg(unix)]
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .map_err(|e| tracing::warn!("cannot listen for SIGTERM: {e}"))
+        .ok();
+    for n in 0.. {
+        #[cfg(unix)]
+        {
+            let sigterm = async {
+                match term.as_mut() {
+                    Some(t) => {
+                        t.recv().await;
+                    }
+                    None => std::future::pending::<()>().await,
+                }
+            };
+            tokio::select! {
+                r = tokio::signal::ctrl_c() => if r.is_err() { return },
+                _ = sigterm => {}
+            }
+        }
+        #[cfg(not(unix))]
+        if tokio::signal::ctrl_c().await.is_err() {
+            return;
+        }
+        if n > 0 {
+            std::process::exit(crate::exit::INTERRUPTED.into());
+        }
+        eprintln!("\ninterrupted: finishing running nodes; everything finished is cached (signal again to exit now)");
+        cancel.store(true, Ordering::Relaxed);
+    }
 }
 
 /// `--set`-style overrides giving every root-level `export.*` node with a `provenance` param
@@ -193,8 +281,10 @@ fn provenance_overrides(
     }
     let mut nodes = BTreeMap::new();
     collect(&plan.root, &mut nodes);
+    // Content only: the graph by its hash and file name, never its path (this enters the
+    // exporters' cache keys, which must not change when the same graph is run from elsewhere).
     let provenance = serde_json::json!({
-        "graph": plan.file.display().to_string(),
+        "graph": plan.file.file_name().map(|n| n.to_string_lossy().into_owned()),
         "graph_hash": plan.graph_hash.to_hex(),
         "ras_version": env!("CARGO_PKG_VERSION"),
         "nodes": nodes,
@@ -219,10 +309,14 @@ pub fn bind_inputs(
             Some((n, v)) if declared.iter().any(|(d, _)| d == n) => (n.to_string(), v.to_string()),
             _ if declared.len() == 1 => (declared[0].0.clone(), arg.clone()),
             _ => {
-                bail!(
+                return Err(crate::exit::usage(format!(
                 "--input `{arg}`: say which graph input it binds, as NAME=VALUE (graph inputs: {})",
-                declared.iter().map(|(n, t)| format!("{n}: {t}")).collect::<Vec<_>>().join(", ")
-            )
+                declared
+                    .iter()
+                    .map(|(n, t)| format!("{n}: {t}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )))
             }
         };
         let ty = &declared
@@ -241,7 +335,9 @@ pub fn bind_inputs(
     }
     for (name, ty) in declared {
         if !out.contains_key(name) {
-            bail!("graph input `{name}` ({ty}) was not given: pass --input {name}=...");
+            return Err(crate::exit::usage(format!(
+                "graph input `{name}` ({ty}) was not given: pass --input {name}=..."
+            )));
         }
     }
     Ok(out)
@@ -265,8 +361,12 @@ pub fn write_atomic(dest: &Path, bytes: &[u8]) -> std::io::Result<()> {
         ".{}.tmp",
         dest.file_name().and_then(|n| n.to_str()).unwrap_or("out")
     ));
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, dest)
+    let r = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, dest));
+    if r.is_err() {
+        // A full disk must not stay full of our half-written files.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
 }
 
 pub fn write_output(out: &Path, name: &str, v: &Value) -> Result<()> {

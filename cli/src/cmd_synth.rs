@@ -25,19 +25,43 @@ pub struct SynthArgs {
     /// Output folder (written atomically: it appears only when complete).
     #[arg(long, short = 'o')]
     pub out: PathBuf,
-    /// Number of frames (default: the preset's).
-    #[arg(long)]
+    /// Number of frames, at least 1 (default: the preset's).
+    #[arg(long, value_parser = at_least_one)]
     pub frames: Option<usize>,
-    #[arg(long, default_value_t = 640)]
+    /// Frame width in pixels (16 to 8192).
+    #[arg(long, default_value_t = 640, value_parser = clap::value_parser!(u32).range(16..=8192))]
     pub width: u32,
-    #[arg(long, default_value_t = 480)]
+    /// Frame height in pixels (16 to 8192).
+    #[arg(long, default_value_t = 480, value_parser = clap::value_parser!(u32).range(16..=8192))]
     pub height: u32,
-    /// Horizontal field of view, degrees.
-    #[arg(long)]
+    /// Horizontal field of view in degrees, strictly between 0 and 180.
+    #[arg(long, value_parser = field_of_view)]
     pub hfov: Option<f64>,
     /// Skip video.mp4 even when ffmpeg is installed.
     #[arg(long)]
     pub no_video: bool,
+}
+
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("a scene needs at least one frame".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A pinhole camera's field of view is strictly between 0° and 180°.
+fn field_of_view(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|e: std::num::ParseFloatError| e.to_string())?;
+    if v > 0.0 && v < 180.0 {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{v} is not a pinhole field of view: use a value strictly between 0 and 180 degrees"
+        ))
+    }
 }
 
 pub fn options(a: &SynthArgs, progress: bool) -> SynthOptions {

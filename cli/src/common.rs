@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use ras_engine::graph::{load_graph, Overrides};
 use ras_engine::params::parse_cli_value;
 use ras_engine::plugin_host::{load_plugin, plugins_from_env};
@@ -41,8 +41,10 @@ pub fn config(path: Option<&Path>) -> Result<Config> {
 pub fn overrides(config: &Config, sets: &[String]) -> Result<Overrides> {
     let mut map: BTreeMap<String, serde_json::Value> = config.set.clone();
     for s in sets {
-        let (k, v) = s.split_once('=').with_context(|| {
-            format!("--set `{s}`: expected KEY=VALUE (for example keyframes.k=30)")
+        let (k, v) = s.split_once('=').ok_or_else(|| {
+            crate::exit::usage(format!(
+                "--set `{s}`: expected KEY=VALUE (for example keyframes.k=30)"
+            ))
         })?;
         map.insert(k.trim().to_string(), parse_cli_value(v.trim()));
     }

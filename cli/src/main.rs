@@ -9,6 +9,8 @@ mod cmd_plugins;
 mod cmd_run;
 mod cmd_synth;
 mod common;
+mod exit;
+mod output;
 
 use std::path::PathBuf;
 
@@ -105,6 +107,8 @@ fn init_tracing(verbose: u8) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        // Colour codes only where a person reads them, not in logs and CI output.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
 }
 
@@ -130,8 +134,8 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::from(1)
+            eprintln!("error: {}", exit::render(&e));
+            std::process::ExitCode::from(exit::code(&e))
         }
     }
 }

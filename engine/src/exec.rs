@@ -48,6 +48,21 @@ impl Resolved {
             hash,
         }
     }
+
+    /// A graph input. A `Path` is known to the cache by its content digest alone: its location
+    /// is how a node finds the bytes, not what they are, so the same video or scene at another
+    /// path (another machine's mount, a copied folder) gives the same keys everywhere below.
+    pub fn graph_input(value: Value) -> Resolved {
+        match (&value.ty, path_digest(&value)) {
+            (PortType::Path, Some(digest)) => Resolved {
+                hash: KeyBuilder::new()
+                    .field("path-content", digest.to_hex().as_bytes())
+                    .finish(),
+                value: Arc::new(value),
+            },
+            _ => Resolved::new(value),
+        }
+    }
 }
 
 /// Why a node produced nothing.
@@ -212,7 +227,7 @@ impl Executor {
         let graph_inputs: Arc<HashMap<String, Resolved>> = Arc::new(
             inputs
                 .into_iter()
-                .map(|(k, v)| (k, Resolved::new(v)))
+                .map(|(k, v)| (k, Resolved::graph_input(v)))
                 .collect(),
         );
         let env = instantiate(&self.inner, &plan.root, None, None, None, &graph_inputs);
@@ -233,6 +248,8 @@ impl Executor {
             RunStatus::Interrupted
         } else if failed {
             RunStatus::Failed
+        } else if records.iter().any(|r| r.status == NodeStatus::Degraded) {
+            RunStatus::Degraded
         } else {
             RunStatus::Ok
         };
@@ -563,7 +580,7 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         Ok(Err(e)) => Err(e.to_string()),
         Err(panic) => Err(format!("panicked: {panic}")),
     };
-    let out = match result {
+    let mut out = match result {
         Ok(o) => o,
         Err(message) => {
             let _e = span.enter();
@@ -588,6 +605,11 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         seconds,
         created_unix: Cache::now_unix(),
     };
+    let degraded = out.degraded.take();
+    if let Some(why) = &degraded {
+        let _e = span.enter();
+        tracing::warn!("degraded (not cached as a good result): {why}");
+    }
     for (port, v) in out.values {
         let bytes = v.encode();
         let hash = hash_bytes(&bytes);
@@ -608,8 +630,9 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
             },
         );
     }
-    // The action goes in last: an entry exists only once every object it names does.
-    if let Some(c) = &cache {
+    // The action goes in last: an entry exists only once every object it names does. A
+    // degraded result gets no entry, so the next run computes it again.
+    if let (Some(c), None) = (&cache, &degraded) {
         if let Err(e) = c.put_action(&key, &entry) {
             tracing::warn!("could not record `{}` in the cache: {e}", task.path);
         }
@@ -618,10 +641,14 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         id: task.path.clone(),
         object: task.object.clone(),
         type_name: task.type_name.clone(),
-        status: NodeStatus::Computed,
+        status: if degraded.is_some() {
+            NodeStatus::Degraded
+        } else {
+            NodeStatus::Computed
+        },
         seconds,
         saved_seconds: None,
-        error: None,
+        error: degraded,
     });
     Ok(Arc::new(resolved))
 }
@@ -792,8 +819,9 @@ async fn run_map(
 }
 
 /// Binds a `Path` graph input: the value carries a digest of the file or folder contents (so
-/// editing the input in place invalidates everything computed from it) and its absolute path
-/// (which nodes read; moving the input is therefore also a change).
+/// editing the input in place invalidates everything computed from it) and its absolute path,
+/// which nodes read. Only the digest enters cache keys ([`Resolved::graph_input`]), so moving
+/// the input changes nothing.
 pub fn path_input(path: &Path) -> Result<Value, std::io::Error> {
     let digest = hash_path(path)?;
     let abs = std::fs::canonicalize(path)?;
@@ -801,6 +829,14 @@ pub fn path_input(path: &Path) -> Result<Value, std::io::Error> {
         PortType::Path,
         serde_json::json!({ "path": abs.display().to_string(), "digest": digest.to_hex() }),
     ))
+}
+
+/// The content digest a `Path` value was bound with.
+pub fn path_digest(v: &Value) -> Option<Digest> {
+    v.meta
+        .get("digest")
+        .and_then(|d| d.as_str())
+        .and_then(Digest::from_hex)
 }
 
 /// The content-independent part of a `Path` value is its location; nodes read it here.

@@ -3,9 +3,11 @@
 //! Everything the cache keys on is a [`Digest`]: values (hash of their wire encoding), files and
 //! folders (hash of their bytes and relative names), and keys themselves.
 
+use std::collections::HashMap;
 use std::fmt;
 use std::io;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
 
 use ras_plugin_api::Value;
 
@@ -62,26 +64,161 @@ pub fn hash_bytes(b: &[u8]) -> Digest {
     Digest(*blake3::hash(b).as_bytes())
 }
 
-/// Digest of a file's bytes, or of a folder's files (relative names and bytes, sorted by name),
-/// so that moving a model folder keeps its digest and editing any file in it changes it.
+/// Digest of a file's bytes, or of a folder's manifest: every file's relative name, size and
+/// digest, sorted by name. Moving a model or scene folder keeps its digest; editing any file in
+/// it changes it.
+///
+/// File digests are memoised by (path, size, mtime, inode, device), in memory and, once
+/// [`set_digest_memo_dir`] names a folder, on disk, so a 2 GB video is not re-read on every
+/// run. This is the trade-off Bazel and ccache make: a file rewritten in place with the same
+/// size inside the same mtime tick would keep its old digest. Files modified in the last
+/// [`RACY_SECONDS`] are therefore never memoised (git's "racy" rule).
 pub fn hash_path(path: &Path) -> io::Result<Digest> {
-    let mut h = blake3::Hasher::new();
     if path.is_dir() {
         let mut files = Vec::new();
         collect_files(path, path, &mut files)?;
         files.sort();
+        let mut h = blake3::Hasher::new();
+        h.update(b"ras-folder-manifest/1\0");
         for rel in files {
+            let p = path.join(&rel);
+            let size = std::fs::metadata(&p)?.len();
             h.update(rel.as_bytes());
             h.update(&[0]);
-            let mut f = std::fs::File::open(path.join(&rel))?;
-            let n = io::copy(&mut f, &mut h)?;
-            h.update(&n.to_le_bytes());
+            h.update(&size.to_le_bytes());
+            h.update(&file_digest(&p)?.0);
         }
+        Ok(Digest(*h.finalize().as_bytes()))
     } else {
-        let mut f = std::fs::File::open(path)?;
-        io::copy(&mut f, &mut h)?;
+        file_digest(path)
     }
-    Ok(Digest(*h.finalize().as_bytes()))
+}
+
+/// A file modified this recently is hashed every time (see [`hash_path`]).
+pub const RACY_SECONDS: u64 = 2;
+
+/// Keeps file digests across runs in `dir` (one small file per path; written atomically, so
+/// many processes may share it). `None` keeps them in memory only.
+pub fn set_digest_memo_dir(dir: Option<PathBuf>) {
+    *memo().dir.lock().expect("memo lock") = dir;
+}
+
+#[derive(Clone, PartialEq, Eq, Hash)]
+struct Stamp {
+    path: PathBuf,
+    size: u64,
+    mtime_ns: i128,
+    inode: u64,
+    device: u64,
+}
+
+impl Stamp {
+    fn of(path: &Path) -> io::Result<(Stamp, bool)> {
+        let meta = std::fs::metadata(path)?;
+        let mtime = meta.modified()?;
+        let mtime_ns = match mtime.duration_since(std::time::UNIX_EPOCH) {
+            Ok(d) => d.as_nanos() as i128,
+            Err(e) => -(e.duration().as_nanos() as i128),
+        };
+        let racy = std::time::SystemTime::now()
+            .duration_since(mtime)
+            .map(|age| age.as_secs() < RACY_SECONDS)
+            .unwrap_or(true);
+        #[cfg(unix)]
+        let (inode, device) = {
+            use std::os::unix::fs::MetadataExt;
+            (meta.ino(), meta.dev())
+        };
+        #[cfg(not(unix))]
+        let (inode, device) = (0, 0);
+        let path = std::fs::canonicalize(path)?;
+        Ok((
+            Stamp {
+                path,
+                size: meta.len(),
+                mtime_ns,
+                inode,
+                device,
+            },
+            racy,
+        ))
+    }
+
+    fn line(&self) -> String {
+        format!(
+            "{} {} {} {}",
+            self.size, self.mtime_ns, self.inode, self.device
+        )
+    }
+}
+
+struct Memo {
+    dir: Mutex<Option<PathBuf>>,
+    mem: Mutex<HashMap<Stamp, Digest>>,
+}
+
+fn memo() -> &'static Memo {
+    static MEMO: OnceLock<Memo> = OnceLock::new();
+    MEMO.get_or_init(|| Memo {
+        dir: Mutex::new(None),
+        mem: Mutex::new(HashMap::new()),
+    })
+}
+
+fn file_digest(path: &Path) -> io::Result<Digest> {
+    let (stamp, racy) = Stamp::of(path)?;
+    let m = memo();
+    if !racy {
+        if let Some(d) = m.mem.lock().expect("memo lock").get(&stamp) {
+            return Ok(*d);
+        }
+    }
+    let disk = m
+        .dir
+        .lock()
+        .expect("memo lock")
+        .clone()
+        .map(|dir| dir.join(hash_bytes(stamp.path.to_string_lossy().as_bytes()).to_hex()));
+    if let (Some(f), false) = (&disk, racy) {
+        // `<stamp> <digest>`: a stale or foreign line is simply a miss.
+        if let Ok(text) = std::fs::read_to_string(f) {
+            if let Some((line, hex)) = text.trim_end().rsplit_once(' ') {
+                if line == stamp.line() {
+                    if let Some(d) = Digest::from_hex(hex) {
+                        m.mem.lock().expect("memo lock").insert(stamp, d);
+                        return Ok(d);
+                    }
+                }
+            }
+        }
+    }
+    let mut h = blake3::Hasher::new();
+    let mut f = std::fs::File::open(path)?;
+    io::copy(&mut f, &mut h)?;
+    let d = Digest(*h.finalize().as_bytes());
+    if !racy {
+        if let Some(f) = disk {
+            // Best effort: a memo that cannot be written only costs a re-hash next time.
+            let _ = write_memo(&f, &format!("{} {}\n", stamp.line(), d.to_hex()));
+        }
+        m.mem.lock().expect("memo lock").insert(stamp, d);
+    }
+    Ok(d)
+}
+
+fn write_memo(dest: &Path, text: &str) -> io::Result<()> {
+    let dir = dest.parent().expect("memo files live in the memo folder");
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(
+        ".{}.{}.tmp",
+        dest.file_name().and_then(|n| n.to_str()).unwrap_or("memo"),
+        std::process::id()
+    ));
+    let r = std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, dest));
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
 }
 
 fn collect_files(root: &Path, dir: &Path, out: &mut Vec<String>) -> io::Result<()> {
@@ -166,5 +303,32 @@ mod tests {
         assert_eq!(hash_path(t1.path()).unwrap(), hash_path(t2.path()).unwrap());
         std::fs::write(t2.path().join("y.txt"), b"hellO").unwrap();
         assert_ne!(hash_path(t1.path()).unwrap(), hash_path(t2.path()).unwrap());
+    }
+
+    #[test]
+    fn memoised_digests_follow_edits() {
+        let t = tempfile::tempdir().unwrap();
+        let f = t.path().join("video.bin");
+        std::fs::write(&f, b"frame one").unwrap();
+        let first = hash_path(&f).unwrap();
+        assert_eq!(first, hash_bytes(b"frame one"));
+        // Same size, new bytes: a fresh file is racy, so it is re-hashed, never served stale.
+        std::fs::write(&f, b"frame two").unwrap();
+        assert_eq!(hash_path(&f).unwrap(), hash_bytes(b"frame two"));
+        // An old file is memoised on disk, keyed by its stamp; a changed stamp is a miss.
+        let memo_dir = t.path().join("memo");
+        set_digest_memo_dir(Some(memo_dir.clone()));
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(60);
+        std::fs::File::options()
+            .write(true)
+            .open(&f)
+            .unwrap()
+            .set_modified(old)
+            .unwrap();
+        assert_eq!(hash_path(&f).unwrap(), hash_bytes(b"frame two"));
+        assert_eq!(std::fs::read_dir(&memo_dir).unwrap().count(), 1);
+        std::fs::write(&f, b"frame 3!!").unwrap();
+        assert_eq!(hash_path(&f).unwrap(), hash_bytes(b"frame 3!!"));
+        set_digest_memo_dir(None);
     }
 }

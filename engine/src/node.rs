@@ -99,6 +99,10 @@ impl NodeInputs {
 #[derive(Clone, Debug, Default)]
 pub struct NodeOutputs {
     pub values: BTreeMap<String, Value>,
+    /// Set when the node fell back instead of computing its real result (for example a VLM
+    /// query that failed and was answered with `none`). Degraded outputs are used by this run
+    /// but never become cache hits, so the next run tries again; `run.json` says `degraded`.
+    pub degraded: Option<String>,
 }
 
 impl NodeOutputs {
@@ -113,6 +117,12 @@ impl NodeOutputs {
 
     pub fn set(&mut self, port: &str, v: Value) {
         self.values.insert(port.to_string(), v);
+    }
+
+    /// Marks these outputs as a fallback (see [`NodeOutputs::degraded`]).
+    pub fn degrade(mut self, why: impl Into<String>) -> Self {
+        self.degraded = Some(why.into());
+        self
     }
 }
 

@@ -75,7 +75,10 @@ impl Node for PluginNodeProxy {
                 let outputs = abi::decode_reply(&bytes).map_err(|e| {
                     NodeError::failed(format!("plugin `{}` sent a bad reply: {e}", self.plugin))
                 })?;
-                Ok(NodeOutputs { values: outputs })
+                Ok(NodeOutputs {
+                    values: outputs,
+                    degraded: None,
+                })
             }
             s if s == RunStatus::NodeError as i32 => Err(NodeError::failed(text())),
             s if s == RunStatus::Panic as i32 => Err(NodeError::failed(format!(

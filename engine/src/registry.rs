@@ -15,6 +15,17 @@ pub enum Origin {
     Plugin { path: PathBuf, plugin: String },
 }
 
+impl std::fmt::Display for Origin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Origin::Builtin => f.write_str("built in"),
+            Origin::Plugin { path, plugin } => {
+                write!(f, "plugin `{plugin}` from {}", path.display())
+            }
+        }
+    }
+}
+
 /// A registered node type with its implementation identity.
 #[derive(Clone)]
 pub struct Registered {
@@ -38,7 +49,7 @@ pub struct Registry {
 
 /// Two registrations claimed the same type name.
 #[derive(Debug, thiserror::Error)]
-#[error("node type `{type_name}` is registered twice ({first:?} and {second:?})")]
+#[error("node type `{type_name}` is registered twice ({first} and {second})")]
 pub struct DuplicateType {
     pub type_name: String,
     pub first: Origin,

@@ -4,13 +4,14 @@
 //!
 //! ```json
 //! { "schema": "ras.run/1", "graph": "graphs/replicate.yaml", "graph_hash": "…",
-//!   "status": "ok" | "failed" | "interrupted", "seconds": 12.3,
+//!   "status": "ok" | "degraded" | "failed" | "interrupted", "seconds": 12.3,
 //!   "nodes": [ { "id": "objects/pose", "object": "3", "type": "align.render_match_optimize",
-//!                "status": "computed" | "cached" | "failed" | "skipped",
+//!                "status": "computed" | "cached" | "degraded" | "failed" | "skipped",
 //!                "seconds": 0.42, "error": null } ] }
 //! ```
 //!
-//! `skipped` marks a node that did not run because something it reads failed. For a `cached`
+//! `skipped` marks a node that did not run because something it reads failed. `degraded` marks
+//! a node that fell back (its `error` says why): its output was used but not cached as good. For a `cached`
 //! node, `seconds` is the lookup time and `saved_seconds` the original compute time.
 
 use std::path::Path;
@@ -22,6 +23,8 @@ use serde::{Deserialize, Serialize};
 pub enum NodeStatus {
     Computed,
     Cached,
+    /// Computed, but by a fallback: used by this run, not stored as a cache hit.
+    Degraded,
     Failed,
     Skipped,
 }
@@ -44,6 +47,8 @@ pub struct NodeRecord {
 #[serde(rename_all = "lowercase")]
 pub enum RunStatus {
     Ok,
+    /// Every node ran, but at least one fell back (its record says why); rerun to retry.
+    Degraded,
     Failed,
     Interrupted,
 }
@@ -66,11 +71,15 @@ impl RunReport {
     /// Writes `run.json` atomically.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let tmp = path.with_extension("json.tmp");
-        std::fs::write(
+        let r = std::fs::write(
             &tmp,
             serde_json::to_vec_pretty(self).map_err(std::io::Error::other)?,
-        )?;
-        std::fs::rename(&tmp, path)
+        )
+        .and_then(|_| std::fs::rename(&tmp, path));
+        if r.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        r
     }
 
     /// The end-of-run table: one row per node type and status (objects aggregated), sorted by
@@ -82,6 +91,7 @@ impl RunReport {
             runs: usize,
             computed: usize,
             cached: usize,
+            degraded: usize,
             failed: usize,
             skipped: usize,
             seconds: f64,
@@ -95,6 +105,10 @@ impl RunReport {
             r.saved += n.saved_seconds.unwrap_or(0.0);
             match n.status {
                 NodeStatus::Computed => r.computed += 1,
+                NodeStatus::Degraded => {
+                    r.computed += 1;
+                    r.degraded += 1
+                }
                 NodeStatus::Cached => r.cached += 1,
                 NodeStatus::Failed => r.failed += 1,
                 NodeStatus::Skipped => r.skipped += 1,
@@ -108,21 +122,25 @@ impl RunReport {
         let mut sorted: Vec<_> = rows.into_iter().collect();
         sorted.sort_by(|a, b| b.1.seconds.total_cmp(&a.1.seconds));
         for (id, r) in &sorted {
-            let failed = if r.skipped > 0 {
+            let mut failed = if r.skipped > 0 {
                 format!("{}+{}s", r.failed, r.skipped)
             } else {
                 r.failed.to_string()
             };
+            if r.degraded > 0 {
+                failed.push_str(&format!("+{}d", r.degraded));
+            }
             out.push_str(&format!(
                 "{:<width$}  {:>5}  {:>8}  {:>6}  {:>6}  {:>9.3}  {:>9.3}\n",
                 id, r.runs, r.computed, r.cached, failed, r.seconds, r.saved
             ));
         }
         out.push_str(&format!(
-            "{} node runs: {} computed, {} cached, {} failed, {} skipped; {:.2} s wall\n",
+            "{} node runs: {} computed, {} cached, {} degraded, {} failed, {} skipped; {:.2} s wall\n",
             self.nodes.len(),
             self.count(NodeStatus::Computed),
             self.count(NodeStatus::Cached),
+            self.count(NodeStatus::Degraded),
             self.count(NodeStatus::Failed),
             self.count(NodeStatus::Skipped),
             self.seconds

@@ -59,6 +59,13 @@ pub enum ErrorKind {
         key: String,
         reason: String,
     },
+    /// A key written twice in one mapping (YAML parsers silently keep the last one).
+    DuplicateKey {
+        key: String,
+    },
+    /// The file is larger, or nested deeper, than any pipeline needs; refused before parsing
+    /// so that hostile input costs milliseconds, not minutes.
+    TooLarge(String),
 }
 
 impl fmt::Display for ErrorKind {
@@ -129,6 +136,11 @@ impl fmt::Display for ErrorKind {
                 "node ids are letters, digits, `_` and `-`, starting with a letter or `_`"
             ),
             ErrorKind::BadOverride { key, reason } => write!(f, "override `{key}`: {reason}"),
+            ErrorKind::DuplicateKey { key } => write!(
+                f,
+                "`{key}` is given twice (YAML would silently keep the last one)"
+            ),
+            ErrorKind::TooLarge(why) => write!(f, "graph file refused: {why}"),
         }
     }
 }
@@ -198,6 +210,20 @@ pub fn load_graph(
     registry: &Registry,
     overrides: &Overrides,
 ) -> Result<Plan, ValidationErrors> {
+    let too_large = |why: String| {
+        ValidationErrors(vec![ValidationError {
+            file: path.into(),
+            line: None,
+            node: None,
+            port: None,
+            kind: ErrorKind::TooLarge(why),
+        }])
+    };
+    if let Ok(meta) = std::fs::metadata(path) {
+        if meta.is_file() && meta.len() > MAX_GRAPH_BYTES as u64 {
+            return Err(too_large(size_message(meta.len() as usize)));
+        }
+    }
     let text = std::fs::read_to_string(path).map_err(|e| {
         ValidationErrors(vec![ValidationError {
             file: path.into(),
@@ -216,12 +242,15 @@ pub fn load_graph_str(
     registry: &Registry,
     overrides: &Overrides,
 ) -> Result<Plan, ValidationErrors> {
-    let mut v = Validator {
-        file: file.to_path_buf(),
-        src: SourceMap::scan(text),
-        registry,
-        errors: Vec::new(),
-    };
+    if let Err((line, why)) = check_bounds(text) {
+        return Err(ValidationErrors(vec![ValidationError {
+            file: file.into(),
+            line,
+            node: None,
+            port: None,
+            kind: ErrorKind::TooLarge(why),
+        }]));
+    }
     let gf: GraphFile = match serde_yaml_ng::from_str(text) {
         Ok(g) => g,
         Err(e) => {
@@ -235,12 +264,94 @@ pub fn load_graph_str(
             }]));
         }
     };
+    // The locator runs only on text that parsed (syntax errors carry their own line).
+    let mut v = Validator {
+        file: file.to_path_buf(),
+        src: SourceMap::scan(text),
+        registry,
+        errors: Vec::new(),
+    };
     let plan = v.graph(&gf, overrides);
     if v.errors.is_empty() {
         Ok(plan)
     } else {
         Err(ValidationErrors(v.errors))
     }
+}
+
+/// Largest graph file accepted. The shipped pipelines are a few KiB; 4 MiB leaves room for
+/// generated graphs while keeping parsing well under a second.
+pub const MAX_GRAPH_BYTES: usize = 4 << 20;
+
+/// Deepest nesting accepted (block indentation levels plus flow brackets). The shipped graphs
+/// nest about 8 deep; recursive-descent parsers and the line locator cost grows with depth.
+pub const MAX_GRAPH_DEPTH: usize = 64;
+
+fn size_message(len: usize) -> String {
+    format!(
+        "it is {len} bytes; graph files are limited to {} MiB",
+        MAX_GRAPH_BYTES >> 20
+    )
+}
+
+/// One linear pass over the text that refuses oversized or too deeply nested input before any
+/// parser sees it. Returns the offending line where there is one.
+fn check_bounds(text: &str) -> Result<(), (Option<usize>, String)> {
+    if text.len() > MAX_GRAPH_BYTES {
+        return Err((None, size_message(text.len())));
+    }
+    let mut indents: Vec<usize> = Vec::new();
+    let mut flow = 0usize;
+    for (i, line) in text.lines().enumerate() {
+        let body = line.trim_start();
+        if body.is_empty() || body.starts_with('#') {
+            continue;
+        }
+        if flow == 0 {
+            let indent = line.len() - body.len();
+            while indents.last().is_some_and(|&d| d >= indent) {
+                indents.pop();
+            }
+            indents.push(indent);
+            // `- - - x` nests sequences on one line.
+            let dashes = body
+                .split(' ')
+                .take_while(|t| *t == "-")
+                .count()
+                .saturating_sub(1);
+            if indents.len() + dashes > MAX_GRAPH_DEPTH {
+                return Err((
+                    Some(i + 1),
+                    format!("nested deeper than {MAX_GRAPH_DEPTH} levels"),
+                ));
+            }
+        }
+        // A quote opens a quoted scalar only at the start of a token, as in YAML (the `'` of a
+        // plain `it's` does not), so quotes cannot hide brackets the parser will see.
+        let mut quote: Option<char> = None;
+        let mut prev = ' ';
+        for c in body.chars() {
+            match (quote, c) {
+                (Some(q), c) if c == q => quote = None,
+                (Some(_), _) => {}
+                (None, '\'' | '"') if " \t{[,:".contains(prev) => quote = Some(c),
+                (None, '#') if prev == ' ' || prev == '\t' => break,
+                (None, '{' | '[') => {
+                    flow += 1;
+                    if indents.len() + flow > MAX_GRAPH_DEPTH {
+                        return Err((
+                            Some(i + 1),
+                            format!("nested deeper than {MAX_GRAPH_DEPTH} levels"),
+                        ));
+                    }
+                }
+                (None, '}' | ']') => flow = flow.saturating_sub(1),
+                _ => {}
+            }
+            prev = c;
+        }
+    }
+    Ok(())
 }
 
 struct Validator<'a> {
@@ -276,7 +387,25 @@ impl Validator<'_> {
         });
     }
 
+    /// Reports keys written twice under `parent`, which serde would silently collapse.
+    fn duplicate_keys(&mut self, parent: &[&str], node: Option<&str>) {
+        for (key, line) in self.src.duplicates_under(parent) {
+            self.errors.push(ValidationError {
+                file: self.file.clone(),
+                line: Some(line),
+                node: node.map(String::from),
+                port: None,
+                kind: ErrorKind::DuplicateKey {
+                    key: format!("{}.{key}", parent.last().copied().unwrap_or_default()),
+                },
+            });
+        }
+    }
+
     fn graph(&mut self, gf: &GraphFile, overrides: &Overrides) -> Plan {
+        for section in ["params", "inputs", "outputs"] {
+            self.duplicate_keys(&[section], None);
+        }
         if gf.version != 1 {
             self.err(
                 &["version"],
@@ -569,6 +698,11 @@ impl Validator<'_> {
         ctx: &Ctx<'_>,
     ) -> Option<PlanNode> {
         let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        for section in ["params", "inputs", "outputs"] {
+            let mut p = yref.clone();
+            p.push(section);
+            self.duplicate_keys(&p, Some(path));
+        }
         let line = self.src.line_of(&yref);
         match (&decl.ty, &decl.map) {
             (Some(_), Some(_)) => {

@@ -134,6 +134,66 @@ fn probe_size(tools: &FfmpegTools, path: &Path) -> Result<(u32, u32), VideoError
     Ok(if quarter { (h, w) } else { (w, h) })
 }
 
+/// How many frames the container says its video stream holds: `nb_frames` from the header,
+/// else a count of the packets ffprobe can read (no decoding either way). `None` when neither
+/// is known (some streams carry no count).
+pub fn probe_frame_count(tools: &FfmpegTools, path: &Path) -> Option<usize> {
+    let query = |extra: &[&str], entry: &str| -> Option<usize> {
+        let out = Command::new(&tools.ffprobe)
+            .args(["-v", "error", "-select_streams", "v:0"])
+            .args(extra)
+            .args(["-show_entries", entry, "-of", "csv=p=0"])
+            .arg(path)
+            .stdin(Stdio::null())
+            .output()
+            .ok()?;
+        if !out.status.success() {
+            return None;
+        }
+        String::from_utf8_lossy(&out.stdout)
+            .trim()
+            .trim_end_matches(',')
+            .parse()
+            .ok()
+            .filter(|&n: &usize| n > 0)
+    };
+    query(&[], "stream=nb_frames").or_else(|| query(&["-count_packets"], "stream=nb_read_packets"))
+}
+
+/// Frames of a video checked against the count its container declares.
+pub struct CheckedVideo {
+    pub frames: Vec<Image>,
+    /// What [`probe_frame_count`] said, when known.
+    pub declared: Option<usize>,
+}
+
+impl CheckedVideo {
+    /// `Some(message)` when fewer frames decoded than the container declares (a truncated or
+    /// corrupt file: ffmpeg stops early and exits 0 more often than not).
+    pub fn shortfall(&self, path: &Path) -> Option<String> {
+        let declared = self.declared?;
+        (self.frames.len() < declared).then(|| {
+            format!(
+                "{}: only {} of the {declared} frames the file declares could be decoded; the file \
+                 is truncated or corrupt",
+                path.display(),
+                self.frames.len()
+            )
+        })
+    }
+}
+
+/// Decodes every frame of a video and probes the count it should have (see
+/// [`CheckedVideo::shortfall`]).
+pub fn decode_video_checked(path: &Path) -> Result<CheckedVideo, VideoError> {
+    let tools = FfmpegTools::default();
+    let frames = decode_video_with(&tools, path, None, None)?;
+    Ok(CheckedVideo {
+        declared: probe_frame_count(&tools, path),
+        frames,
+    })
+}
+
 /// [`decode_video`] with explicit binaries.
 pub fn decode_video_with(
     tools: &FfmpegTools,

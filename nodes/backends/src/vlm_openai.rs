@@ -24,9 +24,22 @@
 //! batch pressure; other 4xx are configuration errors (wrong model name, bad key) and fail at
 //! once. Concurrency is bounded by a semaphore shared by all clones of one client, so the
 //! scheduler's fan-out over objects cannot flood a single GPU server.
+//!
+//! Replies are bounded, because a misbehaving server must not stall a run: the HTTP body is
+//! read up to [`MAX_BODY_BYTES`], the message content is cut at [`MAX_REPLY_CHARS`] and an
+//! object list at [`MAX_LABELS_PER_ANSWER`] labels, each cut with a warning. (Before these, a
+//! reply with 200 000 labels stalled discovery for minutes.) A real answer for one frame names
+//! a few dozen objects and takes a few KiB.
 
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
+
+/// Largest HTTP response body read from the server.
+pub const MAX_BODY_BYTES: u64 = 16 << 20;
+/// Longest message content kept (bytes); the rest is cut with a warning.
+pub const MAX_REPLY_CHARS: usize = 256 << 10;
+/// Most object labels kept from one discovery answer; the rest are cut with a warning.
+pub const MAX_LABELS_PER_ANSWER: usize = 128;
 
 use base64::Engine;
 use ras_scene::{Image, Mask};
@@ -281,7 +294,7 @@ impl OpenAiVlm {
         let mut body = resp.into_body();
         let text = body
             .with_config()
-            .limit(64 * 1024 * 1024)
+            .limit(MAX_BODY_BYTES)
             .read_to_string()
             .map_err(|e| classify_transport(e, &self.cfg))?;
         if status == 429 || (500..600).contains(&status) {
@@ -322,7 +335,10 @@ impl OpenAiVlm {
                 )))
             }
         };
-        Ok(Reply { content, cut_off })
+        Ok(Reply {
+            content: cut_reply(content, &self.url),
+            cut_off,
+        })
     }
 
     fn cut_off_err(&self, parse_err: &str) -> BackendError {
@@ -410,13 +426,37 @@ fn classify_transport(e: ureq::Error, cfg: &OpenAiVlmConfig) -> Attempt {
     }
 }
 
+/// Cuts an oversized reply at a character boundary (see [`MAX_REPLY_CHARS`]).
+fn cut_reply(mut content: String, url: &str) -> String {
+    if content.len() > MAX_REPLY_CHARS {
+        let mut end = MAX_REPLY_CHARS;
+        while !content.is_char_boundary(end) {
+            end -= 1;
+        }
+        tracing::warn!(
+            "the VLM at {url} replied with {} bytes; keeping the first {MAX_REPLY_CHARS}",
+            content.len()
+        );
+        content.truncate(end);
+    }
+    content
+}
+
 fn decode_objects(v: &Value) -> Result<Vec<String>, String> {
-    let list = v
-        .get("objects")
-        .and_then(Value::as_array)
-        .ok_or_else(|| format!("expected {{\"objects\": [...]}}, got {v}"))?;
+    let list = v.get("objects").and_then(Value::as_array).ok_or_else(|| {
+        format!(
+            "expected {{\"objects\": [...]}}, got {}",
+            vlm_json::snippet(&v.to_string())
+        )
+    })?;
+    if list.len() > MAX_LABELS_PER_ANSWER {
+        tracing::warn!(
+            "the VLM named {} objects in one answer; keeping the first {MAX_LABELS_PER_ANSWER}",
+            list.len()
+        );
+    }
     let mut out: Vec<String> = Vec::new();
-    for item in list {
+    for item in list.iter().take(MAX_LABELS_PER_ANSWER) {
         let s = item
             .as_str()
             .ok_or_else(|| format!("object names must be strings, got {item}"))?;
@@ -521,6 +561,13 @@ mod tests {
             vec!["chair", "floor lamp"]
         );
         assert!(decode_objects(&json!({"items": []})).is_err());
+        // A runaway answer is cut, not processed whole.
+        let many: Vec<String> = (0..200_000).map(|i| format!("thing {i}")).collect();
+        let kept = decode_objects(&json!({ "objects": many })).unwrap();
+        assert_eq!(kept.len(), MAX_LABELS_PER_ANSWER);
+        assert_eq!(kept[0], "thing 0");
+        let long = "x".repeat(MAX_REPLY_CHARS + 10) + "é";
+        assert_eq!(cut_reply(long, "http://test").len(), MAX_REPLY_CHARS);
         assert!(decode_objects(&json!({"objects": [1]})).is_err());
         let r = decode_relation(&json!({"relation": "supported by", "target": "Table"})).unwrap();
         assert_eq!(

@@ -149,3 +149,39 @@ fn corrupt_video_is_a_decode_error() {
     assert!(matches!(e, VideoError::Decode { .. }), "{e}");
     assert!(e.to_string().contains("broken.mp4"), "{e}");
 }
+
+#[test]
+fn a_truncated_video_is_noticed_not_silently_shortened() {
+    require_ffmpeg();
+    let dir = tempfile::tempdir().unwrap();
+    let mp4 = make_mp4(dir.path(), 40);
+    let whole = ras_backends::video::decode_video_checked(&mp4).unwrap();
+    assert_eq!((whole.frames.len(), whole.declared), (40, Some(40)));
+    assert!(whole.shortfall(&mp4).is_none());
+    // The same file with its index first (as phones and editors write it), then cut in half:
+    // the header still declares 40 frames, ffmpeg decodes fewer and exits 0.
+    let fast = dir.path().join("fast.mp4");
+    let st = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(&mp4)
+        .args(["-c", "copy", "-movflags", "+faststart"])
+        .arg(&fast)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let bytes = std::fs::read(&fast).unwrap();
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let partial = ras_backends::video::decode_video_checked(&cut).unwrap();
+    assert_eq!(partial.declared, Some(40));
+    assert!(
+        partial.frames.len() < 40 && !partial.frames.is_empty(),
+        "{} frames",
+        partial.frames.len()
+    );
+    let msg = partial.shortfall(&cut).expect("the shortfall is reported");
+    assert!(
+        msg.contains("of the 40 frames") && msg.contains("cut.mp4"),
+        "{msg}"
+    );
+}

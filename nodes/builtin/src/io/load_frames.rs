@@ -23,7 +23,8 @@ impl LoadFrames {
             .input("source", PortType::Path, "video file or folder")
             .output("frames", PortType::Frames, "decoded RGB frames")
             .param("stride", ParamKind::Int { min: Some(1), max: None }, Some(serde_json::json!(1)), "keep every n-th frame")
-            .param("max_frames", ParamKind::Int { min: Some(0), max: None }, Some(serde_json::json!(0)), "keep at most this many frames (0 = all), evenly spaced"),
+            .param("max_frames", ParamKind::Int { min: Some(0), max: None }, Some(serde_json::json!(0)), "keep at most this many frames (0 = all), evenly spaced")
+            .param("strict", ParamKind::Bool, Some(serde_json::json!(false)), "a video that decodes to fewer frames than its container declares is an error (default: a warning); `ras run --strict` sets it"),
         )
     }
 }
@@ -103,8 +104,17 @@ impl Node for LoadFrames {
                 (image_files(&path)?, None, 30.0)
             } else {
                 // A video file: decoded through ffmpeg (ras-backends), then selected like frames.
-                let images = ras_backends::video::read_frames(&path, None, None)
+                let video = ras_backends::video::decode_video_checked(&path)
                     .map_err(|e| NodeError::input("source", e.to_string()))?;
+                if let Some(short) = video.shortfall(&path) {
+                    if ctx.params.bool("strict")? {
+                        return Err(NodeError::input("source", format!("{short} (strict)")));
+                    }
+                    tracing::warn!(
+                    "{short}; continuing with the decoded frames (`--strict` makes this an error)"
+                );
+                }
+                let images = video.frames;
                 if images.is_empty() {
                     return Err(NodeError::input(
                         "source",

@@ -111,9 +111,10 @@ fn top_under(sup: &Object, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
 
 /// Resolves `supported_by` relations whose supporter the VLM named by a label no object has:
 /// the supporter is the object right under this one (its xy footprint holds this object's
-/// centre) whose top is nearest this object's bottom, within the object's height; else the
-/// floor. Why: guessing "floor" instead would drop a book on a table to the ground, far worse
-/// than leaving it where alignment put it.
+/// centre) whose top is nearest this object's bottom, within the object's height. When there
+/// is none, the relation keeps the label it was given, is reported, and the object stays where
+/// alignment put it: guessing "floor" would drop a book on an unreconstructed table to the
+/// ground, far worse than leaving it.
 pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
     for r in &mut relations.0 {
         if r.relation != "supported_by"
@@ -140,7 +141,13 @@ pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(id, _)| id);
         if r.target_object.is_none() {
-            r.target = "floor".into();
+            tracing::warn!(
+                object = o.id,
+                label = %o.label,
+                "supporter `{}` is not a reconstructed object and none lies under this one; the \
+                 relation is kept unresolved and the object is left where alignment placed it",
+                r.target
+            );
         }
     }
 }
@@ -187,10 +194,14 @@ pub fn refine(
                 let mut pose = set_rotation(&o.mesh, &o.pose, rot);
                 let (lo, hi) = posed_bounds(&o.mesh, &pose);
                 let top = match r.target_object.and_then(|t| index.get(&t)) {
-                    Some(&s) if s != i => top_under(&objects[s], &lo, &hi),
-                    _ => 0.0,
+                    Some(&s) if s != i => Some(top_under(&objects[s], &lo, &hi)),
+                    // A supporter that is not a reconstructed object: no contact to make.
+                    None if !matches!(r.target.as_str(), "floor" | "") => None,
+                    _ => Some(0.0),
                 };
-                pose.translation.z += top - lo[2];
+                if let Some(top) = top {
+                    pose.translation.z += top - lo[2];
+                }
                 objects[i].pose = pose;
             }
             "attached_to" | "embedded_in" if !walls.is_empty() => {
@@ -417,7 +428,7 @@ mod tests {
     }
 
     #[test]
-    fn unresolved_supporters_are_found_under_the_object_or_fall_back_to_the_floor() {
+    fn unresolved_supporters_are_found_under_the_object_or_kept_unresolved() {
         let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
         let table = object(1, cube(1.0), at(0.0, 0.0));
         let (_, thi) = posed_bounds(&table.mesh, &table.pose);
@@ -441,7 +452,14 @@ mod tests {
         );
         assert_eq!(relations.0[1].target, "coffee table");
         assert_eq!(relations.0[2].target_object, None);
-        assert_eq!(relations.0[2].target, "floor");
+        assert_eq!(
+            relations.0[2].target, "shelf",
+            "not silently turned into floor"
+        );
+        // The stray stays at its height, not dropped to the floor.
+        let mut moved = objs.clone();
+        refine(&mut moved, &relations, &[], false, true);
+        assert_eq!(moved[2].pose.translation.z, objs[2].pose.translation.z);
     }
 
     #[test]

@@ -70,6 +70,7 @@ impl Node for InferRelations {
         let fail_on_error = ctx.params.str("on_vlm_error")? == "fail";
         let labels: Vec<String> = objects.iter().map(|o| o.label.clone()).collect();
         let mut out = Vec::new();
+        let mut unanswered = Vec::new();
         for (n, o) in objects.iter().enumerate() {
             ctx.check_cancelled()?;
             ctx.progress(n as u64, objects.len() as u64);
@@ -91,6 +92,7 @@ impl Node for InferRelations {
                 Ok(a) => a,
                 Err(e) if !fail_on_error => {
                     tracing::warn!(object = o.id, label = %o.label, "no relation from the VLM (on_vlm_error: none): {e}");
+                    unanswered.push(format!("{} `{}`", o.id, o.label));
                     out.push(no_relation(o.id));
                     continue;
                 }
@@ -124,6 +126,17 @@ impl Node for InferRelations {
                 target,
             });
         }
-        Ok(NodeOutputs::new().with("relations", Relations(out).to_value()))
+        let outputs = NodeOutputs::new().with("relations", Relations(out).to_value());
+        Ok(if unanswered.is_empty() {
+            outputs
+        } else {
+            // A fallback answer is not the VLM's answer: the next run must ask again.
+            outputs.degrade(format!(
+                "the VLM answered no relation query for {} of {} objects ({}); they got relation `none`",
+                unanswered.len(),
+                objects.len(),
+                unanswered.join(", ")
+            ))
+        })
     }
 }
