@@ -290,10 +290,16 @@ fn external_plugins_load_run_and_fail_safely() {
         .unwrap();
     assert_eq!(
         r.status.code(),
-        Some(2),
+        Some(3),
         "a node failed: {}",
         String::from_utf8_lossy(&r.stderr)
     );
+    // A failed run does not replace the output folder: what it produced is in OUT.partial.
+    assert!(
+        !out.exists(),
+        "a failed run must not look like a complete output"
+    );
+    let out = t.path().join("out.partial");
     let scaled: f64 =
         serde_json::from_slice::<Json>(&std::fs::read(out.join("scaled.json")).unwrap())
             .unwrap()

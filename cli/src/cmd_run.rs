@@ -33,7 +33,8 @@ finished so far: rerun the same command to resume. A second Ctrl-C exits at once
 
 OUT is written as a unit: the run fills a staging folder beside it and swaps it in when done,
 so OUT is always the previous complete output or the new one, never a mix, and holds no stale
-files of an earlier run. OUT may not be, contain or lie inside an input, and an existing OUT
+files of an earlier run. A run with failed nodes leaves OUT as it was and puts what it did
+produce in OUT.partial. OUT may not be, contain or lie inside an input, and an existing OUT
 must be an earlier ras output or empty. A node that falls back (a VLM query that failed) is
 reported as degraded: the run succeeds, but that result is not cached, so a rerun retries it.
 
@@ -176,13 +177,21 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .context("writing run.json")?;
     // Only a run that produced its outputs replaces the previous ones: an interrupted or
     // failed run leaves the last complete output in place (its records are in the cache).
-    if matches!(result.report.status, RunStatus::Ok | RunStatus::Degraded) {
-        staged.commit()?;
-    } else {
-        eprintln!(
-            "{} was left as it was: this run did not finish (rerun the same command to resume)",
+    match result.report.status {
+        RunStatus::Ok | RunStatus::Degraded => staged.commit()?,
+        RunStatus::Failed => {
+            let partial = staged.keep_partial()?;
+            eprintln!(
+                "{} was left as it was: nodes failed. What this run produced is in {} (not a \
+                 complete output)",
+                a.out.display(),
+                partial.display()
+            );
+        }
+        RunStatus::Interrupted => eprintln!(
+            "{} was left as it was: the run was interrupted (rerun the same command to resume)",
             a.out.display()
-        );
+        ),
     }
     if !a.quiet {
         eprint!("{}", result.report.summary_table());

@@ -86,6 +86,26 @@ impl OutputDir {
         &self.staging
     }
 
+    /// Keeps what a failed run produced as `dest.partial` (replacing an older one), beside and
+    /// never instead of the last complete output, so it cannot be mistaken for one.
+    pub fn keep_partial(mut self) -> Result<PathBuf> {
+        let partial = self.dest.with_file_name(format!(
+            "{}.partial",
+            self.dest
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or("out")
+        ));
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial)
+                .with_context(|| format!("removing the older {}", partial.display()))?;
+        }
+        std::fs::rename(&self.staging, &partial)
+            .with_context(|| format!("keeping the partial output as {}", partial.display()))?;
+        self.committed = true;
+        Ok(partial)
+    }
+
     /// Swaps the staging folder in as `dest`; the previous output is removed after the swap.
     pub fn commit(mut self) -> Result<()> {
         let old = self.staging.with_file_name(

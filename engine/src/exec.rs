@@ -610,11 +610,13 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         let _e = span.enter();
         tracing::warn!("degraded (not cached as a good result): {why}");
     }
+    let mut stored_all = true;
     for (port, v) in out.values {
         let bytes = v.encode();
         let hash = hash_bytes(&bytes);
         if let Some(c) = &cache {
             if let Err(e) = c.put_encoded(&hash, &bytes) {
+                stored_all = false;
                 tracing::warn!(
                     "could not store output `{port}` of `{}` in the cache: {e}",
                     task.path
@@ -631,8 +633,9 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         );
     }
     // The action goes in last: an entry exists only once every object it names does. A
-    // degraded result gets no entry, so the next run computes it again.
-    if let (Some(c), None) = (&cache, &degraded) {
+    // degraded result gets no entry, so the next run computes it again; nor does a result whose
+    // objects could not all be stored (a full disk), which would only be a miss later.
+    if let (Some(c), None, true) = (&cache, &degraded, stored_all) {
         if let Err(e) = c.put_action(&key, &entry) {
             tracing::warn!("could not record `{}` in the cache: {e}", task.path);
         }
