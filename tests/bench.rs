@@ -4,6 +4,8 @@ mod common;
 
 use common::{ok, ras, root};
 
+use std::path::Path;
+
 use serde_json::Value as Json;
 
 #[test]
@@ -54,9 +56,24 @@ fn bench_run_writes_mean_and_per_scene_tables_and_shares_upstream_work() {
     assert!(out.join("table.csv").is_file() && out.join("timings.csv").is_file());
     // no-refine differs from the full graph only downstream of alignment: everything the two
     // graphs share was computed by the first and is a cache hit for the second.
-    let report: Json =
-        serde_json::from_slice(&std::fs::read(out.join("runs/no-refine-0/run.json")).unwrap())
-            .unwrap();
+    // runs/ is a `ras batch` folder: batch.json names every run's output folder.
+    let batch: Json =
+        serde_json::from_slice(&std::fs::read(out.join("runs/batch.json")).unwrap()).unwrap();
+    let items = batch["items"].as_array().unwrap();
+    assert_eq!(items.len(), 4, "{batch}");
+    assert!(items.iter().all(|i| i["status"] == "done"), "{batch}");
+    let no_refine_0 = items
+        .iter()
+        .find(|i| {
+            i["graph"].as_str().unwrap().ends_with("no-refine.yaml")
+                && i["input"].as_str().unwrap().ends_with("small-0")
+        })
+        .unwrap();
+    let report: Json = serde_json::from_slice(
+        &std::fs::read(Path::new(no_refine_0["output"].as_str().unwrap()).join("run.json"))
+            .unwrap(),
+    )
+    .unwrap();
     let nodes = report["nodes"].as_array().unwrap();
     let status = |id: &str| {
         nodes

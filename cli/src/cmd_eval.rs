@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use ras_eval::{evaluate, EvalOptions, EvalReport};
 
-use crate::{cmd_run, cmd_synth};
+use ras_engine::cache::Cache;
+
+use crate::{batch_manifest, cmd_batch, cmd_run, cmd_synth};
 
 pub const EVAL_ABOUT: &str = "\
 Score a reconstruction against a C3DR-Synth ground truth (the C3DR protocol).
@@ -84,6 +86,9 @@ pub enum BenchCmd {
     /// Time the default main job (`ras demo`) from a cold cache, several times, plus a warm
     /// rerun; prints min / median / max per phase and writes bench-demo.json.
     Demo(BenchDemoArgs),
+    /// Time the batch layer: a finished batch rerun, and a warm-cache batch's overhead per item
+    /// apart from node work; prints the figures and writes bench-batch.json.
+    Batch(cmd_batch::BenchBatchArgs),
 }
 
 const BENCH_RUN_ABOUT: &str = "\
@@ -93,7 +98,8 @@ Scenes are seeds 0..N of --preset. Every graph runs on every scene through one s
 so nodes that graphs share upstream (frames, geometry, discovery, ...) are computed once.
 OUT receives table.md / table.csv (one row per graph, the mean over the scenes, as the paper
 reports), table-per-scene.md / .csv (one row per graph and scene), timings.csv (per node type)
-and runs/GRAPH-SEED/ (each run's outputs and report.json).
+and runs/, a `ras batch` folder: runs/batch.json lists every run, runs/<item-id>/ holds its
+outputs and report.json. Rerunning skips finished runs.
 
 Example: ras bench run --scenes 3 --graphs graphs/replicate.yaml graphs/ablations/*.yaml -o out/bench";
 
@@ -217,11 +223,10 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
     let a = match cmd {
         BenchCmd::Run(a) => a,
         BenchCmd::Demo(d) => return bench_demo(d),
+        BenchCmd::Batch(b) => return cmd_batch::bench_batch(b),
     };
     std::fs::create_dir_all(&a.out)?;
-    let mut rows = Vec::new();
-    let mut groups: Vec<(String, Vec<EvalReport>)> = Vec::new();
-    let mut timings = String::from("graph,scene,node_type,runs,seconds\n");
+    let mut scenes = Vec::new();
     for seed in 0..a.scenes {
         let scene = a.out.join(format!("scenes/{}-{seed}", a.preset));
         if !scene.join("gt/scene.json").exists() {
@@ -236,35 +241,31 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
                 no_video: true,
             })?;
         }
-        for g in &a.graphs {
-            let name = g
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("graph")
-                .to_string();
-            let out = a.out.join(format!("runs/{name}-{seed}"));
-            cmd_run::run(cmd_run::RunArgs::on_input(
-                g.clone(),
-                &scene,
-                out.clone(),
-                a.config.clone(),
-                a.cache_dir.clone(),
-                true,
-            ))?;
-            let r = evaluate(&out, &scene, &options(&a.metrics))?;
-            write_report(&r, &out.join("report.json"))?;
-            if let Some(t) = &r.timings {
-                for (ty, v) in &t.per_node_type {
-                    timings.push_str(&format!("{name},{seed},{ty},{},{:.3}\n", v.runs, v.seconds));
-                }
-            }
-            match groups.iter_mut().find(|(n, _)| *n == name) {
-                Some((_, g)) => g.push(r.clone()),
-                None => groups.push((name.clone(), vec![r.clone()])),
-            }
-            rows.push((format!("{name} (scene {seed})"), r));
-        }
+        scenes.push(scene);
     }
+    // Scenes × graphs is a batch: one item per run under runs/, through one cache.
+    let layout = cmd_batch::Layout::new(&a.out.join("runs"))?;
+    let cache = Cache::open(&Cache::default_dir(a.cache_dir.as_deref()))?;
+    let items = batch_manifest::from_inputs(
+        &scenes,
+        batch_manifest::Defaults {
+            graphs: a.graphs.clone(),
+            config: a.config.clone(),
+            sets: vec![],
+        },
+        &cache,
+    )?;
+    let summary = cmd_batch::run_items(&layout, &items, a.cache_dir.as_deref(), false, 1, false)?;
+    drop(cache);
+    anyhow::ensure!(
+        summary.failed == 0 && !summary.interrupted,
+        "{} of {} runs failed; see {}",
+        summary.failed,
+        items.len(),
+        layout.out.join("batch.json").display()
+    );
+    let c = cmd_batch::collect_items(&layout, &items, Some(&a.metrics))?;
+    let (groups, rows, timings) = (c.groups, c.rows, c.timings);
     let md = format!(
         "Mean over {} {} scene(s) (seeds 0..{}):\n\n{}",
         a.scenes,

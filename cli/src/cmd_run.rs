@@ -111,9 +111,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let cache = if a.no_cache {
         None
     } else {
-        Some(Arc::new(Cache::open(&Cache::default_dir(
-            a.cache_dir.as_deref(),
-        ))?))
+        Some(Arc::new(
+            Cache::open(&Cache::default_dir(a.cache_dir.as_deref()))?
+                .with_label(&common::graph_label(&a.graph)),
+        ))
     };
     let scratch = a.out.join(".scratch");
     let exec = Executor::new(RunOptions {

@@ -52,3 +52,12 @@ pub fn overrides(config: &Config, sets: &[String]) -> Result<Overrides> {
 pub fn graph(path: &Path, reg: &Registry, ov: &Overrides) -> Result<Plan> {
     load_graph(path, reg, ov).map_err(|e| anyhow::anyhow!("graph is invalid:\n{e}"))
 }
+
+/// The name a graph goes by in batch ids, tables and `ras cache stats --by-graph`: its file stem.
+pub fn graph_label(graph: &Path) -> String {
+    graph
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("graph")
+        .to_string()
+}

@@ -1,5 +1,8 @@
 //! `ras`: the command-line edge of the engine. Errors become `anyhow` here and nowhere else.
 
+mod batch_manifest;
+mod batch_slurm;
+mod cmd_batch;
 mod cmd_cache;
 mod cmd_demo;
 mod cmd_eval;
@@ -41,6 +44,7 @@ EXAMPLES
   ras graph check graphs/*.yaml              validate graphs
   ras graph show graphs/replicate.yaml --dot | dot -Tpng > pipeline.png
   ras run graphs/replicate.yaml --input video=room.mp4 --out out/ --set keyframes.k=30
+  ras batch run videos.txt -o out/batch -j 2  many inputs through one cache (or: batch submit --slurm)
   ras cache stats                            what the cache holds";
 
 #[derive(Parser)]
@@ -82,6 +86,9 @@ enum Command {
     /// Validate or display graphs.
     #[command(subcommand)]
     Graph(cmd_graph::GraphCmd),
+    /// Many inputs × graphs, locally or as a Slurm array job, through one shared cache.
+    #[command(subcommand)]
+    Batch(cmd_batch::BatchCmd),
     /// Inspect and maintain the content-addressed cache.
     #[command(subcommand)]
     Cache(cmd_cache::CacheCmd),
@@ -123,6 +130,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(c) => cmd_eval::bench(c),
         Command::Run(a) => cmd_run::run(a),
         Command::Graph(c) => cmd_graph::run(c),
+        Command::Batch(c) => cmd_batch::run_cmd(c),
         Command::Cache(c) => cmd_cache::run(c),
         Command::Plugins(c) => cmd_plugins::run(c),
         Command::Models(c) => cmd_models::run(c),

@@ -16,6 +16,7 @@
 //!   bytes stored on disk are those same bytes, so verification is a re-hash.
 
 pub mod cache;
+pub mod cache_lock;
 pub mod config;
 pub mod exec;
 pub mod graph;
