@@ -384,11 +384,7 @@ fn slurm_array_job_runs_every_item_and_a_second_submit_is_all_cache_hits() {
     let cache = t.path().join("cache");
     let slurm = |args: &[&str], out: &Path| {
         let mut c = ras();
-        c.env("SLURM_CONF", &cluster.conf)
-            .args(args)
-            .arg(out)
-            .arg("--cache-dir")
-            .arg(&cache);
+        c.env("SLURM_CONF", &cluster.conf).args(args).arg(out);
         c
     };
     let submit = |out: &Path| {
@@ -406,6 +402,8 @@ fn slurm_array_job_runs_every_item_and_a_second_submit_is_all_cache_hits() {
             out,
         );
         c.arg(&list)
+            .arg("--cache-dir")
+            .arg(&cache)
             .arg("--graph")
             .arg(root().join("graphs/replicate.yaml"))
             .arg("--config")
@@ -461,6 +459,8 @@ fn slurm_array_job_runs_every_item_and_a_second_submit_is_all_cache_hits() {
     let mut again = slurm(&["batch", "submit", "--slurm", "-o"], &first);
     again
         .arg(&list)
+        .arg("--cache-dir")
+        .arg(&cache)
         .arg("--graph")
         .arg(root().join("graphs/replicate.yaml"))
         .arg("--config")
