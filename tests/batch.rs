@@ -478,3 +478,49 @@ fn slurm_array_job_runs_every_item_and_a_second_submit_is_all_cache_hits() {
     );
     assert!(first.join("c3dr.md").is_file() && first.join("table.csv").is_file());
 }
+
+#[test]
+fn cache_gc_is_refused_while_a_job_elsewhere_holds_the_cache() {
+    // A running job on another host shows up only as its lease file on the shared filesystem.
+    let t = tempfile::tempdir().unwrap();
+    let cache = t.path().join("cache");
+    ok(ras()
+        .args(["cache", "stats", "--cache-dir"])
+        .arg(&cache)
+        .output()
+        .unwrap());
+    let lease = cache.join("v1/locks/shared-node17-4242-0-0.json");
+    std::fs::write(
+        &lease,
+        br#"{"host":"node17","pid":4242,"command":"ras batch task"}"#,
+    )
+    .unwrap();
+    for cmd in ["gc", "clear"] {
+        let refused = ras()
+            .args(["cache", cmd, "--cache-dir"])
+            .arg(&cache)
+            .output()
+            .unwrap();
+        assert_eq!(refused.status.code(), Some(1), "{cmd}");
+        let err = String::from_utf8_lossy(&refused.stderr);
+        assert!(
+            err.contains("in use by 1 run") && err.contains("node17 pid 4242"),
+            "{err}"
+        );
+    }
+    assert!(lease.exists());
+    // Once the job is dead (its lease no longer refreshed), gc goes ahead and removes the lease.
+    std::fs::File::options()
+        .write(true)
+        .open(&lease)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - Duration::from_secs(3600))
+        .unwrap();
+    let gc = ok(ras()
+        .args(["cache", "gc", "--max-size", "1G", "--cache-dir"])
+        .arg(&cache)
+        .output()
+        .unwrap());
+    assert!(String::from_utf8_lossy(&gc.stdout).contains("removed"));
+    assert!(!lease.exists());
+}
