@@ -95,7 +95,8 @@ pub struct ItemArgs {
 pub struct RunArgs {
     #[command(flatten)]
     pub items: ItemArgs,
-    /// Items run at once (each gets an equal share of the CPU threads).
+    /// Items run at once. Each item has its own scheduler: the CPU threads are split between
+    /// them, and the config's gpu/net limits apply per item.
     #[arg(long, short = 'j', default_value_t = 1)]
     pub jobs: usize,
     /// No progress bar and no per-item lines.
