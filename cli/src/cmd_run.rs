@@ -145,9 +145,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             std::slice::from_ref(&dir),
             "--out (the cache folder)",
         )?;
-        let cache = Cache::open(&dir)?;
-        ras_engine::hash::set_digest_memo_dir(Some(dir.join("digests")));
-        Some(Arc::new(cache))
+        Some(Arc::new(
+            Cache::open(&dir)?.with_label(&common::graph_label(&a.graph)),
+        ))
     };
     let out_dir = staged.staging().to_path_buf();
     let scratch = out_dir.join(".scratch");
