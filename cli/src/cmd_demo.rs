@@ -12,7 +12,7 @@ exists, then run the full method (graphs/replicate.yaml) on it with the simulate
 configs/synthetic.yaml. No model weights are needed: the simulated backends read the scene's
 ground truth and add the errors real models make (they are simulations, documented as such).
 
-OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (prediction | ground truth)
+OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (renders of the prediction),
 run.json and report.json (the C3DR metrics against the scene's ground truth, schema
 ras.eval/1); the scene itself is written to OUT/input-scene.";
 

@@ -96,16 +96,24 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let reg = common::registry(&a.plugins, &cfg)?;
     let mut ov = common::overrides(&cfg, &a.sets)?;
     let plan = common::graph(&a.graph, &reg, &ov)?;
+    let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
+    // Backends are settled and the config checked before any node runs.
+    let setup = crate::backend_setup::prepare(&mut cfg, &plan, &inputs, &common::backends())?;
+    for n in &setup.notes {
+        tracing::info!("{n}");
+        if !a.quiet {
+            eprintln!("note: {n}");
+        }
+    }
     // Exporters record provenance (graph hash, node versions, backends) through their
     // `provenance` param, so it is part of their cache key like any other input.
-    let plan = match provenance_overrides(&plan, &cfg) {
+    let plan = match provenance_overrides(&plan, &setup) {
         extra if extra.is_empty() => plan,
         extra => {
             ov.0.extend(extra);
             common::graph(&a.graph, &reg, &ov)?
         }
     };
-    let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
     let cache = if a.no_cache {
@@ -149,6 +157,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .context("writing run.json")?;
     if !a.quiet {
         eprint!("{}", result.report.summary_table());
+        for n in &setup.notes {
+            eprintln!("note: {n}");
+        }
     }
     for n in result
         .report
@@ -178,7 +189,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
 /// the run's provenance.
 fn provenance_overrides(
     plan: &ras_engine::Plan,
-    cfg: &ras_engine::Config,
+    setup: &crate::backend_setup::Setup,
 ) -> BTreeMap<String, serde_json::Value> {
     use ras_engine::graph::{PlanKind, Scope};
     fn collect(s: &Scope, out: &mut BTreeMap<String, serde_json::Value>) {
@@ -198,7 +209,8 @@ fn provenance_overrides(
         "graph_hash": plan.graph_hash.to_hex(),
         "ras_version": env!("CARGO_PKG_VERSION"),
         "nodes": nodes,
-        "backends": cfg.backends,
+        "backends": setup.provenance,
+        "notes": setup.notes,
     });
     plan.root
         .nodes

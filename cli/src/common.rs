@@ -2,8 +2,10 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
 
 use anyhow::{Context, Result};
+use ras_backends::BackendRegistry;
 use ras_engine::graph::{load_graph, Overrides};
 use ras_engine::params::parse_cli_value;
 use ras_engine::plugin_host::{load_plugin, plugins_from_env};
@@ -11,10 +13,18 @@ use ras_engine::{Config, Plan, Registry};
 
 use crate::PluginArgs;
 
+/// Every backend this binary has: the real ones of `ras-backends` and the simulated ones of
+/// `ras-sim` (the only place the simulation is wired in).
+pub fn backends() -> Arc<BackendRegistry> {
+    static B: OnceLock<Arc<BackendRegistry>> = OnceLock::new();
+    B.get_or_init(|| Arc::new(ras_sim::registry_with_simulation()))
+        .clone()
+}
+
 /// Built-in node types plus every plugin named on the command line, in the config or in
 /// RAS_PLUGIN_PATH.
 pub fn registry(plugins: &PluginArgs, config: &Config) -> Result<Registry> {
-    let mut reg = ras_nodes::builtin_registry();
+    let mut reg = ras_nodes::builtin_registry_with(backends());
     let mut libs: Vec<PathBuf> = plugins.plugins.clone();
     libs.extend(config.plugins.iter().map(|p| {
         if p.is_absolute() {

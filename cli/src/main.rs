@@ -1,6 +1,8 @@
 //! `ras`: the command-line edge of the engine. Errors become `anyhow` here and nowhere else.
 
+mod backend_setup;
 mod cmd_cache;
+mod cmd_config;
 mod cmd_demo;
 mod cmd_eval;
 mod cmd_graph;
@@ -85,6 +87,9 @@ enum Command {
     /// Inspect and maintain the content-addressed cache.
     #[command(subcommand)]
     Cache(cmd_cache::CacheCmd),
+    /// Print a config as resolved (overlays applied, every backend knob with its value).
+    #[command(subcommand)]
+    Config(cmd_config::ConfigCmd),
     /// Check that the model backends of a config load.
     #[command(subcommand)]
     Models(cmd_models::ModelsCmd),
@@ -126,6 +131,7 @@ fn main() -> std::process::ExitCode {
         Command::Cache(c) => cmd_cache::run(c),
         Command::Plugins(c) => cmd_plugins::run(c),
         Command::Models(c) => cmd_models::run(c),
+        Command::Config(c) => cmd_config::run(c),
     };
     match result {
         Ok(code) => code,

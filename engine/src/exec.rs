@@ -449,7 +449,14 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         .as_ref()
         .and_then(|b| inner.config.backend(b))
         .cloned();
-    // The cache key: everything that determines the outputs, nothing that does not.
+    // The cache key: everything that determines the outputs, nothing that does not. The
+    // backend section enters without its path-valued fields; the files they name (model
+    // weights, a simulator's ground truth) enter by content, for every node that uses the
+    // section, whatever the node itself declares.
+    let (backend_key, backend_files) = match (&manifest.backend, &backend) {
+        (Some(section), Some(cfg)) => inner.config.backend_key(section, cfg),
+        _ => (backend.clone().unwrap_or_default(), Vec::new()),
+    };
     let mut key = KeyBuilder::new();
     key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes())
         .field("type", task.type_name.as_bytes())
@@ -458,10 +465,14 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         .field("params", task.params.canonical_json().as_bytes())
         .field(
             "backend",
-            serde_json::to_string(&backend)
+            serde_json::to_string(&backend_key)
                 .unwrap_or_default()
                 .as_bytes(),
         );
+    for (field, path) in &backend_files {
+        key.field("backend_file", field.as_bytes())
+            .field("digest", inner.model_digest(path).to_hex().as_bytes());
+    }
     for f in task
         .reg
         .node

@@ -94,6 +94,12 @@ impl SourceMap {
         None
     }
 
+    /// The line of exactly `path`, if this file writes that key.
+    pub fn line_exact(&self, path: &[&str]) -> Option<usize> {
+        let key: Vec<String> = path.iter().map(|s| s.to_string()).collect();
+        self.lines.get(&key).and_then(|l| l.first().copied())
+    }
+
     /// Keys under `parent` written more than once: `(key, second line)`.
     pub fn duplicates_under(&self, parent: &[&str]) -> Vec<(String, usize)> {
         self.lines

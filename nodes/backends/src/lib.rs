@@ -1,11 +1,15 @@
 //! Foundation-model backends behind small traits.
 //!
-//! The pipeline's nodes call these traits; a config file picks the implementation. Every real
-//! backend keeps its real loading and inference code (ONNX Runtime sessions with the exported
-//! tensor names, HTTP clients speaking the real protocols). The simulated backends used on the
-//! synthetic benchmark live in `ras-nodes` (they need the scene's ground truth), except the
-//! simulated VLM, which is served over the real OpenAI protocol by [`vlm_sim_server`] so that the
-//! real client runs in the default pipeline.
+//! The pipeline's nodes call these traits; a config file picks the implementation through the
+//! [`registry`]. Every real backend keeps its real loading and inference code (ONNX Runtime
+//! sessions with the exported tensor names, HTTP clients speaking the real protocols). The
+//! simulated backends used on the synthetic benchmark implement the same traits in `ras-sim`,
+//! which registers them; nothing here (and nothing in the nodes) knows of them or of ground truth.
+//!
+//! Each trait's `*_frames`/`*_view` method is what nodes call: it gives a backend everything a
+//! model may legitimately know about its input (the frame's index in the video, the rendering
+//! it is matched against, a seed), so that no backend has to recognise frames from pixels. Real
+//! models ignore what they do not use; the default implementations forward to the plain method.
 
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
@@ -16,17 +20,17 @@ pub mod mast3r_onnx;
 pub mod matcher_classical;
 pub mod ort_runtime;
 pub mod perceptual_onnx;
+pub mod registry;
 pub mod sam3_onnx;
 pub mod vggt_onnx;
 pub mod video;
 pub mod vlm_json;
 pub mod vlm_openai;
 pub mod vlm_prompts;
-pub mod vlm_sim_server;
 
 pub use matcher_classical::{ClassicalMatcher, ClassicalMatcherConfig};
+pub use registry::{BackendRegistry, Built, Role};
 pub use vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
-pub use vlm_sim_server::{Malformed, SimAnswerer, SimFaults, SimRequest, SimVlmServer};
 
 /// Why a backend failed; always names the backend and, where one is involved, the file.
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +66,22 @@ pub struct GeometryEstimate {
 pub trait GeometryBackend: Send + Sync {
     fn name(&self) -> &str;
     fn estimate(&self, frames: &[Image]) -> Result<GeometryEstimate, BackendError>;
+    /// `indices[i]` is the index of `frames[i]` in the source video.
+    fn estimate_frames(
+        &self,
+        frames: &[Image],
+        indices: &[usize],
+    ) -> Result<GeometryEstimate, BackendError> {
+        let _ = indices;
+        self.estimate(frames)
+    }
+}
+
+/// A text prompt: a category's label and the synonyms the registry folded into it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Prompt {
+    pub label: String,
+    pub synonyms: Vec<String>,
 }
 
 /// One text-prompted detection in one image.
@@ -77,6 +97,18 @@ pub struct Detection {
 pub trait Segmenter: Send + Sync {
     fn name(&self) -> &str;
     fn segment(&self, image: &Image, prompts: &[String]) -> Result<Vec<Detection>, BackendError>;
+    /// Frame `index` of the source video, prompted with every category; detections are labelled
+    /// with the prompt's `label`. Models prompted by one text per category see only the labels.
+    fn segment_frame(
+        &self,
+        image: &Image,
+        index: usize,
+        prompts: &[Prompt],
+    ) -> Result<Vec<Detection>, BackendError> {
+        let _ = index;
+        let labels: Vec<String> = prompts.iter().map(|p| p.label.clone()).collect();
+        self.segment(image, &labels)
+    }
 }
 
 /// A pixel correspondence `(x_a, y_a) <-> (x_b, y_b)` between two images, with a score.
@@ -96,6 +128,45 @@ pub trait Matcher: Send + Sync {
         b: &Image,
         mask_b: Option<&Mask>,
     ) -> Result<Vec<PixelMatch>, BackendError>;
+    /// Whether the matcher looks at the rendered colours (the renderer skips them otherwise).
+    fn uses_images(&self) -> bool {
+        true
+    }
+    /// One alignment iteration: every view's real frame against the asset rendered in it.
+    /// Returns one match list per pair, `a` = real pixel, `b` = rendered pixel.
+    fn match_views(&self, req: &MatchRequest<'_>) -> Result<Vec<Vec<PixelMatch>>, BackendError> {
+        req.pairs
+            .iter()
+            .map(|p| self.match_pair(p.real, p.rendered, p.rendered_mask))
+            .collect()
+    }
+}
+
+/// One view of an alignment iteration: a real frame and the asset rendered with its camera.
+pub struct MatchPair<'a> {
+    pub real: &'a Image,
+    /// Index of `real` in the source video.
+    pub real_frame: usize,
+    /// The geometry model's depth of the real frame.
+    pub real_depth: &'a FloatMap,
+    /// The view's camera (the rendering uses it too).
+    pub camera: &'a Camera,
+    pub rendered: &'a Image,
+    pub rendered_depth: &'a FloatMap,
+    pub rendered_mask: Option<&'a Mask>,
+}
+
+/// What a matcher is asked in one alignment iteration.
+pub struct MatchRequest<'a> {
+    pub pairs: Vec<MatchPair<'a>>,
+    /// The pose (object -> world) the asset was rendered at.
+    pub pose: Sim3,
+    /// The view the asset was generated from (source-video frame index and the object's mask
+    /// there): which object is being aligned, as the asset generator was shown it.
+    pub object_frame: usize,
+    pub object_mask: &'a Mask,
+    /// Seed for stochastic matchers (deterministic per object and iteration).
+    pub seed: u64,
 }
 
 /// A generated asset: canonical mesh (y-up) and the layout mapping it into the camera frame.
@@ -115,6 +186,38 @@ pub trait AssetGenerator: Send + Sync {
         mask: &Mask,
         points: Option<&[[f32; 3]]>,
     ) -> Result<GeneratedAsset, BackendError>;
+    /// The conditioning view with what the pipeline knows about it.
+    fn generate_view(&self, req: &AssetRequest<'_>) -> Result<GeneratedAsset, BackendError> {
+        self.generate(req.image, req.mask, req.points)
+    }
+}
+
+/// An asset request: the object's optimal view.
+pub struct AssetRequest<'a> {
+    pub image: &'a Image,
+    /// Index of the view in the source video.
+    pub frame: usize,
+    pub mask: &'a Mask,
+    /// The object's label (from discovery), for messages and text-conditioned generators.
+    pub label: &'a str,
+    /// The view's camera-frame point map (row-major, same size as the image).
+    pub points: Option<&'a [[f32; 3]]>,
+    /// The view's depth and camera from the geometry model, when it has the frame.
+    pub depth: Option<&'a FloatMap>,
+    pub camera: Option<&'a Camera>,
+    /// Seed for stochastic generators.
+    pub seed: u64,
+}
+
+/// A deterministic seed from a base seed and a salt (FNV-1a of the salt, xor the seed): how
+/// nodes derive per-object, per-iteration seeds for stochastic backends. Not for security.
+pub fn seed_with(seed: u64, salt: &str) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in salt.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    seed ^ h
 }
 
 /// A relation the VLM names for one object.
@@ -140,4 +243,108 @@ pub trait Vlm: Send + Sync {
         label: &str,
         others: &[String],
     ) -> Result<RelationAnswer, BackendError>;
+}
+
+impl registry::Knobs for vggt_onnx::VggtOnnxConfig {
+    fn check(&self) -> Result<(), registry::FieldError> {
+        registry::positive("input_width", self.input_width.into())?;
+        registry::positive("max_frames", self.max_frames as u64)
+    }
+}
+impl registry::Knobs for sam3_onnx::Sam3OnnxConfig {
+    fn check(&self) -> Result<(), registry::FieldError> {
+        registry::unit("score_threshold", self.score_threshold.into())
+    }
+}
+impl registry::Knobs for mast3r_onnx::Mast3rOnnxConfig {
+    fn check(&self) -> Result<(), registry::FieldError> {
+        registry::positive("input_width", self.input_width.into())?;
+        registry::positive("stride", self.stride.into())
+    }
+}
+impl registry::Knobs for ClassicalMatcherConfig {}
+impl registry::Knobs for asset_http::Sam3dHttpConfig {
+    fn check(&self) -> Result<(), registry::FieldError> {
+        registry::non_negative("timeout_s", self.timeout_s)
+    }
+}
+impl registry::Knobs for OpenAiVlmConfig {}
+
+/// The real backends of this crate, by role and name.
+fn builtin_entries(r: &mut BackendRegistry) {
+    use registry::Entry;
+    use std::sync::Arc;
+    r.register(
+        Entry::new::<vggt_onnx::VggtOnnxConfig, _>(
+            Role::Geometry,
+            "vggt-onnx",
+            "VGGT through ONNX Runtime",
+            &["model"],
+            move |c| Ok(Built::Geometry(Arc::new(vggt_onnx::VggtOnnx::new(c)?))),
+        )
+        .probe(|c: vggt_onnx::VggtOnnxConfig| vggt_onnx::VggtOnnx::new(c).map(|m| m.summary())),
+    );
+    r.register(
+        Entry::new::<sam3_onnx::Sam3OnnxConfig, _>(
+            Role::Segment,
+            "sam3-onnx",
+            "SAM3 (image path) through ONNX Runtime",
+            &["dir"],
+            |c| Ok(Built::Segment(Arc::new(sam3_onnx::Sam3Onnx::new(c)?))),
+        )
+        .probe(|c: sam3_onnx::Sam3OnnxConfig| sam3_onnx::Sam3Onnx::new(c).map(|m| m.summary())),
+    );
+    r.register(
+        Entry::new::<mast3r_onnx::Mast3rOnnxConfig, _>(
+            Role::Match,
+            "mast3r-onnx",
+            "MASt3R through ONNX Runtime",
+            &["model"],
+            |c| Ok(Built::Match(Arc::new(mast3r_onnx::Mast3rOnnx::new(c)?))),
+        )
+        .probe(|c: mast3r_onnx::Mast3rOnnxConfig| {
+            mast3r_onnx::Mast3rOnnx::new(c).map(|m| m.summary())
+        }),
+    );
+    r.register(Entry::new::<ClassicalMatcherConfig, _>(
+        Role::Match,
+        "classical",
+        "classical matcher (Shi-Tomasi + BRIEF + mutual check, no weights)",
+        &[],
+        |c| Ok(Built::Match(Arc::new(ClassicalMatcher::new(c)))),
+    ));
+    r.register(
+        Entry::new::<asset_http::Sam3dHttpConfig, _>(
+            Role::Asset,
+            "sam3d-http",
+            "SAM 3D Objects behind scripts/sam3d_service.py",
+            &[],
+            |c| Ok(Built::Asset(Arc::new(asset_http::Sam3dHttp::new(c)))),
+        )
+        .probe(|c: asset_http::Sam3dHttpConfig| {
+            let url = c.url.clone();
+            asset_http::Sam3dHttp::new(c)
+                .health()
+                .map(|a| format!("service at {url} is up (adapter {a})"))
+        }),
+    );
+    r.register(
+        Entry::new::<OpenAiVlmConfig, _>(
+            Role::Vlm,
+            "openai",
+            "an OpenAI-compatible VLM server (vLLM, SGLang, llama.cpp, Ollama)",
+            &[],
+            |c| Ok(Built::Vlm(Arc::new(OpenAiVlm::new(c)?))),
+        )
+        .probe(|c: OpenAiVlmConfig| {
+            let v = OpenAiVlm::new(c)?;
+            let img = Image::new(64, 48, 3);
+            v.discover(&img, &[]).map(|objs| {
+                format!(
+                    "server answered a discovery prompt ({} objects in a blank image)",
+                    objs.len()
+                )
+            })
+        }),
+    );
 }

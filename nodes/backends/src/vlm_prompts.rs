@@ -2,7 +2,7 @@
 //!
 //! Every prompt embeds its variable parts (registry, label, other objects) as one JSON value on
 //! a line of its own after a fixed tag, so that [`parse_prompt`] can recover them exactly. That
-//! lets the simulated VLM (served by [`crate::vlm_sim_server`]) answer from ground truth while the
+//! lets the simulated VLM (served by `ras-sim`) answer from ground truth while the
 //! real client and the real wire protocol run unchanged.
 
 /// What a prompt asks; recovered by [`parse_prompt`].

@@ -70,9 +70,6 @@ pub struct Frames {
     /// Index of each frame in the source video (after subsampling).
     pub source_index: Vec<usize>,
     pub fps: f64,
-    /// The C3DR-Synth scene folder when the input is one: simulated backends read ground truth
-    /// from it, and evaluation scores against it. `None` for real videos.
-    pub scene_dir: Option<String>,
 }
 
 /// Bulk arrays go into raw blobs (one per frame) rather than through bincode: every
@@ -86,7 +83,7 @@ impl PortData for Frames {
             .first()
             .map(|i| (i.width, i.height))
             .unwrap_or((0, 0));
-        serde_json::json!({ "frames": self.images.len(), "width": w, "height": h, "scene_dir": self.scene_dir })
+        serde_json::json!({ "frames": self.images.len(), "width": w, "height": h })
     }
 
     fn to_value(&self) -> Value {
@@ -133,7 +130,6 @@ impl PortData for Frames {
             source_index: serde_json::from_value(v.meta["source_index"].clone())
                 .map_err(|e| bad(&e.to_string()))?,
             fps: v.meta["fps"].as_f64().unwrap_or(30.0),
-            scene_dir: v.meta["scene_dir"].as_str().map(String::from),
         })
     }
 }
@@ -424,8 +420,6 @@ pub struct Asset {
     pub initial_pose: Sim3,
     pub view_frame: usize,
     pub backend: String,
-    /// Ground-truth object id, known only to simulated backends (the simulated matcher needs it).
-    pub source_id: Option<u32>,
 }
 
 impl PortData for Asset {
@@ -447,7 +441,6 @@ pub struct Object {
     /// Mean mask IoU over the alignment views of every iterate (index 0 = T0).
     pub iou_history: Vec<f64>,
     pub alignment: String,
-    pub source_id: Option<u32>,
 }
 
 impl PortData for Object {
@@ -497,7 +490,6 @@ pub struct Scene {
     /// Cameras of the geometry, in the room frame (for previews and evaluation).
     pub cameras: Vec<Camera>,
     pub camera_frames: Vec<usize>,
-    pub scene_dir: Option<String>,
     pub refinement: String,
 }
 

@@ -14,8 +14,15 @@
 //! `debug.*` nodes are small arithmetic and control nodes used to test and benchmark the engine
 //! (cache behaviour, concurrency, failure handling); they are documented and stable so that users
 //! can use them to try the engine too. Model-backed nodes name a `backends.<section>` in their
-//! manifest; the simulated backends for C3DR-Synth live in [`sim`].
+//! manifest and get their backend from the backend registry they were registered with.
+//!
+//! **Invariant:** nodes know nothing of ground truth or of the simulation. No port carries a
+//! scene path or a ground-truth id, and no node names a backend: the simulated backends
+//! (crate `ras-sim`) are registry entries like the real ones, wired in by the binary.
 
+use std::sync::Arc;
+
+use ras_backends::BackendRegistry;
 use ras_engine::Registry;
 
 pub mod align;
@@ -31,34 +38,42 @@ pub mod io;
 pub mod refine;
 pub mod render;
 pub mod segment;
-pub mod sim;
 pub mod view;
 
 /// Identity of this build of the built-in nodes (see build.rs), part of every cache key.
 pub const BUILD_ID: &str = env!("RAS_NODES_BUILD_ID");
 
-/// Registers every built-in node type.
-pub fn register_all(reg: &mut Registry) {
+/// Registers every built-in node type; model-backed nodes build their backends from `backends`.
+pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     debug::register(reg);
     let id = BUILD_ID;
+    let b = || backends.clone();
     reg.builtin(io::load_frames::LoadFrames::new(), id);
-    reg.builtin(geometry::estimate::Estimate::new(), id);
+    reg.builtin(geometry::estimate::Estimate::new(b()), id);
     reg.builtin(geometry::space_aware_sample::SpaceAwareSample::new(), id);
-    reg.builtin(discovery::progressive::Progressive::new(), id);
-    reg.builtin(segment::track::Track::new(), id);
+    reg.builtin(discovery::progressive::Progressive::new(b()), id);
+    reg.builtin(segment::track::Track::new(b()), id);
     reg.builtin(dedup::spatial::Spatial::new(), id);
     reg.builtin(view::select::Select::new(), id);
-    reg.builtin(asset::generate::Generate::new(), id);
-    reg.builtin(align::render_match_optimize::RenderMatchOptimize::new(), id);
+    reg.builtin(asset::generate::Generate::new(b()), id);
+    reg.builtin(
+        align::render_match_optimize::RenderMatchOptimize::new(b()),
+        id,
+    );
     reg.builtin(refine::room_frame::RoomFrame::new(), id);
-    reg.builtin(refine::infer_relations::InferRelations::new(), id);
+    reg.builtin(refine::infer_relations::InferRelations::new(b()), id);
     reg.builtin(refine::apply_rules::ApplyRules::new(), id);
     reg.builtin(export::scene::ExportScene::new(), id);
 }
 
-/// A registry with every built-in node type.
+/// A registry with every built-in node type and the real backends of `ras-backends`.
 pub fn builtin_registry() -> Registry {
+    builtin_registry_with(Arc::new(BackendRegistry::builtin()))
+}
+
+/// A registry with every built-in node type, whose backends come from `backends`.
+pub fn builtin_registry_with(backends: Arc<BackendRegistry>) -> Registry {
     let mut r = Registry::new();
-    register_all(&mut r);
+    register_all(&mut r, backends);
     r
 }

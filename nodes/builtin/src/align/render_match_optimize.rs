@@ -11,8 +11,10 @@
 //! `method: icp` (ablation) registers asset surface samples to the instance's lifted points from
 //! the same T0; `method: none` (ablation) keeps T0.
 
+use std::sync::Arc;
+
 use nalgebra::Point3;
-use ras_backends::PixelMatch;
+use ras_backends::{BackendRegistry, MatchPair, MatchRequest};
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
     ResourceClass,
@@ -22,15 +24,12 @@ use ras_geometry::robust::{robust_umeyama, RobustParams};
 use ras_render::{RenderOptions, Renderer};
 use ras_scene::{Mesh, Sim3};
 
-use crate::backends::parse;
 use crate::data::{input, Asset, Frames, Geometry, Instance, Object, PortData, View};
-use crate::sim;
-use crate::sim::matcher::SimMatcherConfig;
 
-pub struct RenderMatchOptimize(NodeManifest);
+pub struct RenderMatchOptimize(NodeManifest, Arc<BackendRegistry>);
 
 impl RenderMatchOptimize {
-    pub fn new() -> Self {
+    pub fn new(backends: Arc<BackendRegistry>) -> Self {
         RenderMatchOptimize(
             NodeManifest::new("align.render_match_optimize", "1", "Aligns the asset to the scene by render-match-optimise iterations with Umeyama (Stage 4); ICP and no-alignment ablations.")
                 .input("asset", PortType::Asset, "mesh and T0")
@@ -46,13 +45,8 @@ impl RenderMatchOptimize {
                 .param("inlier_fraction", ParamKind::Float { min: Some(0.0), max: None }, Some(serde_json::json!(0.03)), "RANSAC inlier threshold as a fraction of the object's size")
                 .backend("match")
                 .resource(ResourceClass::Gpu),
+            backends,
         )
-    }
-}
-
-impl Default for RenderMatchOptimize {
-    fn default() -> Self {
-        Self::new()
     }
 }
 
@@ -162,32 +156,10 @@ impl Node for RenderMatchOptimize {
                 }
             }
             _ => {
-                // The matcher: simulated (needs ground truth) or a real one (classical, MASt3R).
-                let real = crate::backends::matcher(ctx.backend, ctx.base_dir)?;
-                let sim_setup = if real.is_none() {
-                    let cfg: SimMatcherConfig = parse("match", ctx.backend)?;
-                    let truth = match (&frames.scene_dir, asset.source_id) {
-                        (Some(dir), Some(id)) => {
-                            let scene = sim::scene(dir)?;
-                            let o = scene
-                                .gt
-                                .objects
-                                .iter()
-                                .find(|o| o.id == id)
-                                .ok_or_else(|| NodeError::failed("unknown source object"))?;
-                            sim::model_world(&scene).compose(&o.pose.to_sim3())
-                        }
-                        _ => return Err(NodeError::backend(
-                            "match",
-                            None,
-                            "the simulated matcher needs a simulated asset on a C3DR-Synth scene",
-                        )),
-                    };
-                    Some((cfg, truth))
-                } else {
-                    None
-                };
-                let want_rgb = real.is_some();
+                let matcher = crate::backends::matcher(&self.1, ctx)?;
+                let object_mask = view.mask.to_mask();
+                // Colour renders only for matchers that look at pixels.
+                let want_rgb = matcher.uses_images();
                 let mut renders = if want_rgb {
                     mean_iou(&r, &handle, &t0, &views, &g, true)?.1
                 } else {
@@ -197,30 +169,52 @@ impl Node for RenderMatchOptimize {
                 let mut current = t0;
                 for i in 0..iterations {
                     ctx.check_cancelled()?;
-                    let mut rng = sim::rng(i as u64, &format!("match/{}/{}", asset.id, view.frame));
-                    let (mut src, mut dst) = (Vec::new(), Vec::new());
-                    for (v, out) in views.iter().zip(&renders) {
-                        let cam = &g.cameras[v.slot];
-                        let matches: Vec<PixelMatch> = match (&real, &sim_setup) {
-                            (Some(mt), _) => mt
-                                .match_pair(&frames.images[v.frame], &out.rgb, Some(&out.mask(1)))
-                                .map_err(|e| NodeError::backend("match", None, e.to_string()))?,
-                            (None, Some((cfg, truth))) => sim::matcher::simulate(
-                                cfg,
-                                cam,
-                                &g.depth[v.slot],
-                                &out.depth,
-                                &current,
-                                truth,
-                                &mut rng,
+                    let masks: Vec<_> = renders.iter().map(|o| o.mask(1)).collect();
+                    let req = MatchRequest {
+                        pairs: views
+                            .iter()
+                            .zip(&renders)
+                            .zip(&masks)
+                            .map(|((v, out), m)| MatchPair {
+                                real: &frames.images[v.frame],
+                                real_frame: frames.source_index[v.frame],
+                                real_depth: &g.depth[v.slot],
+                                camera: &g.cameras[v.slot],
+                                rendered: &out.rgb,
+                                rendered_depth: &out.depth,
+                                rendered_mask: Some(m),
+                            })
+                            .collect(),
+                        pose: current,
+                        object_frame: frames.source_index[view.frame],
+                        object_mask: &object_mask,
+                        seed: ras_backends::seed_with(
+                            i as u64,
+                            &format!("match/{}/{}", asset.id, view.frame),
+                        ),
+                    };
+                    let matches = matcher
+                        .match_views(&req)
+                        .map_err(|e| NodeError::backend("match", None, e.to_string()))?;
+                    if matches.len() != views.len() {
+                        return Err(NodeError::backend(
+                            "match",
+                            None,
+                            format!(
+                                "`{}` returned {} match lists for {} views",
+                                matcher.name(),
+                                matches.len(),
+                                views.len()
                             ),
-                            (None, None) => Vec::new(),
-                        };
+                        ));
+                    }
+                    let (mut src, mut dst) = (Vec::new(), Vec::new());
+                    for ((v, out), m) in views.iter().zip(&renders).zip(&matches) {
                         lift_matches(
-                            cam,
+                            &g.cameras[v.slot],
                             &g.depth[v.slot],
                             &out.depth,
-                            &matches,
+                            m,
                             &mut src,
                             &mut dst,
                         );
@@ -250,7 +244,6 @@ impl Node for RenderMatchOptimize {
             view_frame: view.frame,
             iou_history: ious,
             alignment: method,
-            source_id: asset.source_id,
         };
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }
@@ -263,7 +256,7 @@ pub fn lift_matches(
     cam: &ras_scene::Camera,
     real_depth: &ras_scene::FloatMap,
     rendered_depth: &ras_scene::FloatMap,
-    matches: &[PixelMatch],
+    matches: &[ras_backends::PixelMatch],
     src: &mut Vec<nalgebra::Point3<f64>>,
     dst: &mut Vec<nalgebra::Point3<f64>>,
 ) {

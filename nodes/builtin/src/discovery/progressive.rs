@@ -4,6 +4,9 @@
 //! objects not already in the registry; `single_frame` (ablation) queries each keyframe
 //! independently and unions the answers; `global` (ablation) sends all keyframes in one query.
 
+use std::sync::Arc;
+
+use ras_backends::BackendRegistry;
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
     ResourceClass,
@@ -13,10 +16,10 @@ use super::registry::Registry;
 use crate::backends;
 use crate::data::{input, Categories, Frames, Indices, PortData};
 
-pub struct Progressive(NodeManifest);
+pub struct Progressive(NodeManifest, Arc<BackendRegistry>);
 
 impl Progressive {
-    pub fn new() -> Self {
+    pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Progressive(
             NodeManifest::new("discovery.progressive", "1", "Builds the open-vocabulary category list with the VLM and a dynamic registry (Stage 1).")
                 .input("frames", PortType::Frames, "the video")
@@ -25,13 +28,8 @@ impl Progressive {
                 .param("mode", ParamKind::Enum { choices: vec!["progressive".into(), "single_frame".into(), "global".into()] }, Some(serde_json::json!("progressive")), "discovery strategy")
                 .backend("vlm")
                 .resource(ResourceClass::Net),
+            backends,
         )
-    }
-}
-
-impl Default for Progressive {
-    fn default() -> Self {
-        Self::new()
     }
 }
 
@@ -43,7 +41,7 @@ impl Node for Progressive {
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let frames: Frames = input(inputs, "frames")?;
         let keys: Indices = input(inputs, "keyframes")?;
-        let vlm = backends::vlm(ctx.backend, &frames.scene_dir)?;
+        let vlm = backends::vlm(&self.1, ctx)?;
         let mode = ctx.params.str("mode")?;
         let mut reg = Registry {
             merge_synonyms: mode == "progressive",

@@ -20,10 +20,9 @@ use ras_engine::{
 };
 use ras_render::{RenderObject, RenderOptions};
 use ras_scene::gltf::{write_glb, GltfNode, GltfScene};
-use ras_scene::{Image, Sim3};
+use ras_scene::Sim3;
 
 use crate::data::{input, FileSet, Scene};
-use crate::sim;
 
 pub struct ExportScene(NodeManifest);
 
@@ -33,7 +32,7 @@ impl ExportScene {
             NodeManifest::new("export.scene", "1", "Writes scene.glb (glTF 2.0, one named node per object), objects/*.glb, scene.json and preview PNGs.")
                 .input("scene", PortType::Scene, "the scene")
                 .output("files", PortType::Files, "files for the output folder")
-                .param("previews", ParamKind::Int { min: Some(0), max: Some(16) }, Some(serde_json::json!(3)), "preview viewpoints (prediction beside ground truth when known)")
+                .param("previews", ParamKind::Int { min: Some(0), max: Some(16) }, Some(serde_json::json!(3)), "preview viewpoints (renders of the prediction from cameras of the video)")
                 .param("provenance", ParamKind::Json, Some(serde_json::json!({})), "extra provenance to record in scene.json"),
         )
     }
@@ -77,23 +76,6 @@ pub fn pose_json(p: &Sim3) -> serde_json::Value {
         .map(|r| (0..4).map(|c| m[(r, c)]).collect())
         .collect();
     serde_json::json!({ "scale": p.scale, "rotation_xyzw": [q.x, q.y, q.z, q.w], "translation": [p.translation.x, p.translation.y, p.translation.z], "matrix": rows })
-}
-
-/// Side-by-side concatenation of equally tall images.
-fn hconcat(images: &[Image]) -> Image {
-    let h = images[0].height;
-    let w: u32 = images.iter().map(|i| i.width).sum();
-    let mut out = Image::new(w, h, 3);
-    let mut x0 = 0;
-    for img in images {
-        for y in 0..h {
-            let src = &img.data[(y * img.width * 3) as usize..((y + 1) * img.width * 3) as usize];
-            let dst = ((y * w + x0) * 3) as usize;
-            out.data[dst..dst + src.len()].copy_from_slice(src);
-        }
-        x0 += img.width;
-    }
-    out
 }
 
 impl Node for ExportScene {
@@ -154,7 +136,8 @@ impl Node for ExportScene {
             "scene.json",
             serde_json::to_vec_pretty(&json).map_err(|e| NodeError::failed(e.to_string()))?,
         );
-        // Previews: prediction (left) beside ground truth (right) when the input is synthetic.
+        // Previews of the prediction from the video's cameras (comparisons against a reference
+        // scene are the evaluation's business: `ras eval`).
         let n = ctx.params.usize("previews")?;
         if n > 0 && !scene.cameras.is_empty() && !scene.objects.is_empty() {
             let r = crate::render::renderer()?;
@@ -177,40 +160,10 @@ impl Node for ExportScene {
             let pred = r
                 .render(&objs, &cams, &opts)
                 .map_err(|e| NodeError::failed(format!("render: {e}")))?;
-            let gt = match &scene.scene_dir {
-                Some(dir) => {
-                    let s = sim::scene(dir)?;
-                    let gt_cams: Vec<_> = picks
-                        .iter()
-                        .map(|&i| s.cameras[scene.camera_frames[i].min(s.cameras.len() - 1)])
-                        .collect();
-                    let poses: Vec<Sim3> = s.poses();
-                    let gobjs: Vec<RenderObject> = s
-                        .meshes
-                        .iter()
-                        .zip(&poses)
-                        .enumerate()
-                        .map(|(i, (m, p))| RenderObject {
-                            mesh: m,
-                            pose: *p,
-                            id: i as u32 + 1,
-                        })
-                        .collect();
-                    Some(
-                        r.render(&gobjs, &gt_cams, &opts)
-                            .map_err(|e| NodeError::failed(format!("render: {e}")))?,
-                    )
-                }
-                None => None,
-            };
             for (k, p) in pred.iter().enumerate() {
-                let img = match &gt {
-                    Some(g) => hconcat(&[p.rgb.clone(), g[k].rgb.clone()]),
-                    None => p.rgb.clone(),
-                };
                 files.add(
                     format!("previews/view{k}.png"),
-                    ras_backends::image_util::encode_png(&img).map_err(NodeError::failed)?,
+                    ras_backends::image_util::encode_png(&p.rgb).map_err(NodeError::failed)?,
                 );
             }
         }

@@ -81,46 +81,40 @@ impl Node for LoadFrames {
             .ok_or_else(|| NodeError::input("source", "not a path"))?;
         let stride = ctx.params.usize("stride")?;
         let max = ctx.params.usize("max_frames")?;
-        let (files, scene_dir, fps) =
-            if path.join("cameras.json").exists() && path.join("frames").is_dir() {
-                let cams: serde_json::Value = serde_json::from_slice(
-                    &std::fs::read(path.join("cameras.json"))
-                        .map_err(|e| NodeError::input("source", e.to_string()))?,
+        let (files, fps) = if path.join("cameras.json").exists() && path.join("frames").is_dir() {
+            let cams: serde_json::Value = serde_json::from_slice(
+                &std::fs::read(path.join("cameras.json"))
+                    .map_err(|e| NodeError::input("source", e.to_string()))?,
+            )
+            .map_err(|e| {
+                NodeError::input(
+                    "source",
+                    format!("{}: {e}", path.join("cameras.json").display()),
                 )
-                .map_err(|e| {
-                    NodeError::input(
-                        "source",
-                        format!("{}: {e}", path.join("cameras.json").display()),
-                    )
-                })?;
-                let fps = cams.get("fps").and_then(|f| f.as_f64()).unwrap_or(30.0);
-                (
-                    image_files(&path.join("frames"))?,
-                    Some(path.display().to_string()),
-                    fps,
-                )
-            } else if path.is_dir() {
-                (image_files(&path)?, None, 30.0)
-            } else {
-                // A video file: decoded through ffmpeg (ras-backends), then selected like frames.
-                let images = ras_backends::video::read_frames(&path, None, None)
-                    .map_err(|e| NodeError::input("source", e.to_string()))?;
-                if images.is_empty() {
-                    return Err(NodeError::input(
-                        "source",
-                        format!("{}: the video has no frames", path.display()),
-                    ));
-                }
-                let keep = select(images.len(), stride, max);
-                let images: Vec<Image> = keep.iter().map(|&i| images[i].clone()).collect();
-                let frames = Frames {
-                    images,
-                    source_index: keep,
-                    fps: 30.0 / stride as f64,
-                    scene_dir: None,
-                };
-                return Ok(NodeOutputs::new().with("frames", frames.to_value()));
+            })?;
+            let fps = cams.get("fps").and_then(|f| f.as_f64()).unwrap_or(30.0);
+            (image_files(&path.join("frames"))?, fps)
+        } else if path.is_dir() {
+            (image_files(&path)?, 30.0)
+        } else {
+            // A video file: decoded through ffmpeg (ras-backends), then selected like frames.
+            let images = ras_backends::video::read_frames(&path, None, None)
+                .map_err(|e| NodeError::input("source", e.to_string()))?;
+            if images.is_empty() {
+                return Err(NodeError::input(
+                    "source",
+                    format!("{}: the video has no frames", path.display()),
+                ));
+            }
+            let keep = select(images.len(), stride, max);
+            let images: Vec<Image> = keep.iter().map(|&i| images[i].clone()).collect();
+            let frames = Frames {
+                images,
+                source_index: keep,
+                fps: 30.0 / stride as f64,
             };
+            return Ok(NodeOutputs::new().with("frames", frames.to_value()));
+        };
         if files.is_empty() {
             return Err(NodeError::input(
                 "source",
@@ -155,7 +149,6 @@ impl Node for LoadFrames {
             images,
             source_index: keep,
             fps: fps / stride as f64,
-            scene_dir,
         };
         Ok(NodeOutputs::new().with("frames", frames.to_value()))
     }

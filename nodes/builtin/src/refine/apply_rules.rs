@@ -32,7 +32,7 @@ impl ApplyRules {
                 .input("relations", PortType::Relations, "the scene graph")
                 .input("room", PortType::Json, "the room frame")
                 .input("geometry", PortType::Geometry, "cameras (carried into the scene)")
-                .input("frames", PortType::Frames, "the video (provenance)")
+                .input("frames", PortType::Frames, "the video (not read: the port stays so that existing graphs keep their wiring; graphs drop it when they are rewired)")
                 .output("scene", PortType::Scene, "the assembled scene")
                 .param("enabled", ParamKind::Bool, Some(serde_json::json!(true)), "false = no-refinement ablation")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart")
@@ -300,7 +300,6 @@ impl Node for ApplyRules {
         let mut relations: Relations = input(inputs, "relations")?;
         let room: Room = input(inputs, "room")?;
         let g: Geometry = input(inputs, "geometry")?;
-        let frames: crate::data::Frames = input(inputs, "frames")?;
         for o in &mut objects {
             o.pose = room.world_to_room.compose(&o.pose);
         }
@@ -341,7 +340,6 @@ impl Node for ApplyRules {
             walls: room.walls,
             cameras,
             camera_frames: g.frames.clone(),
-            scene_dir: frames.scene_dir,
             refinement: match (enabled, ctx.params.bool("align_axes")?) {
                 (false, _) => "none".into(),
                 (true, true) => "rules".into(),
@@ -399,7 +397,6 @@ mod tests {
             view_frame: 0,
             iou_history: vec![],
             alignment: "none".into(),
-            source_id: None,
         }
     }
 

@@ -10,6 +10,9 @@
 //! last, once per object, and losing a finished scene to one bad reply is worse than one object
 //! placed by geometry alone (`refine.apply_rules` still grounds and separates it).
 
+use std::sync::Arc;
+
+use ras_backends::BackendRegistry;
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
     ResourceClass,
@@ -20,10 +23,10 @@ use crate::backends;
 use crate::data::{input, input_list, Frames, Instance, Object, PortData, Relation, Relations};
 use crate::discovery::registry::same_concept;
 
-pub struct InferRelations(NodeManifest);
+pub struct InferRelations(NodeManifest, Arc<BackendRegistry>);
 
 impl InferRelations {
-    pub fn new() -> Self {
+    pub fn new(backends: Arc<BackendRegistry>) -> Self {
         InferRelations(
             NodeManifest::new("refine.infer_relations", "1", "Asks the VLM for each object's relation (supported by / attached to / embedded in) and builds the scene graph.")
                 .input("objects", PortType::list_of(PortType::Object), "aligned objects")
@@ -33,13 +36,8 @@ impl InferRelations {
                 .param("on_vlm_error", ParamKind::Enum { choices: vec!["none".into(), "fail".into()] }, Some(serde_json::json!("none")), "a query the VLM cannot answer: `none` = that object gets no relation (warning), `fail` = the node fails")
                 .backend("vlm")
                 .resource(ResourceClass::Net),
+            backends,
         )
-    }
-}
-
-impl Default for InferRelations {
-    fn default() -> Self {
-        Self::new()
     }
 }
 
@@ -66,7 +64,7 @@ impl Node for InferRelations {
         let objects: Vec<Object> = input_list(inputs, "objects")?;
         let instances: Vec<Instance> = input_list(inputs, "instances")?;
         let frames: Frames = input(inputs, "frames")?;
-        let vlm = backends::vlm(ctx.backend, &frames.scene_dir)?;
+        let vlm = backends::vlm(&self.1, ctx)?;
         let fail_on_error = ctx.params.str("on_vlm_error")? == "fail";
         let labels: Vec<String> = objects.iter().map(|o| o.label.clone()).collect();
         let mut out = Vec::new();

@@ -21,7 +21,7 @@ use base64::Engine;
 use ras_scene::Image;
 use serde_json::{json, Value};
 
-use crate::image_util;
+use ras_backends::image_util;
 
 /// What the answerer sees of one request.
 #[derive(Clone, Debug)]
@@ -452,10 +452,12 @@ mod tests {
         let c = corrupt(r#"{"objects": ["lamp", "rug"]}"#, Malformed::Repairable);
         assert!(serde_json::from_str::<Value>(&c).is_err());
         assert_eq!(
-            crate::vlm_json::extract_json(&c).unwrap(),
+            ras_backends::vlm_json::extract_json(&c).unwrap(),
             json!({"objects": ["lamp", "rug"]})
         );
-        assert!(crate::vlm_json::extract_json(&corrupt("{}", Malformed::Unrepairable)).is_err());
+        assert!(
+            ras_backends::vlm_json::extract_json(&corrupt("{}", Malformed::Unrepairable)).is_err()
+        );
     }
 
     #[test]

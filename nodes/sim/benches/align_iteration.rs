@@ -8,9 +8,9 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{UnitQuaternion, Vector3};
 use ras_nodes::align::render_match_optimize::{lift_matches, mean_iou, solve_update, AlignView};
 use ras_nodes::data::Geometry;
-use ras_nodes::sim::matcher::{simulate, SimMatcherConfig};
 use ras_render::{RenderOptions, Renderer};
 use ras_scene::Sim3;
+use ras_sim::matcher::{simulate, SimMatcherConfig};
 
 fn bench(c: &mut Criterion) {
     let r = Renderer::new().expect("renderer (set XDG_RUNTIME_DIR and install lavapipe)");
@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
     let rendered = r
         .render_handles(&[(handle.clone(), current, 1)], &cams, &opts)
         .unwrap();
-    let mut rng = ras_nodes::sim::rng(0, "bench");
+    let mut rng = ras_sim::rng(0, "bench");
     let cfg = SimMatcherConfig::default();
     let matches: Vec<_> = (0..7)
         .map(|i| {

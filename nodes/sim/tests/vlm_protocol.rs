@@ -5,10 +5,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use ras_backends::vlm_prompts::{parse_prompt, PromptKind};
-use ras_backends::{
-    Malformed, OpenAiVlm, OpenAiVlmConfig, SimAnswerer, SimFaults, SimRequest, SimVlmServer, Vlm,
-};
+use ras_backends::{OpenAiVlm, OpenAiVlmConfig, Vlm};
 use ras_scene::{Image, Mask};
+use ras_sim::vlm_server::{Malformed, SimAnswerer, SimFaults, SimRequest, SimVlmServer};
 
 const MODEL: &str = "sim/qwen3-vl";
 

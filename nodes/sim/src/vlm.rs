@@ -2,25 +2,37 @@
 //! with configurable miss, synonym and hallucination rates.
 //!
 //! It identifies which frame it is shown by hashing the pixels (frames are lossless PNGs), so it
-//! can sit behind the real OpenAI protocol: the server decodes the request's images and calls
-//! [`SimVlm`], exactly as a real model would answer from the same request.
+//! can sit behind the real OpenAI protocol, which carries images and no frame indices: the
+//! server ([`crate::vlm_server`]) decodes the request's images and calls [`SimVlm`], exactly as
+//! a real model would answer from the same request.
+//!
+//! Backends: `sim` serves it on a local port and returns the real `openai` client pointed at
+//! it (so the default pipeline exercises that client end to end); `sim-inprocess` calls it
+//! directly, for debugging.
 
 use std::collections::{BTreeSet, HashMap};
-use std::sync::Arc;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rand::Rng;
-use ras_backends::{BackendError, RelationAnswer, Vlm};
+use ras_backends::registry::{unit, Entry, FieldError, Knobs, Role};
+use ras_backends::vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
+use ras_backends::{BackendError, BackendRegistry, Built, RelationAnswer, Vlm};
 use ras_scene::{Image, Mask};
 use ras_synth::loader::LoadedScene;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-use super::{instances, rng};
+use crate::vlm_server::{SimAnswerer, SimFaults, SimRequest, SimVlmServer};
+use crate::{instances, require_ground_truth, rng, scene};
 
 /// Error rates of the simulated VLM (config `backends.vlm` with `backend: sim`).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimVlmConfig {
-    pub backend: String,
+    /// The C3DR-Synth scene whose ground truth is simulated.
+    pub ground_truth: PathBuf,
+    /// Settings of the `openai` client that queries the simulated server (`backend: sim`).
+    pub client: Option<serde_json::Value>,
     /// Probability of missing a visible object in one answer.
     pub miss_rate: f64,
     /// Probability of naming an object by a synonym instead of its usual label.
@@ -39,7 +51,8 @@ pub struct SimVlmConfig {
 impl Default for SimVlmConfig {
     fn default() -> Self {
         SimVlmConfig {
-            backend: "sim".into(),
+            ground_truth: PathBuf::new(),
+            client: None,
             miss_rate: 0.15,
             synonym_rate: 0.3,
             hallucination_rate: 0.05,
@@ -49,6 +62,111 @@ impl Default for SimVlmConfig {
             seed: 7,
         }
     }
+}
+
+impl Knobs for SimVlmConfig {
+    fn check(&self) -> Result<(), FieldError> {
+        require_ground_truth(&self.ground_truth)?;
+        unit("miss_rate", self.miss_rate)?;
+        unit("synonym_rate", self.synonym_rate)?;
+        unit("hallucination_rate", self.hallucination_rate)?;
+        unit("context_penalty", self.context_penalty)?;
+        unit("relation_error_rate", self.relation_error_rate)?;
+        unit("min_visible_fraction", self.min_visible_fraction)?;
+        if let Some(c) = &self.client {
+            serde_json::from_value::<OpenAiVlmConfig>(c.clone())
+                .map_err(|e| FieldError::field("client", e.to_string()))?;
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn register(reg: &mut BackendRegistry) {
+    reg.register(
+        Entry::new::<SimVlmConfig, _>(
+            Role::Vlm,
+            crate::NAME,
+            "simulated VLM answering from a C3DR-Synth scene's ground truth, served over the OpenAI protocol and queried by the real client",
+            &["ground_truth"],
+            |c| Ok(Built::Vlm(served(c)?)),
+        )
+        .simulated(),
+    );
+    reg.register(
+        Entry::new::<SimVlmConfig, _>(
+            Role::Vlm,
+            "sim-inprocess",
+            "the simulated VLM called in-process (no HTTP), for debugging",
+            &["ground_truth"],
+            |c| Ok(Built::Vlm(shared(c)?)),
+        )
+        .simulated(),
+    );
+}
+
+/// The key of one simulated VLM: its ground truth and knobs.
+fn key(c: &SimVlmConfig) -> String {
+    format!(
+        "{}\n{} {} {} {} {} {} {}",
+        c.ground_truth.display(),
+        c.miss_rate,
+        c.synonym_rate,
+        c.hallucination_rate,
+        c.context_penalty,
+        c.relation_error_rate,
+        c.min_visible_fraction,
+        c.seed
+    )
+}
+
+/// One simulated VLM per ground truth and knobs for the life of the process (loading it reads
+/// every frame of the scene).
+fn shared(c: SimVlmConfig) -> Result<Arc<SimVlm>, BackendError> {
+    static SIMS: OnceLock<Mutex<HashMap<String, Arc<SimVlm>>>> = OnceLock::new();
+    let k = key(&c);
+    let mut map = SIMS
+        .get_or_init(Default::default)
+        .lock()
+        .expect("sim vlm cache");
+    if let Some(s) = map.get(&k) {
+        return Ok(s.clone());
+    }
+    let s = Arc::new(SimVlm::new(scene(&c.ground_truth)?, c)?);
+    map.insert(k, s.clone());
+    Ok(s)
+}
+
+/// The simulated VLM behind a local OpenAI-compatible server (one per VLM for the life of the
+/// process), and the real client pointed at it.
+fn served(c: SimVlmConfig) -> Result<Arc<dyn Vlm>, BackendError> {
+    static SERVERS: OnceLock<Mutex<HashMap<String, SimVlmServer>>> = OnceLock::new();
+    let client = c.client.clone();
+    let k = key(&c);
+    let sim_vlm = shared(c)?;
+    let base_url = {
+        let mut servers = SERVERS
+            .get_or_init(Default::default)
+            .lock()
+            .expect("sim server cache");
+        if !servers.contains_key(&k) {
+            let server = SimVlmServer::start(sim_vlm, "sim-vlm", SimFaults::default())
+                .map_err(|e| fail(format!("cannot start the simulated VLM server: {e}")))?;
+            servers.insert(k.clone(), server);
+        }
+        servers[&k].base_url()
+    };
+    let mut oc: OpenAiVlmConfig = match client {
+        Some(c) => {
+            serde_json::from_value(c).map_err(|e| fail(format!("bad client config: {e}")))?
+        }
+        None => OpenAiVlmConfig {
+            timeout_s: 30.0,
+            ..OpenAiVlmConfig::default()
+        },
+    };
+    oc.base_url = base_url;
+    oc.model = "sim-vlm".into();
+    Ok(Arc::new(OpenAiVlm::new(oc)?))
 }
 
 const HALLUCINATIONS: &[&str] = &["clock", "rug", "ceiling fan", "vase", "television"];
@@ -352,8 +470,8 @@ impl SimVlm {
 
 /// Serves [`SimVlm`] over the OpenAI protocol: decodes what the real client sent (prompt kind
 /// from the prompt text, frames and highlights from the images) and answers in JSON.
-impl ras_backends::vlm_sim_server::SimAnswerer for SimVlm {
-    fn answer(&self, req: &ras_backends::vlm_sim_server::SimRequest) -> Result<String, String> {
+impl SimAnswerer for SimVlm {
+    fn answer(&self, req: &SimRequest) -> Result<String, String> {
         use ras_backends::vlm_prompts::{parse_prompt, PromptKind};
         let kind =
             parse_prompt(&req.text).ok_or("the simulated VLM does not understand this prompt")?;

@@ -1,0 +1,308 @@
+//! Simulated asset generation (SAM 3D Objects stand-in): the ground-truth canonical mesh of
+//! the object the view's mask covers, with SAM3D-like layout errors: translation noise
+//! proportional to the object's size, rotation noise, log-normal scale error, and optional
+//! vertex jitter (shape degradation), all growing as the conditioning view shows less of the
+//! object. Parts of the object outside the conditioning view's frustum (a close-up cuts them
+//! off) are *guessed*, as a single-view generator must: those vertices are pulled horizontally
+//! toward the seen part (optionally jittered), and their colours wash out toward the seen
+//! part's mean. This is the failure the paper attributes to largest-pixel-area views ("extreme
+//! camera proximity ... incomplete and inaccurate" assets). A mask over nothing known fails, as
+//! a hallucinated instance should.
+//!
+//! Which object: the one whose ground-truth instance ids the mask mostly covers in the view's
+//! frame (the frame index and the mask are what a real generator is given too).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use ras_backends::registry::{non_negative, unit, Entry, FieldError, Knobs, Role};
+use ras_backends::{
+    AssetGenerator, AssetRequest, BackendError, BackendRegistry, Built, GeneratedAsset,
+};
+use ras_scene::{Image, Mask, Sim3};
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    fail, gaussian, model_world, object_under, point, require_ground_truth, rng, scene,
+    small_rotation,
+};
+
+/// `backends.asset` with `backend: sim`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimAssetConfig {
+    /// The C3DR-Synth scene whose ground truth is simulated.
+    pub ground_truth: PathBuf,
+    /// Translation error, as a fraction of the object's bounding-box diagonal.
+    pub translation_error: f64,
+    pub rotation_error_deg: f64,
+    /// Standard deviation of log(scale error).
+    pub scale_error: f64,
+    /// Vertex jitter as a fraction of the bbox diagonal (0 = exact shape).
+    pub shape_noise: f64,
+    /// How strongly errors grow as the view shows less of the object: all errors are scaled
+    /// by `1 + view_sensitivity * (0.5 - f)`, f = lifted visible area / half the surface area.
+    pub view_sensitivity: f64,
+    /// Vertices outside the conditioning view move this fraction of the way toward the seen
+    /// part's centroid, horizontally (0 = unseen parts are exact).
+    pub unseen_shrink: f64,
+    /// ... plus jitter of this fraction of the bbox diagonal.
+    pub unseen_jitter: f64,
+    /// ... and their vertex colours blend this much toward the seen part's mean colour.
+    pub unseen_color_wash: f64,
+}
+
+impl Default for SimAssetConfig {
+    fn default() -> Self {
+        SimAssetConfig {
+            ground_truth: PathBuf::new(),
+            translation_error: 0.15,
+            rotation_error_deg: 8.0,
+            scale_error: 0.1,
+            shape_noise: 0.0,
+            view_sensitivity: 1.0,
+            unseen_shrink: 0.3,
+            unseen_jitter: 0.0,
+            unseen_color_wash: 0.6,
+        }
+    }
+}
+
+impl Knobs for SimAssetConfig {
+    fn check(&self) -> Result<(), FieldError> {
+        require_ground_truth(&self.ground_truth)?;
+        non_negative("translation_error", self.translation_error)?;
+        non_negative("rotation_error_deg", self.rotation_error_deg)?;
+        non_negative("scale_error", self.scale_error)?;
+        non_negative("shape_noise", self.shape_noise)?;
+        non_negative("view_sensitivity", self.view_sensitivity)?;
+        unit("unseen_shrink", self.unseen_shrink)?;
+        non_negative("unseen_jitter", self.unseen_jitter)?;
+        unit("unseen_color_wash", self.unseen_color_wash)
+    }
+}
+
+pub(crate) fn register(reg: &mut BackendRegistry) {
+    reg.register(
+        Entry::new::<SimAssetConfig, _>(
+            Role::Asset,
+            crate::NAME,
+            "simulated SAM 3D Objects: ground-truth meshes of a C3DR-Synth scene, with layout and shape errors",
+            &["ground_truth"],
+            |c| Ok(Built::Asset(Arc::new(SimAssetGenerator { cfg: c }))),
+        )
+        .simulated(),
+    );
+}
+
+pub struct SimAssetGenerator {
+    pub cfg: SimAssetConfig,
+}
+
+/// Which canonical vertices of an object at `pose` (canonical → scene world) the camera
+/// sees: in front of it and inside the image (occlusion is not modelled: a truncating close-up
+/// is the failure this simulates).
+fn in_view(mesh: &ras_scene::Mesh, pose: &Sim3, cam: &ras_scene::Camera) -> Vec<bool> {
+    let k = &cam.intrinsics;
+    mesh.positions
+        .iter()
+        .map(|p| {
+            let w = pose.apply(&point(*p));
+            let (u, v, z) = cam.project(&w);
+            z > 0.05 && u >= 0.0 && v >= 0.0 && u < f64::from(k.width) && v < f64::from(k.height)
+        })
+        .collect()
+}
+
+/// Degrades the vertices the conditioning view did not see (see the module docs).
+fn guess_unseen(
+    mesh: &mut ras_scene::Mesh,
+    seen: &[bool],
+    cfg: &SimAssetConfig,
+    diag: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) {
+    let n_seen = seen.iter().filter(|s| **s).count();
+    if n_seen == 0 || n_seen == seen.len() {
+        return;
+    }
+    let mut c = [0.0f64; 3];
+    let mut col = [0.0f64; 3];
+    for (i, p) in mesh.positions.iter().enumerate() {
+        if seen[i] {
+            for k in 0..3 {
+                c[k] += f64::from(p[k]) / n_seen as f64;
+                if let Some(cc) = mesh.colors.get(i) {
+                    col[k] += f64::from(cc[k]) / n_seen as f64;
+                }
+            }
+        }
+    }
+    for (i, p) in mesh.positions.iter_mut().enumerate() {
+        if seen[i] {
+            continue;
+        }
+        // Horizontally only (canonical x and z; y is up): a single-view generator gets the
+        // object's height and ground contact from its shape prior, and errs in the depth and
+        // width it could not see.
+        for k in [0, 2] {
+            let x = f64::from(p[k]);
+            p[k] = (x + cfg.unseen_shrink * (c[k] - x)) as f32;
+        }
+        if cfg.unseen_jitter > 0.0 {
+            for v in p.iter_mut() {
+                *v += (cfg.unseen_jitter * diag * gaussian(rng)) as f32;
+            }
+        }
+        if let Some(cc) = mesh.colors.get_mut(i) {
+            for k in 0..3 {
+                let x = f64::from(cc[k]);
+                cc[k] = (x + cfg.unseen_color_wash * (col[k] - x)) as f32;
+            }
+        }
+    }
+    // Positions moved: stored normals no longer match.
+    if !mesh.normals.is_empty() {
+        mesh.normals.clear();
+    }
+}
+
+impl AssetGenerator for SimAssetGenerator {
+    fn name(&self) -> &str {
+        "sim-asset"
+    }
+
+    fn generate(
+        &self,
+        _image: &Image,
+        _mask: &Mask,
+        _points: Option<&[[f32; 3]]>,
+    ) -> Result<GeneratedAsset, BackendError> {
+        Err(fail(
+            "sim-asset",
+            "the simulated asset generator needs the view's frame index and camera (generate_view)",
+        ))
+    }
+
+    fn generate_view(&self, req: &AssetRequest<'_>) -> Result<GeneratedAsset, BackendError> {
+        let cfg = &self.cfg;
+        let scene = scene(&cfg.ground_truth)?;
+        let label = req.label;
+        let Some((gid, n)) = object_under(&scene, req.frame, req.mask)? else {
+            return Err(fail(
+                "sim-asset",
+                format!("the mask of `{label}` covers no object (nothing to generate)"),
+            ));
+        };
+        if n * 3 < req.mask.area() {
+            return Err(fail(
+                "sim-asset",
+                format!("the mask of `{label}` is mostly background"),
+            ));
+        }
+        let camera = req.camera.ok_or_else(|| {
+            fail(
+                "sim-asset",
+                "the view has no camera (the layout is given in the view's camera frame)",
+            )
+        })?;
+        let k = scene
+            .gt
+            .objects
+            .iter()
+            .position(|o| o.id == gid)
+            .ok_or_else(|| fail("sim-asset", format!("unknown ground-truth id {gid}")))?;
+        let gt = &scene.gt.objects[k];
+        let mut mesh = scene.meshes[k].clone();
+        let gt_pose = gt.pose.to_sim3();
+        let world = model_world(&scene);
+        let diag = mesh.bbox_diagonal() * gt.pose.scale * world.scale;
+        let mut rng = rng(req.seed, &format!("asset/{gid}/{}", req.frame));
+        // Single-view generators do better the more of the object they see: errors scale
+        // with how much of the surface the conditioning view lifts (half the surface = a
+        // fully informative view).
+        let seen = req
+            .depth
+            .and_then(|d| {
+                ras_geometry::view_select::lifted_surface_area(
+                    req.mask,
+                    d,
+                    &camera.intrinsics,
+                    0.05,
+                )
+                .ok()
+            })
+            .unwrap_or(0.0);
+        let surface = scene.meshes[k].area() * (gt.pose.scale * world.scale).powi(2);
+        let fraction = if surface > 0.0 {
+            (seen / (0.5 * surface)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let m = (1.0 + cfg.view_sensitivity * (0.5 - fraction)).max(0.0);
+        if let Some(cam) = scene.cameras.get(req.frame) {
+            if cfg.unseen_shrink > 0.0 || cfg.unseen_jitter > 0.0 || cfg.unseen_color_wash > 0.0 {
+                let seen = in_view(&scene.meshes[k], &gt_pose, cam);
+                let canonical_diag = scene.meshes[k].bbox_diagonal();
+                guess_unseen(&mut mesh, &seen, cfg, canonical_diag, &mut rng);
+            }
+        }
+        if cfg.shape_noise > 0.0 {
+            let j = m * cfg.shape_noise * diag / (gt.pose.scale * world.scale);
+            for p in &mut mesh.positions {
+                for c in p.iter_mut() {
+                    *c += (j * gaussian(&mut rng)) as f32;
+                }
+            }
+        }
+        let err = Sim3::new(
+            (m * cfg.scale_error * gaussian(&mut rng)).exp(),
+            small_rotation(&mut rng, m * cfg.rotation_error_deg),
+            Vector3::zeros(),
+        );
+        let mut t0 = world.compose(&gt_pose).compose(&err);
+        t0.translation += Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng))
+            * (m * cfg.translation_error * diag / 3f64.sqrt());
+        // A generator reports the layout in the conditioning view's camera frame.
+        let w2c = camera.world_to_camera;
+        let world_to_camera = Sim3::new(1.0, w2c.rotation, w2c.translation.vector);
+        Ok(GeneratedAsset {
+            mesh,
+            object_to_camera: world_to_camera.compose(&t0),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unseen_vertices_are_guessed_and_seen_ones_kept() {
+        let mut mesh = ras_scene::Mesh {
+            positions: vec![[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [10.0, 0.0, 0.0]],
+            colors: vec![[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            indices: vec![[0, 1, 2]],
+            ..Default::default()
+        };
+        let cfg = SimAssetConfig::default();
+        let mut rng = crate::rng(0, "test");
+        guess_unseen(&mut mesh, &[true, true, false], &cfg, 10.0, &mut rng);
+        assert_eq!(mesh.positions[0], [0.0, 0.0, 0.0]);
+        assert_eq!(mesh.positions[1], [2.0, 0.0, 0.0]);
+        // Pulled 30% of the way toward the seen centroid (1, 0, 0), no jitter by default.
+        assert!(
+            (mesh.positions[2][0] - 7.3).abs() < 1e-5,
+            "{:?}",
+            mesh.positions[2]
+        );
+        // Colour washed 60% toward the seen mean (red).
+        assert!((mesh.colors[2][0] - 0.6).abs() < 1e-6 && (mesh.colors[2][2] - 0.4).abs() < 1e-6);
+        // Nothing seen, or everything seen: unchanged.
+        let before = mesh.clone();
+        guess_unseen(&mut mesh, &[false, false, false], &cfg, 10.0, &mut rng);
+        guess_unseen(&mut mesh, &[true, true, true], &cfg, 10.0, &mut rng);
+        assert_eq!(mesh.positions, before.positions);
+    }
+}
