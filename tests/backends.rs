@@ -179,6 +179,7 @@ fn backend_files_enter_cache_keys_by_content() {
     let gt = &s["provenance"]["backends"]["segment"];
     assert_eq!(gt["simulated"], true, "{gt}");
     assert!(gt["ground_truth"]["blake3"].is_string(), "{gt}");
+    assert_eq!(gt["ground_truth_from"], "--input video", "{gt}");
     assert!(!s["provenance"]["backends"]
         .to_string()
         .contains(&*scene.to_string_lossy()));

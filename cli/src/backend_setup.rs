@@ -107,7 +107,11 @@ pub fn prepare(
             simulated.join(", ")
         ));
     }
-    let provenance = provenance(cfg, backends);
+    let mut provenance = provenance(cfg, backends);
+    for (section, name, _) in &filled {
+        provenance[section.as_str()]["ground_truth_from"] =
+            serde_json::Value::String(format!("--input {name}"));
+    }
     Ok(Setup { notes, provenance })
 }
 

@@ -210,7 +210,6 @@ fn provenance_overrides(
         "ras_version": env!("CARGO_PKG_VERSION"),
         "nodes": nodes,
         "backends": setup.provenance,
-        "notes": setup.notes,
     });
     plan.root
         .nodes
