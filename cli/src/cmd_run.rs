@@ -110,9 +110,18 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let reg = common::registry(&a.plugins, &cfg)?;
     let mut ov = common::overrides(&cfg, &a.sets)?;
     let plan = common::graph(&a.graph, &reg, &ov)?;
+    let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
+    // Backends are settled and the config checked before any node runs.
+    let setup = crate::backend_setup::prepare(&mut cfg, &plan, &inputs, &common::backends())?;
+    for n in &setup.notes {
+        tracing::info!("{n}");
+        if !a.quiet {
+            eprintln!("note: {n}");
+        }
+    }
     // Exporters record provenance (graph hash, node versions, backends) through their
     // `provenance` param, so it is part of their cache key like any other input.
-    let mut extra = provenance_overrides(&plan, &cfg);
+    let mut extra = provenance_overrides(&plan, &setup);
     if a.strict {
         extra.extend(
             plan.root
@@ -129,12 +138,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             common::graph(&a.graph, &reg, &ov)?
         }
     };
-    let inputs = bind_inputs(&plan.inputs, &a.inputs)?;
     // Everything the run reads is protected from its output, and the output folder is checked
     // (and staged) before any node runs.
     let mut read_paths: Vec<PathBuf> = inputs.values().filter_map(path_of).collect();
     read_paths.push(a.graph.clone());
     read_paths.extend(a.config.clone());
+    read_paths.extend(backend_files(&cfg));
     let staged = OutputDir::prepare(&a.out, &read_paths)?;
     let cache = if a.no_cache {
         None
@@ -195,6 +204,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     if !a.quiet {
         eprint!("{}", result.report.summary_table());
+        for n in &setup.notes {
+            eprintln!("note: {n}");
+        }
     }
     for n in result
         .report
@@ -236,6 +248,34 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     })
 }
 
+/// Files and folders named by backend sections (models, ground truth): inputs too, so `-o`
+/// may not overwrite them.
+fn backend_files(cfg: &ras_engine::Config) -> Vec<PathBuf> {
+    fn strings<'a>(v: &'a serde_json::Value, out: &mut Vec<&'a str>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s),
+            serde_json::Value::Array(a) => a.iter().for_each(|x| strings(x, out)),
+            serde_json::Value::Object(m) => m.values().for_each(|x| strings(x, out)),
+            _ => {}
+        }
+    }
+    let mut names = Vec::new();
+    cfg.backends.values().for_each(|v| strings(v, &mut names));
+    names
+        .into_iter()
+        .filter(|s| !s.contains("://"))
+        .map(|s| {
+            let p = Path::new(s);
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                cfg.base_dir.join(p)
+            }
+        })
+        .filter(|p| p.exists())
+        .collect()
+}
+
 /// Ctrl-C and SIGTERM (what `kill`, Slurm and container runtimes send) both stop scheduling
 /// and let running nodes finish, so everything finished is cached; a second signal exits now.
 async fn stop_on_signals(cancel: Arc<std::sync::atomic::AtomicBool>) {
@@ -275,7 +315,7 @@ async fn stop_on_signals(cancel: Arc<std::sync::atomic::AtomicBool>) {
 /// the run's provenance.
 fn provenance_overrides(
     plan: &ras_engine::Plan,
-    cfg: &ras_engine::Config,
+    setup: &crate::backend_setup::Setup,
 ) -> BTreeMap<String, serde_json::Value> {
     use ras_engine::graph::{PlanKind, Scope};
     fn collect(s: &Scope, out: &mut BTreeMap<String, serde_json::Value>) {
@@ -297,7 +337,7 @@ fn provenance_overrides(
         "graph_hash": plan.graph_hash.to_hex(),
         "ras_version": env!("CARGO_PKG_VERSION"),
         "nodes": nodes,
-        "backends": cfg.backends,
+        "backends": setup.provenance,
     });
     plan.root
         .nodes
