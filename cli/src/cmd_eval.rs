@@ -16,9 +16,15 @@ completeness, Chamfer, precision/recall/F at 5 cm, normal consistency, for the s
 object. Visual: PSNR and SSIM of prediction vs ground truth rendered from held-out cameras with
 the same renderer and lighting; LPIPS and MUSIQ through ONNX exports given with --lpips-onnx /
 --musiq-onnx (contracts in nodes/backends/src/perceptual_onnx.rs), else reported unavailable.
-Physical: floating gaps, interpenetration, tilt. The prediction is aligned to the ground truth
-by one similarity first (monocular scale is unobservable); unaligned figures are reported too.
-The report's schema (ras.eval/1) is documented in nodes/eval/src/report.rs.";
+Physical (every object, not only those the pipeline labelled): floating gap under each object
+not mounted on a wall (wall mounts taken from the matched ground truth), interpenetration depth,
+tilt, and a rigid-body settle test (largest displacement, share moving more than 1 cm). The
+prediction is aligned to the ground truth by one similarity first (monocular scale is
+unobservable; the four 90-degree yaw hypotheses of the room frame are all tried, the report
+names the winner); unaligned figures are reported too. The sampling floor (ground truth against
+an independent sampling of itself) is reported beside the geometry. The renders PSNR/SSIM
+compared are saved under eval/ beside the report (view*_pred.png, view*_gt.png, preview*.png).
+The report's schema (ras.eval/2) is documented in nodes/eval/src/report.rs.";
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -60,7 +66,15 @@ pub fn options(m: &MetricArgs) -> EvalOptions {
     o
 }
 
+/// Writes the report and, beside it under `eval/`, the renders its PSNR/SSIM compared
+/// (`view<camera>_pred.png`, `view<camera>_gt.png`, and `preview<k>.png` with the prediction
+/// left of the ground truth).
 pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
+    if let Some(r) = &report.visual.renders {
+        let dir = out.parent().unwrap_or(Path::new(".")).join("eval");
+        ras_eval::visual::write_renders(r, &dir)
+            .with_context(|| format!("writing the compared renders to {}", dir.display()))?;
+    }
     cmd_run::write_atomic(out, &serde_json::to_vec_pretty(report)?)?;
     Ok(())
 }

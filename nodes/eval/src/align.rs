@@ -8,33 +8,44 @@
 //! remedy and still penalises every relative error between objects. The unaligned numbers are
 //! reported too.
 //!
-//! Steps:
-//! 1. Seed matches: label-compatible Hungarian matching of object centres with no distance
-//!    limit. With ≥ 3 matches, Umeyama (with scale) on the matched centres; then re-match with
-//!    the usual distance limit in the aligned frame and refit if ≥ 3 matches remain (this
-//!    drops wrong seed pairs).
-//! 2. Refine with similarity point-to-point ICP of predicted surface samples onto ground-truth
-//!    samples (correspondences within `icp_max_distance`).
-//! 3. Keep each step only if it lowers the symmetric Chamfer distance of the subsamples, so a
-//!    degenerate fit (collinear centres, ICP into a wrong basin) can never make the alignment
-//!    worse than the identity.
+//! **Yaw ambiguity.** The room frame is defined only up to a multiple of 90° of yaw (its walls
+//! are axis-aligned, so `refine.room_frame` may legitimately come out rotated by 90°, 180° or
+//! 270°). A local method started in the wrong quadrant pairs the wrong chairs and books and
+//! never recovers, so every hypothesis is tried:
+//!
+//! 1. For each yaw `k · 90°` about z: a coarse similarity that rotates by that yaw and matches
+//!    the centroid and RMS radius of the two surface samples.
+//! 2. In that frame, label-consistent Hungarian matching of object centres (a predicted
+//!    object pairs only with a ground-truth object of its label or a synonym), then Umeyama
+//!    with scale (proper rotations only: the SVD determinant correction excludes reflections).
+//!    Re-matching with the usual distance limit and refitting drops wrong seed pairs.
+//! 3. A short similarity ICP of subsampled surface points from the best of those.
+//! 4. The hypothesis with the lowest symmetric Chamfer distance wins and is refined by full
+//!    ICP. Each step is kept only if it lowers the Chamfer distance, and the identity is a
+//!    candidate too, so a degenerate fit can never make the alignment worse than none.
+//!
+//! The report says which yaw won and what every hypothesis scored.
 
-use nalgebra::Point3;
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use ras_geometry::icp::{icp, IcpMethod, IcpParams};
+use ras_geometry::spatial_index::KdTree;
 use ras_geometry::umeyama::umeyama;
 use ras_scene::Sim3;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::EvalError;
-use crate::geometric::compare;
 use crate::report::PoseOut;
 use crate::sampling::Samples;
-use crate::textual::{match_instances, GtInstance, PredInstance};
+use crate::textual::{match_instances, GtInstance, InstancePair, PredInstance};
 
 /// Alignment settings (part of [`crate::EvalOptions`]).
 #[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct AlignOptions {
     pub enabled: bool,
+    /// Try the four 90° yaw hypotheses (off: only the prediction's own yaw).
+    pub yaw_search: bool,
     /// Samples per side used by ICP and by the accept/reject Chamfer test.
     pub icp_samples: usize,
     pub icp_max_distance: f64,
@@ -45,6 +56,7 @@ impl Default for AlignOptions {
     fn default() -> Self {
         AlignOptions {
             enabled: true,
+            yaw_search: true,
             icp_samples: 20_000,
             icp_max_distance: 0.3,
             icp_iterations: 40,
@@ -52,14 +64,29 @@ impl Default for AlignOptions {
     }
 }
 
+/// One yaw hypothesis as tried.
+#[derive(Clone, Debug, Serialize)]
+pub struct YawHypothesis {
+    pub yaw_degrees: u32,
+    /// Label-consistent centre matches of its Umeyama fit (0 when the fit was not possible).
+    pub centre_matches: usize,
+    /// Best step: `identity`, `coarse`, `umeyama` or `icp` (the short screening ICP).
+    pub step: String,
+    /// Symmetric Chamfer distance of the subsamples after its best step.
+    pub chamfer: f64,
+}
+
 /// What the alignment did (`alignment` in the report).
 #[derive(Clone, Debug, Serialize)]
 pub struct AlignmentReport {
-    /// `identity`, `umeyama`, `icp` or `umeyama+icp`.
+    /// `identity`, or `yaw<deg>:` followed by the steps kept (`coarse`, `umeyama`, `icp`).
     pub method: String,
     /// Prediction room frame → ground-truth world.
     pub transform: PoseOut,
-    /// Object-centre matches the Umeyama fit used (0 when it was not used).
+    /// The yaw hypothesis (degrees about z, applied to the prediction) that won.
+    pub yaw_degrees: u32,
+    pub hypotheses: Vec<YawHypothesis>,
+    /// Object-centre matches the winning Umeyama fit used (0 when it was not used).
     pub centre_matches: usize,
     pub umeyama_accepted: bool,
     pub icp_accepted: bool,
@@ -76,7 +103,78 @@ fn every_for(s: &Samples, n: usize) -> Samples {
     s.every(s.len().div_ceil(n.max(1)))
 }
 
-/// Estimates the prediction → GT similarity. `pred_centres` are in the prediction frame.
+/// Symmetric Chamfer distance between `src` mapped by a transform and a fixed target.
+struct ChamferProbe<'a> {
+    dst: &'a [Point3<f32>],
+    dst_tree: KdTree,
+}
+
+impl ChamferProbe<'_> {
+    fn chamfer(&self, src: &[Point3<f32>], t: &Sim3) -> Result<f64, EvalError> {
+        let moved: Vec<Point3<f32>> = src
+            .par_iter()
+            .map(|p| t.apply(&p.cast::<f64>()).cast::<f32>())
+            .collect();
+        let tree = KdTree::new(&moved)?;
+        let one = |pts: &[Point3<f32>], tree: &KdTree| -> f64 {
+            pts.par_iter()
+                .map(|p| {
+                    tree.nearest(p)
+                        .map_or(f64::INFINITY, |n| f64::from(n.distance()))
+                })
+                .sum::<f64>()
+                / pts.len().max(1) as f64
+        };
+        Ok(0.5 * (one(&moved, &self.dst_tree) + one(self.dst, &tree)))
+    }
+}
+
+/// Centroid and RMS radius of a point set.
+fn spread(points: &[Point3<f32>]) -> (Point3<f64>, f64) {
+    let n = points.len().max(1) as f64;
+    let c = points
+        .iter()
+        .fold(Vector3::<f64>::zeros(), |a, p| a + p.coords.cast::<f64>())
+        / n;
+    let r = (points
+        .iter()
+        .map(|p| (p.coords.cast::<f64>() - c).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (Point3::from(c), r)
+}
+
+fn fit(pairs: &[InstancePair], pred: &[PredInstance], gt: &[GtInstance]) -> Option<Sim3> {
+    if pairs.len() < 3 {
+        return None;
+    }
+    let src: Vec<Point3<f64>> = pairs.iter().map(|m| pred[m.pred].centre).collect();
+    let dst: Vec<Point3<f64>> = pairs.iter().map(|m| gt[m.gt].centre).collect();
+    umeyama(&src, &dst, true)
+        .ok()
+        .filter(|t| t.scale.is_finite() && t.scale > 0.0)
+}
+
+fn moved(pred: &[PredInstance], t: &Sim3) -> Vec<PredInstance> {
+    pred.iter()
+        .map(|p| PredInstance {
+            label: p.label.clone(),
+            centre: t.apply(&p.centre),
+        })
+        .collect()
+}
+
+/// The best transform one hypothesis found.
+struct Candidate {
+    t: Sim3,
+    chamfer: f64,
+    step: &'static str,
+    centre_matches: usize,
+    umeyama: bool,
+}
+
+/// Estimates the prediction → GT similarity. `pred` centres are in the prediction frame.
 pub fn align(
     pred: &[PredInstance],
     gt: &[GtInstance],
@@ -87,11 +185,21 @@ pub fn align(
 ) -> Result<(Sim3, AlignmentReport), EvalError> {
     let p = every_for(pred_samples, opts.icp_samples);
     let g = every_for(gt_samples, opts.icp_samples);
-    let chamfer_of = |t: &Sim3| compare(&p.transformed(t), &g, 0.05).map(|m| m.chamfer);
-    let cd0 = chamfer_of(&Sim3::identity())?;
+    if p.is_empty() || g.is_empty() {
+        return Err(EvalError::Empty(
+            "alignment needs samples on both surfaces".into(),
+        ));
+    }
+    let probe = ChamferProbe {
+        dst: &g.points,
+        dst_tree: KdTree::new(&g.points)?,
+    };
+    let cd0 = probe.chamfer(&p.points, &Sim3::identity())?;
     let mut rep = AlignmentReport {
         method: "identity".into(),
         transform: PoseOut::from(&Sim3::identity()),
+        yaw_degrees: 0,
+        hypotheses: Vec::new(),
         centre_matches: 0,
         umeyama_accepted: false,
         icp_accepted: false,
@@ -105,84 +213,156 @@ pub fn align(
         rep.notes.push("alignment disabled by options".into());
         return Ok((Sim3::identity(), rep));
     }
-    let mut best = Sim3::identity();
-    let mut best_cd = cd0;
-
-    // 1. Umeyama on matched centres.
-    let fit = |pairs: &[crate::textual::InstancePair], pred_c: &[PredInstance]| -> Option<Sim3> {
-        if pairs.len() < 3 {
-            return None;
-        }
-        let src: Vec<Point3<f64>> = pairs.iter().map(|m| pred_c[m.pred].centre).collect();
-        let dst: Vec<Point3<f64>> = pairs.iter().map(|m| gt[m.gt].centre).collect();
-        umeyama(&src, &dst, true).ok()
-    };
-    let seed = match_instances(pred, gt, f64::INFINITY)?;
-    match fit(&seed, pred) {
-        None => rep.notes.push(format!(
-            "umeyama skipped: {} label-compatible centre matches (need 3, non-collinear)",
-            seed.len()
-        )),
-        Some(t0) => {
-            let moved: Vec<PredInstance> = pred
-                .iter()
-                .map(|p| PredInstance {
-                    label: p.label.clone(),
-                    centre: t0.apply(&p.centre),
-                })
-                .collect();
-            let refined = match_instances(&moved, gt, min_match_distance)?;
-            let (t, used) = match fit(&refined, pred) {
-                Some(t1) => (t1, refined.len()),
-                None => (t0, seed.len()),
-            };
-            let cd = chamfer_of(&t)?;
-            if cd < best_cd {
-                best = t;
-                best_cd = cd;
-                rep.umeyama_accepted = true;
-                rep.centre_matches = used;
-            } else {
-                rep.notes.push(format!(
-                    "umeyama rejected: chamfer {cd:.4} not below {best_cd:.4}"
-                ));
-            }
-        }
-    }
-
-    // 2. Similarity ICP of surface samples.
-    let params = IcpParams {
+    let icp_params = |iterations: usize| IcpParams {
         method: IcpMethod::PointToPoint,
         with_scale: true,
-        max_iterations: opts.icp_iterations,
+        max_iterations: iterations,
         tolerance: 1e-6,
         max_correspondence_distance: opts.icp_max_distance,
     };
-    match icp(&p.points, &g.points, None, &best, &params) {
+    // Screening ICP on a quarter of the points, with fewer iterations.
+    let screen = every_for(&p, (opts.icp_samples / 4).max(500));
+    let (cp, rp) = spread(&p.points);
+    let (cg, rg) = spread(&g.points);
+    let s0 = if rp > 0.0 && rg > 0.0 { rg / rp } else { 1.0 };
+    let yaws: &[u32] = if opts.yaw_search {
+        &[0, 90, 180, 270]
+    } else {
+        &[0]
+    };
+    let mut best: Option<(u32, Candidate)> = None;
+    for &yaw in yaws {
+        let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f64::from(yaw).to_radians());
+        let coarse = Sim3::new(s0, r, cg.coords - s0 * (r * cp.coords));
+        let mut cands: Vec<Candidate> = Vec::new();
+        if yaw == 0 {
+            cands.push(Candidate {
+                t: Sim3::identity(),
+                chamfer: cd0,
+                step: "identity",
+                centre_matches: 0,
+                umeyama: false,
+            });
+        }
+        cands.push(Candidate {
+            t: coarse,
+            chamfer: probe.chamfer(&p.points, &coarse)?,
+            step: "coarse",
+            centre_matches: 0,
+            umeyama: false,
+        });
+        // Label-consistent matches in the coarse frame, then Umeyama, then re-match with the
+        // distance limit and refit (twice) to drop wrong seed pairs.
+        let seed = match_instances(&moved(pred, &coarse), gt, f64::INFINITY)?;
+        let mut centre_matches = 0;
+        if let Some(mut t) = fit(&seed, pred, gt) {
+            centre_matches = seed.len();
+            for _ in 0..2 {
+                let refined = match_instances(&moved(pred, &t), gt, min_match_distance)?;
+                match fit(&refined, pred, gt) {
+                    Some(t1) => {
+                        t = t1;
+                        centre_matches = refined.len();
+                    }
+                    None => break,
+                }
+            }
+            cands.push(Candidate {
+                t,
+                chamfer: probe.chamfer(&p.points, &t)?,
+                step: "umeyama",
+                centre_matches,
+                umeyama: true,
+            });
+        }
+        let start = cands
+            .iter()
+            .min_by(|a, b| a.chamfer.total_cmp(&b.chamfer))
+            .map(|c| (c.t, c.centre_matches, c.umeyama))
+            .expect("at least one candidate");
+        if let Ok(r) = icp(
+            &screen.points,
+            &g.points,
+            None,
+            &start.0,
+            &icp_params(opts.icp_iterations.min(15)),
+        ) {
+            if r.transform.scale.is_finite() && r.transform.scale > 0.0 {
+                cands.push(Candidate {
+                    t: r.transform,
+                    chamfer: probe.chamfer(&p.points, &r.transform)?,
+                    step: "icp",
+                    centre_matches: start.1,
+                    umeyama: start.2,
+                });
+            }
+        }
+        let c = cands
+            .into_iter()
+            .min_by(|a, b| a.chamfer.total_cmp(&b.chamfer))
+            .expect("at least one candidate");
+        rep.hypotheses.push(YawHypothesis {
+            yaw_degrees: yaw,
+            centre_matches,
+            step: c.step.into(),
+            chamfer: c.chamfer,
+        });
+        if best.as_ref().is_none_or(|(_, b)| c.chamfer < b.chamfer) {
+            best = Some((yaw, c));
+        }
+    }
+    let (yaw, c) = best.expect("at least one hypothesis");
+    let mut t_best = c.t;
+    let mut cd_best = c.chamfer;
+    rep.yaw_degrees = yaw;
+    rep.centre_matches = if c.umeyama { c.centre_matches } else { 0 };
+    rep.umeyama_accepted = c.umeyama;
+    let mut steps: Vec<&str> = Vec::new();
+    if c.step != "identity" {
+        steps.push("coarse");
+    }
+    if c.umeyama {
+        steps.push("umeyama");
+    }
+    if c.step == "icp" {
+        rep.icp_accepted = true;
+    }
+    if c.step == "identity" && !opts.yaw_search {
+        rep.notes.push("yaw search disabled by options".into());
+    }
+    // Full similarity ICP of surface samples from the winner.
+    match icp(
+        &p.points,
+        &g.points,
+        None,
+        &t_best,
+        &icp_params(opts.icp_iterations),
+    ) {
         Err(e) => rep.notes.push(format!("icp failed: {e}")),
         Ok(r) => {
             rep.icp_iterations = r.iterations;
             rep.icp_rmse = Some(r.rmse);
-            let cd = chamfer_of(&r.transform)?;
-            if cd < best_cd && r.transform.scale.is_finite() && r.transform.scale > 0.0 {
-                best = r.transform;
-                best_cd = cd;
+            let cd = probe.chamfer(&p.points, &r.transform)?;
+            if cd < cd_best && r.transform.scale.is_finite() && r.transform.scale > 0.0 {
+                t_best = r.transform;
+                cd_best = cd;
                 rep.icp_accepted = true;
             } else {
                 rep.notes.push(format!(
-                    "icp rejected: chamfer {cd:.4} not below {best_cd:.4}"
+                    "full icp rejected: chamfer {cd:.4} not below {cd_best:.4}"
                 ));
             }
         }
     }
-    rep.method = match (rep.umeyama_accepted, rep.icp_accepted) {
-        (true, true) => "umeyama+icp",
-        (true, false) => "umeyama",
-        (false, true) => "icp",
-        (false, false) => "identity",
+    if rep.icp_accepted {
+        steps.push("icp");
     }
-    .into();
-    rep.transform = PoseOut::from(&best);
-    rep.chamfer_final = best_cd;
-    Ok((best, rep))
+    rep.method = if steps.is_empty() {
+        "identity".into()
+    } else {
+        format!("yaw{yaw}:{}", steps.join("+"))
+    };
+    rep.transform = PoseOut::from(&t_best);
+    rep.chamfer_final = cd_best;
+    Ok((t_best, rep))
 }

@@ -2,8 +2,11 @@
 //! F-score at a distance threshold (5 cm) and normal consistency, over surface samples of the
 //! whole scene and of each matched object.
 //!
-//! **Sampling floor.** Prediction and ground truth are sampled independently (different
-//! seeds), as in MonoSDF, so even identical surfaces give a non-zero Chamfer distance: for `N`
+//! **Sampling floor.** Prediction and ground truth are sampled independently (separate random
+//! streams per side and object, see [`crate::sampling::stream_seed`]), as in MonoSDF, so even
+//! identical surfaces give a non-zero Chamfer distance. The report measures it: the metrics of
+//! the ground truth against a second independent sampling of itself at the same count
+//! ([`SamplingFloor`]); a goal below it is unreachable. For `N`
 //! uniform samples on area `A` (density `λ = N/A`) the expected nearest-neighbour distance of a
 //! 2-D Poisson process is `1 / (2 √λ)`, i.e. `CD_floor ≈ 0.5 √(A/N)` — about 1.6 mm for a
 //! 20 m² scene at 200k samples, far below the 5 cm F-score threshold. [`sampling_floor`]
@@ -50,9 +53,19 @@ pub struct SceneGeometry {
     pub aligned: GeometryMetrics,
     pub unaligned: GeometryMetrics,
     pub samples: usize,
-    /// `0.5 √(A_gt / N)`: Chamfer expected for a perfect prediction at this sample count.
-    pub sampling_floor: f64,
+    /// What a perfect prediction scores at this sample count.
+    pub sampling_floor: SamplingFloor,
     pub threshold: f64,
+}
+
+/// The ground truth against an independent sampling of itself (same count, same threshold).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct SamplingFloor {
+    pub chamfer: f64,
+    pub fscore: f64,
+    pub normal_consistency: f64,
+    /// The Poisson estimate `0.5 √(A_gt / N)` of the Chamfer floor.
+    pub estimate: f64,
 }
 
 /// Geometry of one matched object pair, in the aligned frame.

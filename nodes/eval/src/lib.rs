@@ -43,11 +43,14 @@ pub use options::EvalOptions;
 pub use report::EvalReport;
 pub use tables::{csv_table, csv_table_mean, markdown_table, markdown_table_mean};
 
-use geometric::{compare, mean_metrics, sampling_floor, ObjectGeometry, SceneGeometry};
-use physical::{PhysObject, PhysicalOptions};
+use geometric::{
+    compare, mean_metrics, sampling_floor, ObjectGeometry, SamplingFloor, SceneGeometry,
+};
+use physical::{Mount, PhysObject, PhysicalOptions};
 use prediction::{load_prediction, Prediction};
+use rayon::prelude::*;
 use report::{GeometricReport, MatchOut, TextualReport, Timings};
-use sampling::{sample_meshes, Samples};
+use sampling::{sample_meshes_seeded, stream_seed, Samples, Stream};
 use textual::{
     category_recall, discovery, gt_categories, match_instances, GtInstance, InstanceScores,
     PredInstance,
@@ -98,6 +101,7 @@ pub fn evaluate_loaded(
     opts: &EvalOptions,
     started: Instant,
 ) -> Result<EvalReport, EvalError> {
+    let _span = tracing::info_span!("eval", objects = pred.objects.len()).entered();
     opts.validate()?;
     if pred.objects.is_empty() {
         return Err(EvalError::Empty("the prediction has no objects".into()));
@@ -105,22 +109,40 @@ pub fn evaluate_loaded(
     if gt.gt.objects.is_empty() {
         return Err(EvalError::Empty("the ground truth has no objects".into()));
     }
+    prediction::check_unique_ids(pred)?;
+    let mut stage = StageTimer::new();
     // Meshes in their frames: prediction in its room frame, GT in the world.
-    let pred_room: Vec<Mesh> = pred.objects.iter().map(|o| o.posed_mesh()).collect();
+    let pred_room: Vec<Mesh> = pred.objects.par_iter().map(|o| o.posed_mesh()).collect();
     let gt_poses = gt.poses();
     let gt_world: Vec<Mesh> = gt
         .meshes
-        .iter()
+        .par_iter()
         .zip(&gt_poses)
         .map(|(m, p)| transformed(m, p))
         .collect();
+    let pred_ids: Vec<u64> = pred.objects.iter().map(|o| o.id).collect();
+    let gt_ids: Vec<u64> = gt.gt.objects.iter().map(|o| u64::from(o.id)).collect();
+    let seeds = |stream: Stream, ids: &[u64]| -> Vec<u64> {
+        ids.iter()
+            .map(|&id| stream_seed(stream, id, opts.seed))
+            .collect()
+    };
 
-    // Scene samples (independent seeds: see geometric.rs on the sampling floor).
-    let pred_s = sample_meshes(&pred_room, opts.scene_samples, opts.seed.wrapping_add(1))?;
-    let gt_s = sample_meshes(&gt_world, opts.scene_samples, opts.seed)?;
+    // Scene samples: one independent stream per side and object (see sampling.rs).
+    let pred_s = sample_meshes_seeded(
+        &pred_room,
+        opts.scene_samples,
+        &seeds(Stream::ScenePrediction, &pred_ids),
+    )?;
+    let gt_s = sample_meshes_seeded(
+        &gt_world,
+        opts.scene_samples,
+        &seeds(Stream::SceneGroundTruth, &gt_ids),
+    )?;
     if pred_s.is_empty() || gt_s.is_empty() {
         return Err(EvalError::Empty("a scene has zero surface area".into()));
     }
+    stage.lap("scene sampling");
 
     // Instances for matching.
     let gt_inst: Vec<GtInstance> = gt
@@ -140,17 +162,15 @@ pub fn evaluate_loaded(
             }
         })
         .collect();
-    let pred_inst = |meshes: &[Mesh]| -> Vec<PredInstance> {
-        pred.objects
-            .iter()
-            .zip(meshes)
-            .map(|(o, m)| PredInstance {
-                label: o.label.clone(),
-                centre: centre(m),
-            })
-            .collect()
-    };
-    let pred_inst_room = pred_inst(&pred_room);
+    let pred_inst_room: Vec<PredInstance> = pred
+        .objects
+        .iter()
+        .zip(&pred_room)
+        .map(|(o, m)| PredInstance {
+            label: o.label.clone(),
+            centre: centre(m),
+        })
+        .collect();
 
     // Alignment.
     let (t_align, alignment) = align::align(
@@ -161,8 +181,8 @@ pub fn evaluate_loaded(
         opts.match_min_distance,
         &opts.align,
     )?;
-    let pred_aligned: Vec<Mesh> = pred_room.iter().map(|m| transformed(m, &t_align)).collect();
     let pred_s_aligned = pred_s.transformed(&t_align);
+    stage.lap("alignment");
 
     // Textual.
     let cats = gt_categories(
@@ -173,7 +193,17 @@ pub fn evaluate_loaded(
     );
     let object_labels: Vec<String> = pred.objects.iter().map(|o| o.label.clone()).collect();
     let rec = category_recall(&object_labels, &cats);
-    let pred_inst_aligned = pred_inst(&pred_aligned);
+    // Centres of the aligned meshes (a similarity maps bbox centres only approximately, so
+    // they are recomputed from the moved vertices).
+    let pred_inst_aligned: Vec<PredInstance> = pred
+        .objects
+        .par_iter()
+        .zip(&pred_room)
+        .map(|(o, m)| PredInstance {
+            label: o.label.clone(),
+            centre: centre(&transformed(m, &t_align)),
+        })
+        .collect();
     let matches = match_instances(&pred_inst_aligned, &gt_inst, opts.match_min_distance)?;
     let matches_unaligned = match_instances(&pred_inst_room, &gt_inst, opts.match_min_distance)?;
     let (names, source, queries) = match (&opts.categories, &pred.categories) {
@@ -219,53 +249,76 @@ pub fn evaluate_loaded(
             opts.match_min_distance
         ),
     };
+    stage.lap("matching");
 
     // Geometric.
     let gt_area: f64 = gt_world.iter().map(Mesh::area).sum();
+    let gt_floor_s = sample_meshes_seeded(
+        &gt_world,
+        opts.scene_samples,
+        &seeds(Stream::SceneGroundTruthFloor, &gt_ids),
+    )?;
+    let floor = compare(&gt_floor_s, &gt_s, opts.fscore_threshold)?;
     let scene = SceneGeometry {
         aligned: compare(&pred_s_aligned, &gt_s, opts.fscore_threshold)?,
         unaligned: compare(&pred_s, &gt_s, opts.fscore_threshold)?,
         samples: opts.scene_samples,
-        sampling_floor: sampling_floor(gt_area, opts.scene_samples),
+        sampling_floor: SamplingFloor {
+            chamfer: floor.chamfer,
+            fscore: floor.fscore,
+            normal_consistency: floor.normal_consistency,
+            estimate: sampling_floor(gt_area, opts.scene_samples),
+        },
         threshold: opts.fscore_threshold,
     };
+    stage.lap("scene geometry");
     // Per-object samples (room frame), shared by per-object geometry and plausibility.
     let obj_samples: Vec<Samples> = pred_room
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            sample_meshes(
+        .par_iter()
+        .zip(&pred_ids)
+        .map(|(m, &id)| {
+            sample_meshes_seeded(
                 std::slice::from_ref(m),
                 opts.object_samples,
-                opts.seed.wrapping_add(1000 + i as u64),
+                &[stream_seed(Stream::ObjectPrediction, id, opts.seed)],
             )
         })
         .collect::<Result<_, _>>()?;
-    let mut per_object = Vec::new();
-    for m in &matches {
-        let p = obj_samples[m.pred].transformed(&t_align);
-        let g = sample_meshes(
-            std::slice::from_ref(&gt_world[m.gt]),
-            opts.object_samples,
-            opts.seed.wrapping_add(5000 + m.gt as u64),
-        )?;
-        if p.is_empty() || g.is_empty() {
-            continue;
-        }
-        per_object.push(ObjectGeometry {
-            pred_id: pred.objects[m.pred].id,
-            gt_id: gt.gt.objects[m.gt].id,
-            label: gt.gt.objects[m.gt].label.clone(),
-            metrics: compare(&p, &g, opts.fscore_threshold)?,
-            sampling_floor: sampling_floor(gt_world[m.gt].area(), opts.object_samples),
-        });
-    }
+    let per_object: Vec<ObjectGeometry> = matches
+        .par_iter()
+        .map(|m| -> Result<Option<ObjectGeometry>, EvalError> {
+            let p = obj_samples[m.pred].transformed(&t_align);
+            let g = sample_meshes_seeded(
+                std::slice::from_ref(&gt_world[m.gt]),
+                opts.object_samples,
+                &[stream_seed(
+                    Stream::ObjectGroundTruth,
+                    gt_ids[m.gt],
+                    opts.seed,
+                )],
+            )?;
+            if p.is_empty() || g.is_empty() {
+                return Ok(None);
+            }
+            Ok(Some(ObjectGeometry {
+                pred_id: pred.objects[m.pred].id,
+                gt_id: gt.gt.objects[m.gt].id,
+                label: gt.gt.objects[m.gt].label.clone(),
+                metrics: compare(&p, &g, opts.fscore_threshold)?,
+                sampling_floor: sampling_floor(gt_world[m.gt].area(), opts.object_samples),
+            }))
+        })
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     let per_object_mean = mean_metrics(&per_object.iter().map(|o| o.metrics).collect::<Vec<_>>());
     let geometric = GeometricReport {
         scene,
         per_object,
         per_object_mean,
     };
+    stage.lap("object geometry");
 
     // Visual.
     let visual = if opts.visual {
@@ -292,11 +345,17 @@ pub fn evaluate_loaded(
             ..Default::default()
         }
     };
+    stage.lap("visual");
 
-    // Physical (prediction room frame).
+    // Physical (prediction room frame); wall mounts from the matched ground truth first.
+    let mut gt_mount: Vec<Option<Mount>> = vec![None; pred.objects.len()];
+    for m in &matches {
+        gt_mount[m.pred] = Some(gt_object_mount(&gt.gt.objects[m.gt]));
+    }
+    let mounts = physical::mounts(&pred_ids, &gt_mount, &pred.relations);
     let phys_objects: Vec<PhysObject> = pred
         .objects
-        .iter()
+        .par_iter()
         .zip(&pred_room)
         .zip(obj_samples)
         .map(|((o, m), samples)| {
@@ -324,9 +383,10 @@ pub fn evaluate_loaded(
         settle_seconds: opts.settle_seconds,
         ..PhysicalOptions::default()
     };
-    let mut physical =
-        physical::evaluate_physical(&phys_objects, &pred.relations, &pred.walls, &popts);
-    physical.settle = settle::settle(&phys_objects, &pred.relations, &popts);
+    let mut physical = physical::evaluate_physical(&phys_objects, &mounts, &pred.walls, &popts);
+    stage.lap("physical");
+    physical.settle = settle::settle(&phys_objects, &mounts, &popts);
+    stage.lap("settle");
 
     Ok(EvalReport {
         schema: report::SCHEMA.into(),
@@ -340,5 +400,50 @@ pub fn evaluate_loaded(
         alignment,
         timings: pred.run.as_ref().map(Timings::from),
         eval_seconds: started.elapsed().as_secs_f64(),
+        eval_stage_seconds: stage.into_map(),
     })
+}
+
+/// How a ground-truth object is held, from its relations.
+fn gt_object_mount(o: &ras_synth::formats::ObjectJson) -> Mount {
+    use ras_synth::scene::Relation;
+    let mut mount = Mount::Resting;
+    for r in &o.relations {
+        match r {
+            Relation::EmbeddedIn { .. } => return Mount::Embedded,
+            Relation::AttachedTo { .. } => mount = Mount::Attached,
+            Relation::SupportedBy { .. } => {}
+        }
+    }
+    mount
+}
+
+/// Wall-clock seconds of each evaluation stage (where the time goes; `eval_stage_seconds`).
+struct StageTimer {
+    last: Instant,
+    laps: Vec<(String, f64)>,
+}
+
+impl StageTimer {
+    fn new() -> Self {
+        StageTimer {
+            last: Instant::now(),
+            laps: Vec::new(),
+        }
+    }
+
+    fn lap(&mut self, name: &str) {
+        let now = Instant::now();
+        self.laps
+            .push((name.to_string(), (now - self.last).as_secs_f64()));
+        tracing::debug!(stage = name, seconds = (now - self.last).as_secs_f64());
+        self.last = now;
+    }
+
+    fn into_map(self) -> Vec<report::StageTime> {
+        self.laps
+            .into_iter()
+            .map(|(stage, seconds)| report::StageTime { stage, seconds })
+            .collect()
+    }
 }

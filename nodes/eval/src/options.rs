@@ -35,7 +35,20 @@ pub struct EvalOptions {
     /// Optional ONNX exports for LPIPS / MUSIQ (contracts in `ras_backends::perceptual_onnx`).
     pub lpips_onnx: Option<PathBuf>,
     pub musiq_onnx: Option<PathBuf>,
+    /// The SSIM convention (a statement for the report, not a setting: read back, it is
+    /// always the implemented one).
+    #[serde(skip_deserializing)]
+    pub ssim_convention: String,
+    /// How PSNR is computed and averaged (a statement, like `ssim_convention`).
+    #[serde(skip_deserializing)]
+    pub psnr_convention: String,
 }
+
+/// What [`ras_geometry::metrics::ssim`] computes, as written into every report.
+pub const SSIM_CONVENTION: &str = "Wang et al. 2004 on 8-bit RGB: Gaussian window sigma = 1.5, 11x11 (truncate 3.5), K1 = 0.01, K2 = 0.03, data range 255, population covariances, per channel then averaged, 5-pixel border cropped; equals skimage structural_similarity(gaussian_weights=True, sigma=1.5, use_sample_covariance=False, data_range=255, channel_axis=-1); mean over views";
+
+/// What [`crate::visual::image_metrics`] computes for PSNR.
+pub const PSNR_CONVENTION: &str = "10 log10(255^2 / MSE) over all RGB values of a view, capped at 100 dB per view, mean over views";
 
 impl Default for EvalOptions {
     fn default() -> Self {
@@ -55,6 +68,8 @@ impl Default for EvalOptions {
             categories: None,
             lpips_onnx: None,
             musiq_onnx: None,
+            ssim_convention: SSIM_CONVENTION.into(),
+            psnr_convention: PSNR_CONVENTION.into(),
         }
     }
 }

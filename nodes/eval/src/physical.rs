@@ -1,7 +1,21 @@
-//! Physical plausibility of the prediction in its own room frame (no ground truth needed):
-//! floating gaps, interpenetration (object–object, floor, walls), tilt of supported objects,
-//! and (feature `physics`) a rigid-body settle test — the failure modes the paper's refinement
-//! stage targets (Fig. 6g: floating, floor intersection, axes off gravity).
+//! Physical plausibility of the prediction in its own room frame: floating gaps,
+//! interpenetration (object–object, floor, walls), tilt, and (feature `physics`) a rigid-body
+//! settle test — the failure modes the paper's refinement stage targets (Fig. 6g: floating,
+//! floor intersection, axes off gravity).
+//!
+//! **Every metric can fail.** Gap and tilt are measured on *every* object, geometrically, not
+//! on the objects the pipeline itself labelled `supported_by` (those are exactly the objects
+//! refinement snaps into place, so their gap is zero by construction). An object is expected
+//! to rest on something unless it is wall-mounted (`attached_to` / `embedded_in`), and that
+//! is decided by the ground truth's relation of its matched ground-truth object when there is
+//! one, by the prediction's own relation only for unmatched objects. Its gap is its lowest
+//! point minus the highest supporting surface under it: the floor (z = 0) or the top of
+//! another object's near-horizontal surface (samples with `|n_z| > 0.7`) inside its xy
+//! footprint and below its mid-height, where that other object starts lower than it does, so a book on a shelf's middle board is measured
+//! against that board, not the shelf's top. An overlapping object whose whole bbox lies below
+//! the mid-height also offers its bbox top, so a small object on a sparsely sampled table top
+//! (no sample inside its footprint) is still measured against the table. Tilt is the angle between each object's
+//! canonical up (pose · +y, the asset convention) and gravity's +z.
 //!
 //! Interpenetration depth of object `a` into `b` is estimated from surface samples: a sample
 //! `p` of `a` that lies inside `b`'s world bbox is *inside* `b` when `(p − q) · n_q < 0` for
@@ -16,10 +30,40 @@
 use nalgebra::{Point3, Vector3};
 use ras_geometry::spatial_index::KdTree;
 use ras_scene::Sim3;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::prediction::{PredRelation, Wall};
 use crate::sampling::Samples;
+
+/// A body that moves farther than this in the settle test was not at rest (1 cm).
+pub const MOVING_THRESHOLD: f64 = 0.01;
+
+/// How each object is held. Why the ground truth decides when it can: the prediction's own
+/// relations are what refinement acted on, so judging plausibility by them would make the
+/// pipeline its own referee. `gt_mount[i]` is the mount of the ground-truth object matched to
+/// prediction `i`, if any.
+pub fn mounts(ids: &[u64], gt_mount: &[Option<Mount>], relations: &[PredRelation]) -> Vec<Mount> {
+    ids.iter()
+        .zip(gt_mount)
+        .map(|(&id, gt)| {
+            gt.unwrap_or_else(|| {
+                let has = |kind: &str| {
+                    relations
+                        .iter()
+                        .any(|r| r.object == id && r.relation == kind)
+                };
+                if has("embedded_in") {
+                    Mount::Embedded
+                } else if has("attached_to") {
+                    Mount::Attached
+                } else {
+                    Mount::Resting
+                }
+            })
+        })
+        .collect()
+}
 
 /// Settings of the plausibility checks.
 #[derive(Clone, Debug, PartialEq)]
@@ -115,32 +159,44 @@ pub struct SettleReport {
     /// Rotation of each dynamic body (degrees).
     pub rotation_degrees: Stat,
     pub dynamic_bodies: usize,
+    /// Share of dynamic bodies whose centre moved more than [`MOVING_THRESHOLD`] (0..1).
+    pub moved_share: f64,
+    /// The threshold of `moved_share` (metres).
+    pub moving_threshold: f64,
     pub note: Option<String>,
 }
 
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PhysicalReport {
-    /// Floating part (`max(gap, 0)`) of every `supported_by` object.
+    /// Floating part (`max(gap, 0)`) of every object expected to rest on something.
     pub floating_gap: Stat,
     /// Sinking part (`max(-gap, 0)`) of the same objects.
     pub sinking_depth: Stat,
     pub support_gaps: Vec<SupportGap>,
     /// Object pairs penetrating deeper than the contact tolerance.
     pub interpenetration: Stat,
+    /// Deepest penetration of each object into any other (0 below the contact tolerance),
+    /// over all objects: `max` is the worst pair, `mean` how widespread it is.
+    pub interpenetration_per_object: Stat,
     pub penetrating_pairs: Vec<Penetration>,
     /// Depth below the floor (z < 0) of every object.
     pub floor_penetration: Stat,
     /// Depth behind the nearest violated wall of every object not embedded in a wall.
     pub wall_penetration: Stat,
-    /// Angle between canonical up (pose · +y) and +z of `supported_by` objects.
+    /// Angle between canonical up (pose · +y) and +z, every object.
     pub tilt_degrees: Stat,
     pub tilts: Vec<Tilt>,
     pub settle: SettleReport,
     pub contact_tolerance: f64,
 }
 
-fn has_relation(rel: &[PredRelation], id: u64, kind: &str) -> bool {
-    rel.iter().any(|r| r.object == id && r.relation == kind)
+/// How an object is held: resting on something (its gap is measured), attached to a wall
+/// (flush with it) or embedded in one (doors, windows: they straddle the wall plane).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mount {
+    Resting,
+    Attached,
+    Embedded,
 }
 
 /// Smallest per-axis overlap of two boxes (0 when disjoint).
@@ -169,78 +225,137 @@ pub fn depth_inside(a: &PhysObject, b: &PhysObject, b_tree: &KdTree) -> f64 {
     deepest
 }
 
-/// Runs every check except the settle test (see [`crate::settle`]).
+/// Minimum `|n_z|` of a sample that counts as part of a supporting (near-horizontal) surface.
+const HORIZONTAL: f32 = 0.7;
+
+/// Height of the highest supporting surface under `o` and what it belongs to (see module
+/// docs): the floor at 0, or another object's near-horizontal samples inside `o`'s xy
+/// footprint below its mid-height.
+fn support_under(o: usize, objects: &[PhysObject], tol: f64) -> (f64, String) {
+    let a = &objects[o];
+    let mid = 0.5 * (a.min[2] + a.max[2]);
+    let mut best = (0.0f64, "floor".to_string());
+    for (j, b) in objects.iter().enumerate() {
+        let overlaps = (0..2).all(|k| b.min[k] < a.max[k] && b.max[k] > a.min[k]);
+        // A supporter starts below the object's bottom: a chair pushed under a table is not
+        // the table's support, however its seat height compares with the table's.
+        if j == o || !overlaps || b.min[2] >= a.min[2] - tol {
+            continue;
+        }
+        let mut top = f64::NEG_INFINITY;
+        for (p, n) in b.samples.points.iter().zip(&b.samples.normals) {
+            let (x, y, z) = (f64::from(p.x), f64::from(p.y), f64::from(p.z));
+            if n.z.abs() > HORIZONTAL
+                && z < mid
+                && z > top
+                && (a.min[0]..=a.max[0]).contains(&x)
+                && (a.min[1]..=a.max[1]).contains(&y)
+            {
+                top = z;
+            }
+        }
+        if b.max[2] < mid {
+            top = top.max(b.max[2]);
+        }
+        if top > best.0 {
+            best = (top, b.id.to_string());
+        }
+    }
+    best
+}
+
+/// Runs every check except the settle test (see [`crate::settle`]). `mounts[i]` says whether
+/// `objects[i]` should rest on something (see module docs).
 pub fn evaluate_physical(
     objects: &[PhysObject],
-    relations: &[PredRelation],
+    mounts: &[Mount],
     walls: &[Wall],
     opts: &PhysicalOptions,
 ) -> PhysicalReport {
+    assert_eq!(objects.len(), mounts.len(), "one mount per object");
     let tol = opts.contact_tolerance;
-    let by_id = |id: u64| objects.iter().find(|o| o.id == id);
-    // Support gaps and tilt.
-    let mut gaps = Vec::new();
-    let mut tilts = Vec::new();
-    for o in objects {
-        let Some(r) = relations
-            .iter()
-            .find(|r| r.object == o.id && r.relation == "supported_by")
-        else {
-            continue;
-        };
-        let (top, supporter) = match r.target_object.and_then(by_id) {
-            Some(s) => (s.max[2], s.id.to_string()),
-            None => (0.0, "floor".to_string()),
-        };
-        gaps.push(SupportGap {
-            object: o.id,
-            label: o.label.clone(),
-            supporter,
-            gap: o.min[2] - top,
-        });
-        let up = o.pose.rotation * Vector3::y();
-        let cos = up.dot(&Vector3::z()).clamp(-1.0, 1.0);
-        tilts.push(Tilt {
-            object: o.id,
-            label: o.label.clone(),
-            degrees: cos.acos().to_degrees(),
-        });
-    }
+    // Support gaps (resting objects) and tilt (every object).
+    let gaps: Vec<SupportGap> = (0..objects.len())
+        .into_par_iter()
+        .filter(|&i| mounts[i] == Mount::Resting)
+        .map(|i| {
+            let o = &objects[i];
+            let (top, supporter) = support_under(i, objects, tol);
+            SupportGap {
+                object: o.id,
+                label: o.label.clone(),
+                supporter,
+                gap: o.min[2] - top,
+            }
+        })
+        .collect();
+    let tilts: Vec<Tilt> = objects
+        .iter()
+        .map(|o| {
+            let up = o.pose.rotation * Vector3::y();
+            let cos = up.dot(&Vector3::z()).clamp(-1.0, 1.0);
+            Tilt {
+                object: o.id,
+                label: o.label.clone(),
+                degrees: cos.acos().to_degrees(),
+            }
+        })
+        .collect();
     let floating: Vec<f64> = gaps.iter().map(|g| g.gap.max(0.0)).collect();
     let sinking: Vec<f64> = gaps.iter().map(|g| (-g.gap).max(0.0)).collect();
 
-    // Pairwise interpenetration.
-    let trees: Vec<Option<KdTree>> = objects
-        .iter()
-        .map(|o| KdTree::new(&o.samples.points).ok())
+    // Pairwise interpenetration: candidate pairs by bbox overlap, k-d trees only for objects
+    // in a candidate pair.
+    let candidates: Vec<(usize, usize, f64)> = (0..objects.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            (i + 1..objects.len()).filter_map(move |j| {
+                let d = bbox_overlap_depth(&objects[i], &objects[j]);
+                (d > 0.0).then_some((i, j, d))
+            })
+        })
         .collect();
-    let mut pairs = Vec::new();
-    for i in 0..objects.len() {
-        for j in i + 1..objects.len() {
+    let mut needed = vec![false; objects.len()];
+    for &(i, j, _) in &candidates {
+        needed[i] = true;
+        needed[j] = true;
+    }
+    let trees: Vec<Option<KdTree>> = objects
+        .par_iter()
+        .zip(&needed)
+        .map(|(o, &n)| n.then(|| KdTree::new(&o.samples.points).ok()).flatten())
+        .collect();
+    let pairs: Vec<Penetration> = candidates
+        .par_iter()
+        .filter_map(|&(i, j, bbox_depth)| {
             let (a, b) = (&objects[i], &objects[j]);
-            let bbox_depth = bbox_overlap_depth(a, b);
-            if bbox_depth <= 0.0 {
-                continue;
-            }
             let (Some(ta), Some(tb)) = (&trees[i], &trees[j]) else {
-                continue;
+                return None;
             };
             let depth = depth_inside(a, b, tb).max(depth_inside(b, a, ta));
-            if depth > tol {
-                pairs.push(Penetration {
-                    a: a.id,
-                    b: b.id,
-                    depth,
-                    bbox_depth,
-                });
-            }
+            (depth > tol).then_some(Penetration {
+                a: a.id,
+                b: b.id,
+                depth,
+                bbox_depth,
+            })
+        })
+        .collect();
+    let mut per_object = vec![0.0f64; objects.len()];
+    let index: std::collections::HashMap<u64, usize> =
+        objects.iter().enumerate().map(|(i, o)| (o.id, i)).collect();
+    for p in &pairs {
+        for id in [p.a, p.b] {
+            let k = index[&id];
+            per_object[k] = per_object[k].max(p.depth);
         }
     }
     let floor: Vec<f64> = objects.iter().map(|o| (-o.min[2]).max(0.0)).collect();
     let wall: Vec<f64> = objects
         .iter()
-        .filter(|o| !has_relation(relations, o.id, "embedded_in"))
-        .map(|o| {
+        .zip(mounts)
+        .filter(|(_, m)| **m != Mount::Embedded)
+        .map(|(o, _)| {
             walls
                 .iter()
                 .map(|w| {
@@ -260,6 +375,7 @@ pub fn evaluate_physical(
         sinking_depth: Stat::of(&sinking),
         support_gaps: gaps,
         interpenetration: Stat::of(&pairs.iter().map(|p| p.depth).collect::<Vec<_>>()),
+        interpenetration_per_object: Stat::of(&per_object),
         penetrating_pairs: pairs,
         floor_penetration: Stat::of(&floor),
         wall_penetration: Stat::of(&wall),

@@ -265,6 +265,24 @@ fn rasv_meta(b: &[u8]) -> Option<serde_json::Value> {
     serde_json::from_slice(b.get(start..end)?).ok()
 }
 
+/// Rejects a prediction that lists an object id twice: ids key the sample streams, the
+/// relations and the report's matches, so a repeated id would make all three ambiguous.
+pub fn check_unique_ids(pred: &Prediction) -> Result<(), EvalError> {
+    let mut seen = std::collections::HashSet::new();
+    for o in &pred.objects {
+        if !seen.insert(o.id) {
+            return Err(EvalError::format(
+                &pred.dir.join("scene.json"),
+                format!(
+                    "object id {} appears more than once (label '{}'); ids must be unique",
+                    o.id, o.label
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Loads `scene.json`, the object meshes, and (when present) `run.json` and `categories.*`.
 pub fn load_prediction(dir: &Path) -> Result<Prediction, EvalError> {
     let spath = dir.join("scene.json");
@@ -280,7 +298,17 @@ pub fn load_prediction(dir: &Path) -> Result<Prediction, EvalError> {
         ));
     }
     let mut objects = Vec::with_capacity(scene.objects.len());
+    let mut seen = std::collections::HashSet::new();
     for o in &scene.objects {
+        if !seen.insert(o.id) {
+            return Err(EvalError::format(
+                &spath,
+                format!(
+                    "object id {} appears more than once; ids must be unique",
+                    o.id
+                ),
+            ));
+        }
         // The file is relative to the prediction folder; refuse escapes so a hostile scene.json
         // cannot make evaluation read arbitrary files.
         let rel = Path::new(&o.file);

@@ -3,9 +3,9 @@
 //! Schema (every length in metres of the ground-truth world unless stated; `null` where a
 //! value cannot be computed):
 //! ```json
-//! { "schema": "ras.eval/1",
+//! { "schema": "ras.eval/2",
 //!   "prediction": "/path/pred", "ground_truth": "/path/scene",
-//!   "options": { EvalOptions },
+//!   "options": { EvalOptions, with "ssim_convention" and "psnr_convention" stated },
 //!   "textual": {
 //!     "gt_categories": 8, "category_recall": 0.875, "categories_found": [..], "categories_missed": [..],
 //!     "instances": { "matched": 6, "predicted": 8, "ground_truth": 8, "precision": .., "recall": .., "f1": .. },
@@ -15,20 +15,28 @@
 //!                    "srr": 0.0, "dgr": 1.125, "queries": 20, "concepts_per_query": 0.45 },
 //!     "match_threshold": "centre distance < max(0.5, half GT bbox diagonal), label or synonym equal" },
 //!   "geometric": {
-//!     "scene": { "aligned": M, "unaligned": M, "samples": 200000, "sampling_floor": 0.0016, "threshold": 0.05 },
+//!     "scene": { "aligned": M, "unaligned": M, "samples": 200000,
+//!                "sampling_floor": { "chamfer": 0.0016, "fscore": 1.0, "normal_consistency": 0.93, "estimate": 0.0016 },
+//!                "threshold": 0.05 },
 //!     "per_object": [ { "pred_id": 1, "gt_id": 3, "label": "desk", "metrics": M, "sampling_floor": .. } ],
 //!     "per_object_mean": M | null }
 //!     // M = { "accuracy", "completeness", "chamfer", "precision", "recall", "fscore", "normal_consistency" }
 //!   "visual": { "available": true, "views": [0, 10, ..], "width": 160, "height": 120,
 //!               "psnr": .., "ssim": .., "psnr_unaligned": .., "ssim_unaligned": ..,
 //!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)" },
-//!   "physical": { see physical.rs },
-//!   "alignment": { "method": "umeyama+icp", "transform": { "scale", "rotation_xyzw", "translation", "matrix" },
+//!   "physical": { "floating_gap": S, "sinking_depth": S, "support_gaps": [..], "interpenetration": S,
+//!                 "interpenetration_per_object": S, "penetrating_pairs": [..], "floor_penetration": S,
+//!                 "wall_penetration": S, "tilt_degrees": S, "tilts": [..],
+//!                 "settle": { "available": true, "seconds": 2, "displacement": S, "rotation_degrees": S,
+//!                             "dynamic_bodies": 7, "moved_share": 0.0, "moving_threshold": 0.01, "note": null },
+//!                 "contact_tolerance": 0.01 },   // S = { "count", "mean", "max" }; see physical.rs
+//!   "alignment": { "method": "yaw180:coarse+umeyama+icp", "transform": { "scale", "rotation_xyzw", "translation", "matrix" },
+//!                  "yaw_degrees": 180, "hypotheses": [ { "yaw_degrees": 0, "centre_matches": 5, "step": "icp", "chamfer": 0.41 }, .. ],
 //!                  "centre_matches": 6, "umeyama_accepted": true, "icp_accepted": true, "icp_iterations": 12,
 //!                  "icp_rmse": .., "chamfer_identity": .., "chamfer_final": .., "notes": [..] },
 //!   "timings": { "graph": "graphs/replicate.yaml", "status": "ok", "total_seconds": 22.3,
 //!                "per_node_type": { "asset.generate": { "runs": 8, "seconds": 3.1, "compute_seconds": 3.1 } } } | null,
-//!   "eval_seconds": 1.9 }
+//!   "eval_seconds": 1.9, "eval_stage_seconds": [ { "stage": "scene sampling", "seconds": 0.1 }, .. ] }
 //! ```
 //! `compute_seconds` counts a cached node at its original compute time (`saved_seconds`), so a
 //! warm-cache rerun still reports what the method costs.
@@ -47,7 +55,16 @@ use crate::textual::{DiscoveryScores, InstanceScores};
 use crate::visual::VisualReport;
 use ras_geometry::metrics::GeometryMetrics;
 
-pub const SCHEMA: &str = "ras.eval/1";
+/// Version 2: gap and tilt on every object, independent sample streams, yaw search, measured
+/// sampling floor, per-object interpenetration, settle moved share, stage timings.
+pub const SCHEMA: &str = "ras.eval/2";
+
+/// Wall-clock seconds of one evaluation stage.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StageTime {
+    pub stage: String,
+    pub seconds: f64,
+}
 
 /// A similarity as written in reports (same layout as `scene.json` poses).
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -166,4 +183,6 @@ pub struct EvalReport {
     pub alignment: AlignmentReport,
     pub timings: Option<Timings>,
     pub eval_seconds: f64,
+    /// Where the evaluation's time went, stage by stage.
+    pub eval_stage_seconds: Vec<StageTime>,
 }

@@ -69,8 +69,16 @@ impl Samples {
     }
 }
 
-/// Splits `n` samples across meshes in proportion to their area (largest remainder).
+/// Splits `n` samples across meshes in proportion to their area (largest remainder; ties go
+/// to the lower index).
 pub fn allocate(areas: &[f64], n: usize) -> Vec<usize> {
+    let order: Vec<u64> = (0..areas.len() as u64).collect();
+    allocate_by(areas, n, &order)
+}
+
+/// [`allocate`] with ties of the remainder broken by `tiebreak` (lower first) instead of the
+/// position, so equal-area meshes (four identical chairs) get the same counts in any order.
+pub fn allocate_by(areas: &[f64], n: usize, tiebreak: &[u64]) -> Vec<usize> {
     let total: f64 = areas.iter().filter(|a| a.is_finite() && **a > 0.0).sum();
     if total <= 0.0 || areas.is_empty() {
         return vec![0; areas.len()];
@@ -91,7 +99,7 @@ pub fn allocate(areas: &[f64], n: usize) -> Vec<usize> {
     order.sort_by(|&a, &b| {
         let fa = exact[a] - exact[a].floor();
         let fb = exact[b] - exact[b].floor();
-        fb.total_cmp(&fa).then(a.cmp(&b))
+        fb.total_cmp(&fa).then(tiebreak[a].cmp(&tiebreak[b]))
     });
     for &i in order.iter().cycle().take(areas.len() * 2) {
         if left == 0 {
@@ -105,20 +113,66 @@ pub fn allocate(areas: &[f64], n: usize) -> Vec<usize> {
     counts
 }
 
+/// Which sample set a random stream feeds. Prediction and ground truth (and the extra
+/// ground-truth set that measures the sampling floor) draw from different streams.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stream {
+    ScenePrediction,
+    SceneGroundTruth,
+    /// A second, independent sampling of the ground truth (the sampling floor).
+    SceneGroundTruthFloor,
+    ObjectPrediction,
+    ObjectGroundTruth,
+}
+
+/// SplitMix64 finaliser: a bijective 64-bit mix with full avalanche.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of one object's samples: a hash of (stream, object id, evaluation seed).
+///
+/// Why a hash of the id and not `seed + index`: with index-based seeds, predicted mesh `i` and
+/// ground-truth mesh `i + 1` drew identical streams, so a prediction that keeps the ground
+/// truth's topology got near-identical samples and a Chamfer distance below the sampling
+/// floor. Keying by id also makes every metric independent of the order objects are listed in.
+pub fn stream_seed(stream: Stream, object_id: u64, seed: u64) -> u64 {
+    mix(mix(mix(seed) ^ stream as u64) ^ object_id)
+}
+
 /// `n` area-weighted samples over all `meshes` (already in a common frame). Meshes with zero
-/// area get none. Deterministic for a seed (mesh `i` uses `seed + i`).
+/// area get none. Mesh `i` draws its own stream `mix(seed, i)`; use [`sample_meshes_seeded`]
+/// with [`stream_seed`] to key streams by object id instead of position.
 pub fn sample_meshes(meshes: &[Mesh], n: usize, seed: u64) -> Result<Samples, EvalError> {
+    let seeds: Vec<u64> = (0..meshes.len() as u64)
+        .map(|i| mix(mix(seed) ^ i))
+        .collect();
+    sample_meshes_seeded(meshes, n, &seeds)
+}
+
+/// [`sample_meshes`] with one seed per mesh (`seeds[i]` for `meshes[i]`).
+pub fn sample_meshes_seeded(
+    meshes: &[Mesh],
+    n: usize,
+    seeds: &[u64],
+) -> Result<Samples, EvalError> {
+    assert_eq!(meshes.len(), seeds.len(), "one seed per mesh");
     let areas: Vec<f64> = meshes.iter().map(Mesh::area).collect();
-    let counts = allocate(&areas, n);
-    let parts: Vec<_> = meshes
+    let counts = allocate_by(&areas, n, seeds);
+    // Concatenated in the order of the seeds, not of the list, so subsamples taken by position
+    // (`every`) are the same whatever order the objects came in.
+    let mut order: Vec<usize> = (0..meshes.len()).collect();
+    order.sort_by_key(|&i| (seeds[i], i));
+    let parts: Vec<_> = order
         .par_iter()
-        .zip(&counts)
-        .enumerate()
-        .map(|(i, (m, &c))| {
-            if c == 0 {
+        .map(|&i| {
+            if counts[i] == 0 {
                 return Ok((i, Vec::new(), Vec::new()));
             }
-            let (p, nn) = sample_surface(m, c, seed.wrapping_add(i as u64))?;
+            let (p, nn) = sample_surface(&meshes[i], counts[i], seeds[i])?;
             Ok((i, p, nn))
         })
         .collect::<Result<Vec<_>, ras_geometry::GeomError>>()?;
@@ -142,5 +196,18 @@ mod tests {
         assert_eq!(c.iter().sum::<usize>(), 10);
         assert_eq!(allocate(&[0.0, 3.0], 5), vec![0, 5]);
         assert_eq!(allocate(&[0.0], 5), vec![0]);
+    }
+
+    #[test]
+    fn streams_differ_by_side_and_id() {
+        let a = stream_seed(Stream::ScenePrediction, 3, 0);
+        assert_ne!(a, stream_seed(Stream::SceneGroundTruth, 3, 0));
+        assert_ne!(a, stream_seed(Stream::ScenePrediction, 4, 0));
+        assert_ne!(a, stream_seed(Stream::ScenePrediction, 3, 1));
+        // The old scheme's collision: prediction i with seed s+1 vs ground truth i+1 with s.
+        assert_ne!(
+            stream_seed(Stream::ScenePrediction, 0, 1),
+            stream_seed(Stream::SceneGroundTruth, 1, 0)
+        );
     }
 }

@@ -6,18 +6,14 @@
 //! and a second nalgebra, 0.33). Built with `--no-default-features`, the report says the test
 //! did not run (`available: false` with a note).
 
-use crate::physical::{PhysObject, PhysicalOptions, SettleReport};
-use crate::prediction::PredRelation;
+use crate::physical::{Mount, PhysObject, PhysicalOptions, SettleReport, MOVING_THRESHOLD};
 
 #[cfg(not(feature = "physics"))]
-pub fn settle(
-    _objects: &[PhysObject],
-    _rel: &[PredRelation],
-    opts: &PhysicalOptions,
-) -> SettleReport {
+pub fn settle(_objects: &[PhysObject], _mounts: &[Mount], opts: &PhysicalOptions) -> SettleReport {
     SettleReport {
         available: false,
         seconds: opts.settle_seconds,
+        moving_threshold: MOVING_THRESHOLD,
         note: Some("settle test needs ras-eval's `physics` feature (rapier3d)".into()),
         ..SettleReport::default()
     }
@@ -25,19 +21,17 @@ pub fn settle(
 
 /// Each object becomes a dynamic cuboid collider of its posed canonical bbox (an exact OBB, so
 /// tilted objects stay tilted); objects attached to or embedded in walls are fixed (the
-/// simulator has no walls to hold them); the floor is a fixed slab with its top at z = 0.
+/// simulator has no walls to hold them; which ones is decided as for the gaps, see
+/// [`crate::physical::mounts`]); the floor is a fixed slab with its top at z = 0.
 /// Gravity 9.81 m/s², 60 Hz steps; displacement of each dynamic body's centre is reported.
 #[cfg(feature = "physics")]
-pub fn settle(
-    objects: &[PhysObject],
-    rel: &[PredRelation],
-    opts: &PhysicalOptions,
-) -> SettleReport {
+pub fn settle(objects: &[PhysObject], mounts: &[Mount], opts: &PhysicalOptions) -> SettleReport {
     use rapier3d::na::{Quaternion, UnitQuaternion};
     use rapier3d::prelude::*;
     let mut rep = SettleReport {
         available: true,
         seconds: opts.settle_seconds,
+        moving_threshold: MOVING_THRESHOLD,
         ..SettleReport::default()
     };
     if !opts.settle {
@@ -53,7 +47,10 @@ pub fn settle(
             .build(),
     );
     let mut handles = Vec::new();
-    for o in objects {
+    // Bodies enter the solver in id order, so the result does not depend on list order.
+    let mut order: Vec<usize> = (0..objects.len()).collect();
+    order.sort_by_key(|&i| objects[i].id);
+    for (o, mount) in order.iter().map(|&i| (&objects[i], &mounts[i])) {
         let half: Vec<f64> = (0..3)
             .map(|k| 0.5 * o.pose.scale * (o.canonical_max[k] - o.canonical_min[k]))
             .collect();
@@ -67,9 +64,7 @@ pub fn settle(
         if !(c.coords.iter().all(|v| v.is_finite()) && half.iter().all(|h| h.is_finite())) {
             continue;
         }
-        let fixed = rel.iter().any(|r| {
-            r.object == o.id && (r.relation == "attached_to" || r.relation == "embedded_in")
-        });
+        let fixed = *mount != Mount::Resting;
         let rot = UnitQuaternion::from_quaternion(Quaternion::new(
             q.w as f32, q.i as f32, q.j as f32, q.k as f32,
         ));
@@ -133,6 +128,11 @@ pub fn settle(
         rot.push(f64::from(end.rotation.angle_to(&start.rotation)).to_degrees());
     }
     rep.dynamic_bodies = disp.len();
+    rep.moved_share = if disp.is_empty() {
+        0.0
+    } else {
+        disp.iter().filter(|&&d| d > MOVING_THRESHOLD).count() as f64 / disp.len() as f64
+    };
     rep.displacement = crate::physical::Stat::of(&disp);
     rep.rotation_degrees = crate::physical::Stat::of(&rot);
     rep

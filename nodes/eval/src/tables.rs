@@ -1,7 +1,8 @@
 //! Paper-style tables of several reports: one row per graph (method / ablation), columns as in
 //! the paper's Table 1 (Rec, F1, PSNR, SSIM, LPIPS, MUSIQ, CD, F, NC) plus the discovery
-//! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap and tilt, largest
-//! settle-test displacement; the refinement stage's purpose, which the paper shows only in
+//! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap and tilt over all
+//! objects, deepest interpenetration, largest settle-test displacement and the share of objects
+//! moving more than 1 cm; the refinement stage's purpose, which the paper shows only in
 //! figures) and run time. Rec, F1, F and NC are percentages like the
 //! paper; CD is in metres (aligned scene Chamfer); missing values print as `-` (Markdown) or an
 //! empty cell (CSV).
@@ -9,7 +10,7 @@
 use crate::report::EvalReport;
 
 /// Columns after the graph name.
-const N: usize = 15;
+const N: usize = 17;
 
 const HEADER: [&str; N + 1] = [
     "Graph",
@@ -26,12 +27,14 @@ const HEADER: [&str; N + 1] = [
     "DGR",
     "Gap (mm)",
     "Tilt (°)",
+    "Pen (mm)",
     "Settle (mm)",
+    "Moved (%)",
     "Time (s)",
 ];
 
 /// Decimal places per column (Rec..Time).
-const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1];
+const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1, 1];
 
 /// The numbers of one report's row, in table units (percentages as 0–100).
 fn values(r: &EvalReport) -> [Option<f64>; N] {
@@ -51,10 +54,15 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
         Some(r.textual.discovery.dgr),
         Some(1000.0 * r.physical.floating_gap.max),
         Some(r.physical.tilt_degrees.max),
+        Some(1000.0 * r.physical.interpenetration_per_object.max),
         r.physical
             .settle
             .available
             .then_some(1000.0 * r.physical.settle.displacement.max),
+        r.physical
+            .settle
+            .available
+            .then_some(100.0 * r.physical.settle.moved_share),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }

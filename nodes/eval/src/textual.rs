@@ -8,6 +8,7 @@
 
 use nalgebra::Point3;
 use ras_geometry::assignment::hungarian;
+use ras_geometry::union_find::UnionFind;
 use serde::Serialize;
 
 use crate::error::EvalError;
@@ -124,11 +125,17 @@ pub fn label_compatible(pred: &str, gt: &GtInstance) -> bool {
 
 /// Optimal one-to-one matching (Hungarian on centre distance) among label-compatible pairs
 /// whose centre distance is below `max(min_threshold, half diagonal of the GT bbox)`; pass
-/// `f64::INFINITY` as `min_threshold` to accept any label-compatible pair (used to seed the
-/// alignment, when the frames are not yet comparable).
+/// `f64::INFINITY` as `min_threshold` to accept any label-compatible pair.
 ///
-/// Why Hungarian and not greedy: greedy nearest-first matching depends on the visiting order
-/// and can steal a neighbour's partner, lowering F1 for no fault of the prediction.
+/// The objective is lexicographic: as many allowed pairs as possible, then the smallest total
+/// distance. Why Hungarian and not greedy: greedy nearest-first matching depends on the
+/// visiting order and can steal a neighbour's partner, lowering F1 for no fault of the
+/// prediction.
+///
+/// Why per component: no allowed pair joins two connected components of the bipartite graph
+/// of allowed pairs, so the optimum is the union of each component's optimum. Components are
+/// small (one label, one neighbourhood), which keeps matching near linear in the number of
+/// objects instead of the cubic cost of one dense matrix.
 pub fn match_instances(
     pred: &[PredInstance],
     gt: &[GtInstance],
@@ -137,35 +144,90 @@ pub fn match_instances(
     if pred.is_empty() || gt.is_empty() {
         return Ok(Vec::new());
     }
-    let allowed = |p: &PredInstance, g: &GtInstance| -> Option<f64> {
-        let d = (p.centre - g.centre).norm();
-        let limit = min_threshold.max(g.half_diagonal);
-        (d.is_finite() && label_compatible(&p.label, g) && d < limit).then_some(d)
-    };
-    // Forbidden pairs get a cost larger than any sum of allowed ones, so the optimum never
-    // trades an allowed pair for them; they are dropped afterwards.
-    let max_allowed = pred
+    // Labels normalised once (not per pair).
+    let gt_names: Vec<Vec<String>> = gt
         .iter()
-        .flat_map(|p| gt.iter().filter_map(move |g| allowed(p, g)))
-        .fold(0.0f64, f64::max);
-    let forbidden = (max_allowed + 1.0) * (pred.len() + gt.len()) as f64 * 10.0;
-    let mut cost = Vec::with_capacity(pred.len() * gt.len());
-    for p in pred {
-        for g in gt {
-            cost.push(allowed(p, g).unwrap_or(forbidden));
+        .map(|g| {
+            std::iter::once(&g.label)
+                .chain(&g.synonyms)
+                .map(|l| normalise(l))
+                .collect()
+        })
+        .collect();
+    let mut by_name: std::collections::HashMap<&str, Vec<usize>> = Default::default();
+    for (j, names) in gt_names.iter().enumerate() {
+        for n in names {
+            let v = by_name.entry(n.as_str()).or_default();
+            if v.last() != Some(&j) {
+                v.push(j);
+            }
         }
     }
-    let a = hungarian(&cost, pred.len(), gt.len())?;
-    Ok(a.pairs
-        .into_iter()
-        .filter_map(|(i, j)| {
-            allowed(&pred[i], &gt[j]).map(|distance| InstancePair {
-                pred: i,
-                gt: j,
-                distance,
-            })
-        })
-        .collect())
+    // Allowed edges (pred, gt, distance).
+    let mut edges: Vec<(usize, usize, f64)> = Vec::new();
+    for (i, p) in pred.iter().enumerate() {
+        let Some(cands) = by_name.get(normalise(&p.label).as_str()) else {
+            continue;
+        };
+        for &j in cands {
+            let g = &gt[j];
+            let d = (p.centre - g.centre).norm();
+            if d.is_finite() && d < min_threshold.max(g.half_diagonal) {
+                edges.push((i, j, d));
+            }
+        }
+    }
+    // Connected components (union-find over pred rows 0..n and GT columns n..n+m).
+    let n = pred.len();
+    let mut uf = UnionFind::new(n + gt.len());
+    for &(i, j, _) in &edges {
+        uf.union(i, n + j);
+    }
+    let mut groups: std::collections::BTreeMap<usize, Vec<(usize, usize, f64)>> =
+        Default::default();
+    for &e in &edges {
+        groups
+            .entry(uf.find(e.0).expect("row index in range"))
+            .or_default()
+            .push(e);
+    }
+    let mut out = Vec::new();
+    for es in groups.values() {
+        let mut rows: Vec<usize> = es.iter().map(|e| e.0).collect();
+        let mut cols: Vec<usize> = es.iter().map(|e| e.1).collect();
+        rows.sort_unstable();
+        rows.dedup();
+        cols.sort_unstable();
+        cols.dedup();
+        let (r, c) = (rows.len(), cols.len());
+        let max_allowed = es.iter().map(|e| e.2).fold(0.0f64, f64::max);
+        // Forbidden pairs cost more than any sum of allowed ones, so the optimum never trades
+        // an allowed pair for them; they are dropped afterwards.
+        let forbidden = (max_allowed + 1.0) * (r + c) as f64 * 10.0;
+        let mut cost = vec![forbidden; r * c];
+        let mut allowed = vec![f64::NAN; r * c];
+        for &(i, j, d) in es {
+            let (a, b) = (
+                rows.binary_search(&i).expect("row of an edge"),
+                cols.binary_search(&j).expect("column of an edge"),
+            );
+            cost[a * c + b] = d;
+            allowed[a * c + b] = d;
+        }
+        let asg = hungarian(&cost, r, c)?;
+        for (a, b) in asg.pairs {
+            let d = allowed[a * c + b];
+            if d.is_finite() {
+                out.push(InstancePair {
+                    pred: rows[a],
+                    gt: cols[b],
+                    distance: d,
+                });
+            }
+        }
+    }
+    out.sort_by_key(|p| p.pred);
+    Ok(out)
 }
 
 /// Instance precision / recall / F1 from match counts.

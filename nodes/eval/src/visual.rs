@@ -15,6 +15,7 @@ use ras_backends::perceptual_onnx::{LpipsOnnx, MusiqOnnx};
 use ras_geometry::metrics::{psnr, ssim};
 use ras_render::{RenderObject, RenderOptions, Renderer};
 use ras_scene::{Camera, Image, Mesh, Sim3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::EvalError;
@@ -40,6 +41,70 @@ pub struct VisualReport {
     pub musiq: Option<f64>,
     /// What could not be computed, and why.
     pub unavailable: Option<String>,
+    /// The images PSNR/SSIM compared (not serialised; [`write_renders`] saves them).
+    #[serde(skip)]
+    pub renders: Option<Renders>,
+}
+
+/// The aligned prediction's and the ground truth's renders of each held-out view.
+#[derive(Clone, Debug, Default)]
+pub struct Renders {
+    /// Ground-truth camera index of each pair.
+    pub views: Vec<usize>,
+    pub prediction: Vec<Image>,
+    pub ground_truth: Vec<Image>,
+}
+
+/// Side by side, left to right (same height).
+fn hconcat(a: &Image, b: &Image) -> Image {
+    let c = a.channels as usize;
+    let mut out = Image::new(a.width + b.width, a.height.min(b.height), a.channels);
+    let ow = out.width as usize;
+    for y in 0..out.height as usize {
+        let (wa, wb) = (a.width as usize, b.width as usize);
+        out.data[y * ow * c..(y * ow + wa) * c]
+            .copy_from_slice(&a.data[y * wa * c..(y + 1) * wa * c]);
+        out.data[(y * ow + wa) * c..(y + 1) * ow * c]
+            .copy_from_slice(&b.data[y * wb * c..(y + 1) * wb * c]);
+    }
+    out
+}
+
+/// Writes the renders under `dir`: `view<camera>_pred.png` and `view<camera>_gt.png` for every
+/// compared view (lossless, so PSNR/SSIM can be recomputed from them), and
+/// `preview<k>.png` (prediction | ground truth) for three views spread over the sequence.
+/// Each file is written under a temporary name and renamed.
+pub fn write_renders(renders: &Renders, dir: &Path) -> Result<Vec<std::path::PathBuf>, EvalError> {
+    std::fs::create_dir_all(dir).map_err(EvalError::io(dir))?;
+    let save = |name: String, img: &Image| -> Result<std::path::PathBuf, EvalError> {
+        let path = dir.join(name);
+        let bytes = ras_backends::image_util::encode_png(img)
+            .map_err(|e| EvalError::format(&path, format!("cannot encode PNG: {e}")))?;
+        let tmp = path.with_extension("png.tmp");
+        std::fs::write(&tmp, bytes).map_err(EvalError::io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(EvalError::io(&path))?;
+        Ok(path)
+    };
+    let mut out = Vec::new();
+    for ((v, p), g) in renders
+        .views
+        .iter()
+        .zip(&renders.prediction)
+        .zip(&renders.ground_truth)
+    {
+        out.push(save(format!("view{v:04}_pred.png"), p)?);
+        out.push(save(format!("view{v:04}_gt.png"), g)?);
+    }
+    let n = renders.views.len();
+    let mut picks: Vec<usize> = (0..3.min(n)).map(|k| k * n / 3.min(n)).collect();
+    picks.dedup();
+    for (k, &i) in picks.iter().enumerate() {
+        out.push(save(
+            format!("preview{k}.png"),
+            &hconcat(&renders.prediction[i], &renders.ground_truth[i]),
+        )?);
+    }
+    Ok(out)
 }
 
 /// Mean (capped) PSNR and mean SSIM over image pairs.
@@ -51,13 +116,14 @@ pub fn image_metrics(pred: &[Image], gt: &[Image]) -> Result<(f64, f64), EvalErr
             gt.len()
         )));
     }
-    let mut p = 0.0;
-    let mut s = 0.0;
-    for (a, b) in pred.iter().zip(gt) {
-        p += psnr(a, b)?.min(PSNR_CAP);
-        s += ssim(a, b)?;
-    }
+    let per_view: Vec<(f64, f64)> = pred
+        .par_iter()
+        .zip(gt)
+        .map(|(a, b)| Ok((psnr(a, b)?.min(PSNR_CAP), ssim(a, b)?)))
+        .collect::<Result<_, ras_geometry::GeomError>>()?;
     let n = pred.len() as f64;
+    let p: f64 = per_view.iter().map(|v| v.0).sum();
+    let s: f64 = per_view.iter().map(|v| v.1).sum();
     Ok((p / n, s / n))
 }
 
@@ -191,6 +257,11 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             rep.ssim = Some(sa);
             rep.psnr_unaligned = Some(pu);
             rep.ssim_unaligned = Some(su);
+            rep.renders = Some(Renders {
+                views: rep.views.clone(),
+                prediction: a,
+                ground_truth: g,
+            });
         }
         Err(e) => rep.unavailable = Some(format!("render failed ({e}); {LPIPS_MUSIQ_NOTE}")),
     }

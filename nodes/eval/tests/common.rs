@@ -10,8 +10,13 @@ use ras_scene::gltf::{write_glb, GltfNode, GltfScene};
 use ras_scene::Sim3;
 use ras_synth::{run_synth, Preset, SynthOptions};
 
-/// Writes scene `seed` (small preset, 12 tiny frames) into `dir`.
+/// Writes scene 0 (small preset, 12 tiny frames) into `dir`.
 pub fn synth_scene(dir: &Path) {
+    synth_scene_seeded(dir, 0, Preset::Small);
+}
+
+/// Writes scene `seed` of `preset` (12 tiny frames) into `dir`.
+pub fn synth_scene_seeded(dir: &Path, seed: u64, preset: Preset) {
     let opts = SynthOptions {
         frames: Some(12),
         width: 96,
@@ -20,7 +25,7 @@ pub fn synth_scene(dir: &Path) {
         progress: false,
         ..SynthOptions::default()
     };
-    run_synth(0, Preset::Small, dir, &opts).expect("synth scene");
+    run_synth(seed, preset, dir, &opts).expect("synth scene");
 }
 
 /// The room frame of the crafted prediction: world -> room = yaw 30°, scale 1.25, shift in
@@ -43,24 +48,87 @@ fn pose_json(p: &Sim3) -> serde_json::Value {
         "translation": [p.translation.x, p.translation.y, p.translation.z], "matrix": rows })
 }
 
+/// How [`write_prediction`] derives a prediction from the ground truth.
+#[derive(Clone)]
+pub struct PredSpec {
+    /// World -> prediction room frame.
+    pub world_to_room: Sim3,
+    /// Objects left out (ground-truth indices).
+    pub drop: Vec<usize>,
+    /// `(index, label)` renames.
+    pub relabel: Vec<(usize, String)>,
+    /// `(index, world offset in metres)` displacements, applied before `world_to_room`.
+    pub offsets: Vec<(usize, Vector3<f64>)>,
+    /// Objects whose relations are not written (as if refinement had not labelled them).
+    pub unlabelled: Vec<usize>,
+    /// Write the objects in reverse order.
+    pub reverse: bool,
+    /// Give the second object the first one's id.
+    pub duplicate_id: bool,
+}
+
+impl Default for PredSpec {
+    fn default() -> Self {
+        PredSpec {
+            world_to_room: world_to_room(),
+            drop: Vec::new(),
+            relabel: Vec::new(),
+            offsets: Vec::new(),
+            unlabelled: Vec::new(),
+            reverse: false,
+            duplicate_id: false,
+        }
+    }
+}
+
+/// [`world_to_room`] followed by a yaw of `degrees` about the room's z axis.
+pub fn world_to_room_yawed(degrees: f64) -> Sim3 {
+    let yaw = Sim3::new(
+        1.0,
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), degrees.to_radians()),
+        Vector3::zeros(),
+    );
+    yaw.compose(&world_to_room())
+}
+
 /// Writes a prediction that is the ground truth seen through [`world_to_room`]: same meshes,
 /// same labels, relations copied from the ground truth, plus a `run.json`.
 /// `drop` removes objects by index, `relabel` renames `(index, label)`.
 pub fn gt_as_prediction(gt_dir: &Path, out: &Path, drop: &[usize], relabel: &[(usize, &str)]) {
+    write_prediction(
+        gt_dir,
+        out,
+        &PredSpec {
+            drop: drop.to_vec(),
+            relabel: relabel.iter().map(|(i, l)| (*i, l.to_string())).collect(),
+            ..PredSpec::default()
+        },
+    );
+}
+
+/// Writes a prediction derived from the ground truth as `spec` says.
+pub fn write_prediction(gt_dir: &Path, out: &Path, spec: &PredSpec) {
     let s = ras_synth::load_scene(gt_dir).expect("load gt");
     std::fs::create_dir_all(out.join("objects")).unwrap();
-    let w2r = world_to_room();
+    let w2r = spec.world_to_room;
     let mut objects = Vec::new();
     let mut relations = Vec::new();
+    let mut first_id = None;
     for (i, (o, m)) in s.gt.objects.iter().zip(&s.meshes).enumerate() {
-        if drop.contains(&i) {
+        if spec.drop.contains(&i) {
             continue;
         }
-        let label = relabel
+        let label = spec
+            .relabel
             .iter()
             .find(|(j, _)| *j == i)
-            .map_or(o.label.clone(), |(_, l)| l.to_string());
-        let file = format!("objects/{}_{}.glb", o.id, label.replace(' ', "_"));
+            .map_or(o.label.clone(), |(_, l)| l.clone());
+        let id = match first_id {
+            Some(f) if spec.duplicate_id && objects.len() == 1 => f,
+            _ => o.id,
+        };
+        first_id.get_or_insert(o.id);
+        let file = format!("objects/{}_{}_{i}.glb", id, label.replace(' ', "_"));
         let g = GltfScene {
             meshes: vec![(label.clone(), m.clone())],
             nodes: vec![GltfNode::with_pose(
@@ -70,19 +138,31 @@ pub fn gt_as_prediction(gt_dir: &Path, out: &Path, drop: &[usize], relabel: &[(u
             )],
         };
         std::fs::write(out.join(&file), write_glb(&g).unwrap()).unwrap();
-        let pose = w2r.compose(&o.pose.to_sim3());
-        objects.push(serde_json::json!({ "id": o.id, "label": label, "file": file, "pose": pose_json(&pose) }));
+        let mut world = o.pose.to_sim3();
+        if let Some((_, d)) = spec.offsets.iter().find(|(j, _)| *j == i) {
+            world.translation += d;
+        }
+        let pose = w2r.compose(&world);
+        objects.push(
+            serde_json::json!({ "id": id, "label": label, "file": file, "pose": pose_json(&pose) }),
+        );
+        if spec.unlabelled.contains(&i) {
+            continue;
+        }
         for r in &o.relations {
             let v = serde_json::to_value(r).unwrap();
             if v["relation"] == "supported_by" {
                 let t = &v["target"];
                 let target_object = t.get("object").and_then(|x| x.as_u64());
-                relations.push(serde_json::json!({ "object": o.id, "relation": "supported_by",
+                relations.push(serde_json::json!({ "object": id, "relation": "supported_by",
                     "target_object": target_object, "target": if target_object.is_some() { "object" } else { "floor" } }));
             } else {
-                relations.push(serde_json::json!({ "object": o.id, "relation": v["relation"], "target_object": null, "target": "wall" }));
+                relations.push(serde_json::json!({ "object": id, "relation": v["relation"], "target_object": null, "target": "wall" }));
             }
         }
+    }
+    if spec.reverse {
+        objects.reverse();
     }
     let scene = serde_json::json!({ "schema": "ras.scene/1", "objects": objects, "relations": relations, "walls": [] });
     std::fs::write(

@@ -17,7 +17,7 @@ fn ground_truth_through_a_similarity_scores_perfectly() {
     };
     let r = evaluate(&pred, &gt, &opts).unwrap();
     let json = serde_json::to_value(&r).unwrap();
-    assert_eq!(json["schema"], "ras.eval/1");
+    assert_eq!(json["schema"], "ras.eval/2");
 
     // Alignment recovers room -> world = world_to_room⁻¹ (scale 1 / 1.25).
     let a = &r.alignment;
@@ -29,8 +29,8 @@ fn ground_truth_through_a_similarity_scores_perfectly() {
     let g = &r.geometric.scene.aligned;
     assert!(g.fscore > 0.99, "{g:?}");
     assert!(
-        g.chamfer < 3.0 * r.geometric.scene.sampling_floor,
-        "{g:?} vs floor {}",
+        g.chamfer < 1.2 * r.geometric.scene.sampling_floor.chamfer,
+        "{g:?} vs floor {:?}",
         r.geometric.scene.sampling_floor
     );
     // NC is limited by sampling density too: on parts thinner than the sample spacing (door

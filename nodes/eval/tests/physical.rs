@@ -1,8 +1,10 @@
 //! Plausibility checks on crafted scenes with known answers.
 
 use nalgebra::{Point3, Vector3};
-use ras_eval::physical::{bbox_overlap_depth, evaluate_physical, PhysObject, PhysicalOptions};
-use ras_eval::prediction::{PredRelation, Wall};
+use ras_eval::physical::{
+    bbox_overlap_depth, evaluate_physical, Mount, PhysObject, PhysicalOptions,
+};
+use ras_eval::prediction::Wall;
 use ras_eval::sampling::sample_meshes;
 use ras_scene::{Mesh, Sim3};
 
@@ -56,17 +58,8 @@ fn object(id: u64, lo: [f32; 3], hi: [f32; 3]) -> PhysObject {
     }
 }
 
-fn supported(object: u64, target: Option<u64>) -> PredRelation {
-    PredRelation {
-        object,
-        relation: "supported_by".into(),
-        target_object: target,
-        target: if target.is_some() {
-            "table".into()
-        } else {
-            "floor".into()
-        },
-    }
+fn resting(n: usize) -> Vec<Mount> {
+    vec![Mount::Resting; n]
 }
 
 #[test]
@@ -80,17 +73,11 @@ fn crafted_floating_and_penetrating_objects() {
         object(3, [0.8, 0.0, 0.0], [1.8, 1.0, 1.0]),
         object(4, [-2.3, 0.0, -0.05], [-1.5, 0.5, 0.5]),
     ];
-    let rel = vec![
-        supported(1, None),
-        supported(2, Some(1)),
-        supported(3, None),
-        supported(4, None),
-    ];
     let walls = vec![Wall {
         normal: [1.0, 0.0, 0.0],
         offset: -2.0,
     }];
-    let r = evaluate_physical(&objs, &rel, &walls, &PhysicalOptions::default());
+    let r = evaluate_physical(&objs, &resting(4), &walls, &PhysicalOptions::default());
     assert!(
         (r.floating_gap.max - 0.1).abs() < 1e-6,
         "{:?}",
@@ -110,12 +97,7 @@ fn crafted_floating_and_penetrating_objects() {
     assert!((bbox_overlap_depth(&objs[0], &objs[2]) - 0.2).abs() < 1e-6);
     // Resting contact (box 2 on the table would be 0 gap) is not penetration.
     let touching = vec![objs[0].clone(), object(5, [0.2, 0.2, 1.0], [0.6, 0.6, 1.2])];
-    let r = evaluate_physical(
-        &touching,
-        &[supported(5, Some(1))],
-        &[],
-        &PhysicalOptions::default(),
-    );
+    let r = evaluate_physical(&touching, &resting(2), &[], &PhysicalOptions::default());
     assert!(r.penetrating_pairs.is_empty(), "{:?}", r.penetrating_pairs);
     assert!(r.floating_gap.max.abs() < 1e-6);
 }
@@ -127,12 +109,7 @@ fn tilt_of_a_rotated_upright_object() {
     let upright = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 90f64.to_radians());
     let extra = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 10f64.to_radians());
     o.pose = Sim3::new(1.0, extra * upright, Vector3::zeros());
-    let r = evaluate_physical(
-        &[o],
-        &[supported(1, None)],
-        &[],
-        &PhysicalOptions::default(),
-    );
+    let r = evaluate_physical(&[o], &resting(1), &[], &PhysicalOptions::default());
     assert!((r.tilt_degrees.max - 10.0).abs() < 1e-6, "{:?}", r.tilts);
 }
 
@@ -151,8 +128,8 @@ fn settle_test_moves_a_floating_box_by_its_gap() {
         settle_seconds: 1.5,
         ..PhysicalOptions::default()
     };
-    let r = settle(&[resting.clone()], &[], &opts);
+    let r = settle(&[resting.clone()], &[Mount::Resting], &opts);
     assert!(r.available && r.displacement.max < 0.01, "{r:?}");
-    let r = settle(&[resting, floating], &[], &opts);
+    let r = settle(&[resting, floating], &[Mount::Resting; 2], &opts);
     assert!((r.displacement.max - 0.4).abs() < 0.03, "{r:?}");
 }

@@ -198,51 +198,52 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
     let c1 = (0.01 * 255.0f64).powi(2);
     let c2 = (0.03 * 255.0f64).powi(2);
 
+    let (ow, oh) = (w - WIN + 1, h - WIN + 1);
     let per_channel: Vec<f64> = (0..c)
         .into_par_iter()
         .map(|ch| {
-            let x: Vec<f64> = (0..w * h).map(|i| f64::from(a.data[i * c + ch])).collect();
-            let y: Vec<f64> = (0..w * h).map(|i| f64::from(b.data[i * c + ch])).collect();
-            let xx: Vec<f64> = x.iter().map(|v| v * v).collect();
-            let yy: Vec<f64> = y.iter().map(|v| v * v).collect();
-            let xy: Vec<f64> = x.iter().zip(&y).map(|(p, q)| p * q).collect();
-            let [mx, my, mxx, myy, mxy] =
-                [&x, &y, &xx, &yy, &xy].map(|img| blur_valid(img, w, h, &kernel));
-            let (ow, oh) = (w - WIN + 1, h - WIN + 1);
+            // One fused separable pass over the five moments (x, y, x², y², xy): the
+            // horizontal pass reads each pixel pair once and keeps the five row sums
+            // together, so the vertical pass walks one array instead of five.
+            let mut horiz = vec![[0.0f64; 5]; ow * h];
+            for y in 0..h {
+                let (ra, rb) = (&a.data[y * w * c..], &b.data[y * w * c..]);
+                for x in 0..ow {
+                    let mut s = [0.0f64; 5];
+                    for (t, k) in kernel.iter().enumerate() {
+                        let p = f64::from(ra[(x + t) * c + ch]);
+                        let q = f64::from(rb[(x + t) * c + ch]);
+                        s[0] += k * p;
+                        s[1] += k * q;
+                        s[2] += k * p * p;
+                        s[3] += k * q * q;
+                        s[4] += k * p * q;
+                    }
+                    horiz[y * ow + x] = s;
+                }
+            }
             let mut sum = 0.0;
-            for i in 0..ow * oh {
-                let (ux, uy) = (mx[i], my[i]);
-                let vx = mxx[i] - ux * ux;
-                let vy = myy[i] - uy * uy;
-                let vxy = mxy[i] - ux * uy;
-                sum += ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
-                    / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+            for y in 0..oh {
+                for x in 0..ow {
+                    let mut m = [0.0f64; 5];
+                    for (t, k) in kernel.iter().enumerate() {
+                        let v = &horiz[(y + t) * ow + x];
+                        for (mi, vi) in m.iter_mut().zip(v) {
+                            *mi += k * vi;
+                        }
+                    }
+                    let (ux, uy) = (m[0], m[1]);
+                    let vx = m[2] - ux * ux;
+                    let vy = m[3] - uy * uy;
+                    let vxy = m[4] - ux * uy;
+                    sum += ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
+                        / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+                }
             }
             sum / (ow * oh) as f64
         })
         .collect();
     Ok(per_channel.iter().sum::<f64>() / c as f64)
-}
-
-/// Separable Gaussian filter evaluated only where the window fits ("valid" region), which is
-/// exactly the region skimage keeps after cropping.
-fn blur_valid(img: &[f64], w: usize, h: usize, k: &[f64; 11]) -> Vec<f64> {
-    let ow = w - 10;
-    let oh = h - 10;
-    let mut horiz = vec![0.0; ow * h];
-    for y in 0..h {
-        let row = &img[y * w..(y + 1) * w];
-        for x in 0..ow {
-            horiz[y * ow + x] = (0..11).map(|t| k[t] * row[x + t]).sum();
-        }
-    }
-    let mut out = vec![0.0; ow * oh];
-    for y in 0..oh {
-        for x in 0..ow {
-            out[y * ow + x] = (0..11).map(|t| k[t] * horiz[(y + t) * ow + x]).sum();
-        }
-    }
-    out
 }
 
 #[cfg(test)]
