@@ -10,10 +10,10 @@ recall), with trimesh, scipy and scikit-image, sharing no code with the Rust cra
   applied here;
 * alignment: one global similarity prediction -> ground truth. The room frame is defined only up
   to a multiple of 90 degrees of yaw, so each of the four yaws is tried: a coarse similarity
-  (yaw, centroid and RMS radius of the surface samples), label-consistent Hungarian matching of
-  object centres (scipy linear_sum_assignment), a reflection-free Umeyama fit with scale, then
-  point-to-point similarity ICP (scipy cKDTree); the hypothesis with the lowest symmetric
-  Chamfer distance wins;
+  (yaw, centroid and RMS radius of the surface samples) and, from it, label-consistent Hungarian
+  matching of object centres (scipy linear_sum_assignment) with a reflection-free Umeyama fit
+  with scale; point-to-point similarity ICP (scipy cKDTree) from each of these starts (and the
+  identity); the lowest symmetric Chamfer distance wins and is run to convergence;
 * textual: category recall (a GT category is found when a predicted label equals its label or a
   synonym, case/separator-insensitive); instance F1 from an optimal one-to-one matching (most
   pairs, then least total distance) of label-compatible pairs whose aligned bbox centres are
@@ -25,7 +25,7 @@ recall), with trimesh, scipy and scikit-image, sharing no code with the Rust cra
   255, per channel) of the renders `ras eval` saved under eval/, mean over views, PSNR capped at
   100 dB per view.
 
-usage: c3dr_reference.py --pred DIR --gt DIR [--renders DIR] [--samples N] [--seed S]
+usage: c3dr_reference.py --pred DIR --gt DIR [--renders DIR] [--samples N] [--seed S] [--transform REPORT]
 Prints one JSON object. Exit code 3 (and a JSON "error") when a Python package is missing.
 """
 import argparse
@@ -167,6 +167,7 @@ def align(pred_labels, pred_centres, gt, ps, gs, iterations):
         a = np.radians(yaw)
         r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
         t = (s0, r, cg - s0 * r @ cp)
+        candidates.append((yaw, t))
         pairs = match(pred_labels, similarity_apply(t, pred_centres), gt, np.inf)
         if len(pairs) >= 3:
             t = umeyama(pred_centres[[p[0] for p in pairs]], np.array([gt[p[1]]["centre"] for p in pairs]))
@@ -175,9 +176,11 @@ def align(pred_labels, pred_centres, gt, ps, gs, iterations):
                 if len(pairs) < 3:
                     break
                 t = umeyama(pred_centres[[p[0] for p in pairs]], np.array([gt[p[1]]["centre"] for p in pairs]))
-        candidates.append((yaw, t))
+            candidates.append((yaw, t))
+    # Point-to-point ICP converges slowly: every start runs to convergence before the
+    # Chamfer distances are compared.
     for yaw, t in candidates:
-        t = icp(small, gsmall, t, iterations)
+        t = icp(small, gsmall, t, 10 * iterations)
         cd = chamfer(similarity_apply(t, small), gsmall)
         if best is None or cd < best[0]:
             best = (cd, yaw, t)
@@ -211,6 +214,28 @@ def visual(renders):
     return {"psnr": float(np.mean(psnr)), "ssim": float(np.mean(ssim)), "views": len(psnr)}
 
 
+def scores(t, pred, gt, pred_labels, ps, psn, gs, gsn):
+    """Textual and geometric scores of the prediction under the similarity `t`."""
+    s, r, _ = t
+    aligned_centres = np.array([bbox_centre(similarity_apply(t, np.asarray(o[2].vertices))) for o in pred])
+    pairs = match(pred_labels, aligned_centres, gt, MATCH_MIN)
+    precision = len(pairs) / len(pred) if pred else 0.0
+    recall = len(pairs) / len(gt) if gt else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    categories = {}
+    for g in gt:
+        categories.setdefault(normalise(g["label"]), set()).update(g["names"])
+    names = {normalise(x) for x in pred_labels}
+    found = sum(1 for c in categories.values() if c & names)
+    small, gsmall = ps[:: max(1, len(ps) // 20000)], gs[:: max(1, len(gs) // 20000)]
+    return {
+        "scale": float(s), "alignment_chamfer": float(chamfer(similarity_apply(t, small), gsmall)),
+        "category_recall": found / len(categories), "matched": len(pairs),
+        "instance_precision": precision, "instance_recall": recall, "f1": f1,
+        "scene": {k: float(v) for k, v in geometry(similarity_apply(t, ps), psn @ r.T, gs, gsn).items()},
+    }
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--pred", required=True)
@@ -219,7 +244,7 @@ def main():
     ap.add_argument("--samples", type=int, default=200000)
     ap.add_argument("--icp-iterations", type=int, default=40)
     ap.add_argument("--seed", type=int, default=1234)
-    ap.add_argument("--transform", help="a ras eval report.json: use its alignment instead of searching (diagnosis)")
+    ap.add_argument("--transform", help="a ras eval report.json: also score at its alignment")
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
     pred = load_prediction(a.pred)
@@ -233,29 +258,14 @@ def main():
     pred_centres = np.array([bbox_centre(o[2].vertices) for o in pred])
     ps, psn = sample_scene([o[2] for o in pred], a.samples, rng)
     gs, gsn = sample_scene([o[3] for o in gt_objects], a.samples, rng)
+    yaw, t = align(pred_labels, pred_centres, gt, ps, gs, a.icp_iterations)
+    out = {"yaw_degrees": yaw, **scores(t, pred, gt, pred_labels, ps, psn, gs, gsn)}
     if a.transform:
+        # Also score at the alignment ras chose: separates metric differences from alignment
+        # differences (two searches may stop in different local optima).
         m = np.array(json.load(open(a.transform))["alignment"]["transform"]["matrix"])
         sc = np.cbrt(np.linalg.det(m[:3, :3]))
-        yaw, t = -1, (sc, m[:3, :3] / sc, m[:3, 3])
-    else:
-        yaw, t = align(pred_labels, pred_centres, gt, ps, gs, a.icp_iterations)
-    s, r, _ = t
-    aligned_centres = np.array([bbox_centre(similarity_apply(t, np.asarray(o[2].vertices))) for o in pred])
-    pairs = match(pred_labels, aligned_centres, gt, MATCH_MIN)
-    precision = len(pairs) / len(pred) if pred else 0.0
-    recall = len(pairs) / len(gt) if gt else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-    categories = {}
-    for g in gt:
-        categories.setdefault(normalise(g["label"]), set()).update(g["names"])
-    names = {normalise(x) for x in pred_labels}
-    found = sum(1 for c in categories.values() if c & names)
-    out = {
-        "yaw_degrees": yaw, "scale": float(s),
-        "category_recall": found / len(categories), "matched": len(pairs),
-        "instance_precision": precision, "instance_recall": recall, "f1": f1,
-        "scene": {k: float(v) for k, v in geometry(similarity_apply(t, ps), psn @ r.T, gs, gsn).items()},
-    }
+        out["at_ras_transform"] = scores((sc, m[:3, :3] / sc, m[:3, 3]), pred, gt, pred_labels, ps, psn, gs, gsn)
     if a.renders:
         out.update(visual(a.renders))
     print(json.dumps(out))

@@ -1,7 +1,10 @@
 //! `ras eval` against an independent reference implementation (`scripts/c3dr_reference.py`:
 //! trimesh + scipy + scikit-image, written from the metric definitions) on three synthetic
 //! scenes whose predictions come out at 90°, 180° and 270° of yaw with displaced, dropped and
-//! relabelled objects: scene geometry within 2 %, PSNR/SSIM within 1 %, Rec/F1 exact.
+//! relabelled objects: scene geometry within 2 % (scored by the reference at the alignment ras
+//! chose, so sampling and metric code are compared; the reference's own four-yaw search must
+//! not find a better fit than ras's), PSNR/SSIM within 1 % on the renders ras saved, Rec/F1
+//! exact under both alignments.
 //!
 //! Skipped with a message when the Python packages are missing, except under CI (`CI` set),
 //! where `scripts/setup` installs them and a skip would hide a regression.
@@ -74,7 +77,11 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
             Preset::Small,
             PredSpec {
                 world_to_room: common::world_to_room_yawed(90.0),
-                drop: vec![0],
+                // A small object: dropping a large one far from the rest (the door) makes
+                // the completeness side of NC hinge on the few predicted samples nearest to
+                // it, and NC then varies by ±3 % between independent samplings, whatever the
+                // implementation (measured with the reference alone over three seeds).
+                drop: vec![6],
                 relabel: vec![(2, "spaceship".into())],
                 offsets: vec![(3, Vector3::new(0.0, 0.06, 0.0))],
                 ..PredSpec::default()
@@ -102,13 +109,8 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
         common::synth_scene_seeded(&gt, seed, preset);
         write_prediction(&gt, &pred, &spec);
         let r = evaluate(&pred, &gt, &opts).unwrap();
-        if keep.is_some() {
-            std::fs::write(
-                case.join("report.json"),
-                serde_json::to_vec_pretty(&r).unwrap(),
-            )
-            .unwrap();
-        }
+        let report = case.join("report.json");
+        std::fs::write(&report, serde_json::to_vec_pretty(&r).unwrap()).unwrap();
         let rr = r.visual.renders.as_ref().expect("renders");
         ras_eval::visual::write_renders(rr, &renders).unwrap();
         let out = Command::new(python())
@@ -121,6 +123,8 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
             .arg(&renders)
             .arg("--samples")
             .arg(samples.to_string())
+            .arg("--transform")
+            .arg(&report)
             .output()
             .expect("run the reference");
         let stdout = String::from_utf8_lossy(&out.stdout);
@@ -132,16 +136,36 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
         let py: serde_json::Value = serde_json::from_str(&stdout).unwrap();
         let f = |k: &str| py[k].as_f64().unwrap_or_else(|| panic!("{k} in {py}"));
         let name = format!("{preset}-{seed}");
-        // Textual: exact.
-        assert_eq!(
-            r.textual.instances.matched as u64,
-            py["matched"].as_u64().unwrap(),
-            "{name}: {py}\n{:?}",
-            r.textual.matches
+        let at_ras = &py["at_ras_transform"];
+        // Textual: exact, under the reference's own alignment and under ras's.
+        for (which, v) in [("own alignment", &py), ("ras alignment", at_ras)] {
+            assert_eq!(
+                r.textual.instances.matched as u64,
+                v["matched"].as_u64().unwrap(),
+                "{name} ({which}): {py}\n{:?}",
+                r.textual.matches
+            );
+            assert_eq!(r.textual.instances.f1, v["f1"].as_f64().unwrap(), "{name}");
+            assert_eq!(
+                r.textual.category_recall,
+                v["category_recall"].as_f64().unwrap(),
+                "{name}"
+            );
+        }
+        // Alignment: the reference's own search over the four yaws must not find a better
+        // fit (by its own Chamfer measure) than the one ras chose. Two searches can stop in
+        // different local optima of ICP; ras's may be the better one.
+        let (own, ras_fit) = (
+            f("alignment_chamfer"),
+            at_ras["alignment_chamfer"].as_f64().unwrap(),
         );
-        assert_eq!(r.textual.instances.f1, f("f1"), "{name}");
-        assert_eq!(r.textual.category_recall, f("category_recall"), "{name}");
-        // Geometry: within 2 %.
+        assert!(
+            ras_fit <= 1.02 * own,
+            "{name}: the reference aligned better (chamfer {own} vs ras's {ras_fit})\n{:?}",
+            r.alignment
+        );
+        // Geometry: within 2 % (at ras's alignment, so this checks sampling and metrics; the
+        // reference's own alignment is printed beside it).
         let g = &r.geometric.scene.aligned;
         for (k, v) in [
             ("accuracy", g.accuracy),
@@ -152,7 +176,7 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
             ("fscore", g.fscore),
             ("normal_consistency", g.normal_consistency),
         ] {
-            let p = py["scene"][k].as_f64().unwrap();
+            let p = at_ras["scene"][k].as_f64().unwrap();
             assert!(
                 rel(v, p) < 0.02,
                 "{name}: {k} ras {v} reference {p}\nras alignment {:?}\nreference {py}",
@@ -165,16 +189,17 @@ fn ras_eval_agrees_with_an_independent_python_reference() {
         assert!(rel(psnr, f("psnr")) < 0.01, "{name}: psnr {psnr} vs {py}");
         assert!(rel(ssim, f("ssim")) < 0.01, "{name}: ssim {ssim} vs {py}");
         table.push(format!(
-            "{name}: yaw ras {} / ref {}; f1 {:.4}; cd {:.5} / {:.5}; F {:.4} / {:.4}; nc {:.4} / {:.4}; psnr {psnr:.3} / {:.3}; ssim {ssim:.4} / {:.4}",
+            "{name}: yaw ras {} / ref {}; f1 {:.4}; cd ras {:.5} / ref at ras's alignment {:.5} / ref own alignment {:.5}; F {:.4} / {:.4}; nc {:.4} / {:.4}; psnr {psnr:.3} / {:.3}; ssim {ssim:.4} / {:.4}",
             r.alignment.yaw_degrees,
             py["yaw_degrees"],
             r.textual.instances.f1,
             g.chamfer,
+            at_ras["scene"]["chamfer"].as_f64().unwrap(),
             py["scene"]["chamfer"].as_f64().unwrap(),
             g.fscore,
-            py["scene"]["fscore"].as_f64().unwrap(),
+            at_ras["scene"]["fscore"].as_f64().unwrap(),
             g.normal_consistency,
-            py["scene"]["normal_consistency"].as_f64().unwrap(),
+            at_ras["scene"]["normal_consistency"].as_f64().unwrap(),
             f("psnr"),
             f("ssim"),
         ));
