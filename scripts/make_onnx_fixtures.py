@@ -26,6 +26,7 @@ sam3-transformers/     the `transformers` export's layout (vision-encoder.onnx, 
 vggt_community.onnx    the community VGGT exporter's outputs (pose_encoding, extrinsics, intrinsics,
                        depth_map, depth_confidence, point_map, point_confidence, unprojected_points)
                        at a static 56x42; pose_encoding is deliberately not EXTRINSICS' encoding.
+vggt_static_frames.onnx  vggt_pose_enc.onnx with a static frame axis of 4 (GPU exports are static).
 mast3r_community.onnx  the community MASt3R exporter's layout: fp16 img1/img2 [1,3,64,64], true_shape1/2,
                        outputs pts3d_*, desc_*, conf_*; see mast3r_community().
 mast3r.onnx            img1, img2 f32 [1,3,H,W] -> desc1, desc2 [1,H,W,16]: the same fixed random
@@ -72,9 +73,9 @@ def save(graph, path, opset=OPSET):
     onnx.save(model, path)
 
 
-def vggt(path, pose_enc, community=False):
+def vggt(path, pose_enc, community=False, frames="S"):
     hw = [42, 56] if community else ["H", "W"]
-    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, ["S", 3] + hw)
+    images = helper.make_tensor_value_info("images", TensorProto.FLOAT, [frames, 3] + hw)
     nodes = [
         ints("axes_c", [1]),
         helper.make_node("ReduceMean", ["images", "axes_c"], ["mean_k"], keepdims=1),  # [S,1,H,W]
@@ -558,6 +559,7 @@ def main():
     vggt(os.path.join(out, "vggt_extrinsics.onnx"), pose_enc=False)
     vggt(os.path.join(out, "vggt_pose_enc.onnx"), pose_enc=True)
     vggt(os.path.join(out, "vggt_community.onnx"), pose_enc=False, community=True)
+    vggt(os.path.join(out, "vggt_static_frames.onnx"), pose_enc=True, frames=4)
     sam3(os.path.join(out, "sam3"))
     sam3_newer(os.path.join(out, "sam3-newer"), os.path.join(out, "sam3"))
     sam3_transformers(os.path.join(out, "sam3-transformers"))

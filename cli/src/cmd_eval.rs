@@ -84,6 +84,15 @@ pub enum BenchCmd {
     /// Time the default main job (`ras demo`) from a cold cache, several times, plus a warm
     /// rerun; prints min / median / max per phase and writes bench-demo.json.
     Demo(BenchDemoArgs),
+    /// Time per pipeline stage of finished runs, from their run.json (any machine).
+    ///
+    /// Example: ras bench stages out/room
+    Stages(crate::cmd_timing::StagesArgs),
+    /// Load time and latency of each ONNX model a config names, on its execution provider
+    /// (`on cpu` / `on cuda:0`), on generated frames.
+    ///
+    /// Example: ras bench models --config configs/real-models.yaml --runs 5
+    Models(crate::cmd_timing::ModelsArgs),
 }
 
 const BENCH_RUN_ABOUT: &str = "\
@@ -217,6 +226,8 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
     let a = match cmd {
         BenchCmd::Run(a) => a,
         BenchCmd::Demo(d) => return bench_demo(d),
+        BenchCmd::Stages(s) => return crate::cmd_timing::stages(s),
+        BenchCmd::Models(m) => return crate::cmd_timing::models(m),
     };
     std::fs::create_dir_all(&a.out)?;
     let mut rows = Vec::new();

@@ -8,6 +8,7 @@ mod cmd_models;
 mod cmd_plugins;
 mod cmd_run;
 mod cmd_synth;
+mod cmd_timing;
 mod common;
 
 use std::path::PathBuf;

@@ -206,7 +206,14 @@ pub fn effective_providers(configured: &[Provider]) -> Result<Vec<Provider>, Str
 fn register(b: &mut SessionBuilder, p: Provider) -> Result<(), String> {
     match p {
         Provider::Cpu => Ok(()),
-        Provider::Cuda(d) => register_one(b, ort::ep::CUDA::default().with_device_id(d)),
+        // The arena grows by what is asked, not by powers of two: VGGT's global attention asks
+        // for single tensors of ~18 GB (16 frames), which doubling would round up to 32 GB.
+        Provider::Cuda(d) => register_one(
+            b,
+            ort::ep::CUDA::default()
+                .with_device_id(d)
+                .with_arena_extend_strategy(ort::ep::ArenaExtendStrategy::SameAsRequested),
+        ),
         Provider::TensorRt(d) => register_one(b, ort::ep::TensorRT::default().with_device_id(d)),
     }
 }

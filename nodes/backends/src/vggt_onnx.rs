@@ -72,6 +72,8 @@ pub struct VggtOnnx {
     /// The pose-encoding output's name when the export has no explicit matrices.
     pose_enc: Option<&'static str>,
     static_hw: (Option<u32>, Option<u32>),
+    /// The export's frame count when its `images` axis 0 is static (see [`VggtOnnx::chunks`]).
+    static_frames: Option<usize>,
 }
 
 /// Where a frame sits in the model input: a `content_width x content_height` resize of it at
@@ -119,8 +121,19 @@ impl VggtOnnx {
             )));
         }
         let dim = |d: i64| (d > 0).then_some(d as u32);
+        let static_frames = (shape[0] > 0).then_some(shape[0] as usize);
+        if let Some(n) = static_frames {
+            if n <= cfg.overlap {
+                return Err(model.err(format!(
+                    "the export takes exactly {n} frames, not more than `overlap` ({}): chunks \
+                     could not be aligned",
+                    cfg.overlap
+                )));
+            }
+        }
         Ok(VggtOnnx {
             static_hw: (dim(shape[2]), dim(shape[3])),
+            static_frames,
             cfg,
             model,
             pose_enc,
@@ -181,6 +194,49 @@ impl VggtOnnx {
                 }
             }
         }
+    }
+
+    /// Frames per inference: the export's static frame count, else `max_frames`.
+    pub fn frames_per_run(&self) -> usize {
+        self.static_frames.unwrap_or(self.cfg.max_frames)
+    }
+
+    /// The frame ranges `[lo, hi)` inferred together for a video of `n` frames: chunks of
+    /// `max_frames` where each starts `overlap` frames before the previous one ends. An export
+    /// with a static frame count S takes exactly S frames per run: the chunk size is S, and the
+    /// last chunk is moved back to end at the last frame (sharing more than `overlap` frames with
+    /// the one before) rather than padded with invented frames, which would change every other
+    /// frame's result through VGGT's global attention.
+    pub fn chunks(&self, n: usize) -> Result<Vec<(usize, usize)>, BackendError> {
+        let (maxf, ov) = (self.frames_per_run(), self.cfg.overlap);
+        if let Some(s) = self.static_frames {
+            if n < s {
+                return Err(self.model.err(format!(
+                    "the export takes exactly {s} frames (a static axis 0) and the video has {n}: \
+                     export with fewer frames, or with a dynamic frame axis"
+                )));
+            }
+        }
+        if n <= maxf {
+            return Ok(vec![(0, n)]);
+        }
+        if ov == 0 {
+            return Err(self.model.err(format!(
+                "{n} frames exceed max_frames {maxf} and overlap is 0"
+            )));
+        }
+        let mut spans = vec![(0, maxf)];
+        let mut end = maxf;
+        while end < n {
+            let mut lo = end - ov;
+            if self.static_frames.is_some() {
+                lo = lo.min(n - maxf);
+            }
+            let hi = (lo + maxf).min(n);
+            spans.push((lo, hi));
+            end = hi;
+        }
+        Ok(spans)
     }
 
     fn run_chunk(&self, frames: &[Image]) -> Result<GeometryEstimate, BackendError> {
@@ -450,21 +506,13 @@ impl GeometryBackend for VggtOnnx {
                 f.width, f.height, first.width, first.height
             )));
         }
-        let (maxf, ov) = (self.cfg.max_frames, self.cfg.overlap);
-        if frames.len() <= maxf {
-            return self.run_chunk(frames);
-        }
-        if ov == 0 {
-            return Err(self.model.err(format!(
-                "{} frames exceed max_frames {maxf} and overlap is 0",
-                frames.len()
-            )));
-        }
-        let mut out = self.run_chunk(&frames[..maxf])?;
-        let mut start = maxf;
-        while start < frames.len() {
-            let lo = start - ov;
-            let hi = (lo + maxf).min(frames.len());
+        let spans = self.chunks(frames.len())?;
+        let (lo, hi) = spans[0];
+        let mut out = self.run_chunk(&frames[lo..hi])?;
+        for &(lo, hi) in &spans[1..] {
+            // Frames lo..(end so far) are in both chunks: usually `overlap`, more for a last
+            // chunk moved back to fill a static frame count.
+            let ov = out.cameras.len() - lo;
             let mut next = self.run_chunk(&frames[lo..hi])?;
             let t = align_chunks(&out, &next, ov).ok_or_else(|| {
                 self.model.err(format!(
@@ -479,7 +527,6 @@ impl GeometryBackend for VggtOnnx {
             out.points.extend(next.points.drain(ov..));
             out.point_confidence
                 .extend(next.point_confidence.drain(ov..));
-            start = hi;
         }
         Ok(out)
     }

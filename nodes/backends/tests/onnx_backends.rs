@@ -589,3 +589,50 @@ fn perceptual_backends_name_themselves_and_the_file_on_a_wrong_model() {
         .to_string();
     assert!(e.contains("does not exist"), "{e}");
 }
+
+#[test]
+fn vggt_static_frame_count_moves_the_last_chunk_back_instead_of_padding() {
+    let v = vggt("vggt_static_frames.onnx", |c| {
+        c.max_frames = 32; // overridden by the export's 4 frames
+        c.overlap = 1;
+    })
+    .unwrap();
+    assert_eq!(v.chunks(4).unwrap(), vec![(0, 4)]);
+    assert_eq!(v.chunks(10).unwrap(), vec![(0, 4), (3, 7), (6, 10)]);
+    // 9 frames: a 4-frame chunk at 6 would need frames 6..10; it moves back to 5..9.
+    assert_eq!(v.chunks(9).unwrap(), vec![(0, 4), (3, 7), (5, 9)]);
+    let e = v.chunks(3).unwrap_err().to_string();
+    assert!(e.contains("exactly 4 frames") && e.contains("has 3"), "{e}");
+    let frames: Vec<Image> = (0..9u32)
+        .map(|i| {
+            let mut img = Image::new(56, 42, 3);
+            for y in 0..42 {
+                for x in 0..56 {
+                    let p = ((y * 56 + x) * 3) as usize;
+                    img.data[p..p + 3].copy_from_slice(&[
+                        (4 * x) as u8,
+                        (5 * y) as u8,
+                        (20 + 25 * i) as u8,
+                    ]);
+                }
+            }
+            img
+        })
+        .collect();
+    let est = v.estimate(&frames).unwrap();
+    assert_eq!(est.cameras.len(), 9);
+    // Frame 8 came from the moved-back chunk (aligned on its 2 shared frames); its depth still
+    // follows its own pixels.
+    let want = 2.0 * ((40.0 + 50.0 + 220.0) / 3.0 / 255.0) + 1.0;
+    assert!(
+        (est.depth[8].get(10, 10) - want).abs() < 1e-4,
+        "{}",
+        est.depth[8].get(10, 10)
+    );
+    // overlap >= the static frame count cannot be aligned.
+    let e = vggt("vggt_static_frames.onnx", |c| c.overlap = 4)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("exactly 4 frames"), "{e}");
+}

@@ -185,9 +185,23 @@ pub fn matcher(
         }
         "mast3r-onnx" => {
             let c: Mast3rOnnxConfig = real_config("match", cfg, base)?;
-            Ok(Some(Arc::new(Mast3rOnnx::new(c).map_err(|e| {
-                NodeError::backend("match", None, e.to_string())
-            })?)))
+            // One session per process and config: every object's alignment node asks for the
+            // matcher, and reloading MASt3R (a 1-3 GB file, its GPU memory and CUDA kernel
+            // selection) per object cost more than its matching; sessions serialise their runs.
+            static LOADED: OnceLock<Mutex<HashMap<String, Arc<Mast3rOnnx>>>> = OnceLock::new();
+            let key = serde_json::to_string(&c).unwrap_or_default();
+            let mut loaded = LOADED
+                .get_or_init(Default::default)
+                .lock()
+                .unwrap_or_else(|e| e.into_inner());
+            if let Some(m) = loaded.get(&key) {
+                return Ok(Some(m.clone()));
+            }
+            let m = Arc::new(
+                Mast3rOnnx::new(c).map_err(|e| NodeError::backend("match", None, e.to_string()))?,
+            );
+            loaded.insert(key, m.clone());
+            Ok(Some(m))
         }
         other => Err(NodeError::backend(
             "match",
