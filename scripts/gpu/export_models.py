@@ -30,7 +30,9 @@ static size; outputs `desc1`, `desc2` [1,H,W,24] (unit descriptors, MASt3R's hea
 fp16: the model is cast with .half() before export (inputs and outputs f16; ras converts both).
 Files over 2 GB are saved as NAME.onnx + NAME.onnx.data. Written to a temporary folder next to
 --out and renamed when complete. Prints one `EXPORTED name seconds bytes` line at the end.
-Needs torch, onnx, numpy, pillow (+ what the models import); runs on CPU or CUDA (--device).
+Needs torch, onnx, numpy, pillow (+ what the models import); runs on CPU or CUDA (--device: where
+the PyTorch check forward runs; the export itself is traced on the CPU). RAS_EXPORT_THREADS sets
+torch's thread count (default: all cores), for running several exports at once.
 """
 import argparse
 import os
@@ -115,8 +117,40 @@ def save_consolidated(tmp_path, final_path):
     shutil.rmtree(stage)
 
 
+def exportable_ops():
+    """Two ops without an ONNX (opset 18) form in the TorchScript exporter, replaced while
+    exporting by equal computations:
+      * torch.cartesian_prod (VGGT's and CroCo's patch position grids): the same pairs from
+        meshgrid(indexing="ij") + stack;
+      * antialiased F.interpolate (DINOv2's position-embedding resize in VGGT): with static
+        shapes its input is a parameter, so the result is a constant; it is computed by PyTorch
+        itself and enters the graph as that constant (bit-equal to PyTorch's)."""
+    import torch
+    import torch.nn.functional as F
+
+    def cartesian_prod(*ts):
+        if len(ts) == 1:
+            return ts[0]
+        g = torch.meshgrid(*ts, indexing="ij")
+        return torch.stack([x.reshape(-1) for x in g], dim=-1)
+
+    orig = F.interpolate
+
+    def interpolate(x, *a, **k):
+        if k.get("antialias"):
+            with torch.no_grad():
+                r = orig(x, *a, **k)
+            return torch.from_numpy(r.detach().cpu().float().numpy().copy()).to(r.device, r.dtype)
+        return orig(x, *a, **k)
+
+    torch.cartesian_prod = cartesian_prod
+    F.interpolate = interpolate
+
+
 def export(module, args, out, input_names, output_names):
     import torch
+
+    exportable_ops()
 
     out_dir = os.path.dirname(os.path.abspath(out))
     os.makedirs(out_dir, exist_ok=True)

@@ -13,5 +13,6 @@ for f in "$KIT"/gl/*.deb; do dpkg -x "$f" /; done; ldconfig
 tar xf "$KIT/kit.tar" -C $W
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target $W/site $W/whl/*.whl
 bash "$HERE/sync.sh"
+bash "$HERE/keep_parts.sh" "$(dirname "$KIT")"
 setsid nohup bash "$HERE/exports.sh" $MODE > $W/log/exports.log 2>&1 < /dev/null &
 [ -d "$KIT/bin" ] && bash "$HERE/bins.sh" "$KIT/bin"
