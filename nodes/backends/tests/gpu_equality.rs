@@ -31,14 +31,14 @@ use ras_backends::ort_runtime::{OnnxModel, OutTensor, Provider};
 /// xorshift64*: deterministic inputs without a dependency.
 struct Rng(u64);
 impl Rng {
-    fn next(&mut self) -> u64 {
+    fn bits(&mut self) -> u64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
     fn unit(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+        (self.bits() >> 40) as f32 / (1u64 << 24) as f32
     }
 }
 
@@ -66,15 +66,15 @@ fn inputs(model: &OnnxModel, seed: u64) -> Vec<(String, SessionInputValue<'stati
                 ras_backends::ort_runtime::f32_input(model, name, shape, d).unwrap()
             }
             Some(TensorElementType::Uint8) => {
-                let d: Vec<u8> = (0..n).map(|_| (rng.next() >> 56) as u8).collect();
+                let d: Vec<u8> = (0..n).map(|_| (rng.bits() >> 56) as u8).collect();
                 ras_backends::ort_runtime::u8_input(model, name, shape, d).unwrap()
             }
             Some(TensorElementType::Int64) => {
-                let d: Vec<i64> = (0..n).map(|_| 1 + (rng.next() % 400) as i64).collect();
+                let d: Vec<i64> = (0..n).map(|_| 1 + (rng.bits() % 400) as i64).collect();
                 ras_backends::ort_runtime::i64_input(model, name, shape, d).unwrap()
             }
             Some(TensorElementType::Bool) => {
-                let d: Vec<bool> = (0..n).map(|_| rng.next() >> 63 == 1).collect();
+                let d: Vec<bool> = (0..n).map(|_| rng.bits() >> 63 == 1).collect();
                 let t = ort::value::Tensor::from_array((shape, d)).unwrap();
                 (name.clone(), t.into())
             }
@@ -146,7 +146,7 @@ fn compare(file: &Path) -> Result<Vec<String>, Vec<String>> {
             "{name} `{k}` {:?}: rel L2 {e:.2e}, max |diff| {max:.2e} (tol {tol:.0e}; cpu {cpu_s:.2} s, cuda {cuda_s:.3} s)",
             x.shape
         );
-        if (cpu_finite && cuda_nan) || !(e <= tol) {
+        if (cpu_finite && cuda_nan) || e.is_nan() || e > tol {
             bad.push(line);
         } else {
             ok.push(line);
