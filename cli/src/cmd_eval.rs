@@ -132,6 +132,15 @@ pub enum BenchCmd {
     /// Time the batch layer: a finished batch rerun, and a warm-cache batch's overhead per item
     /// apart from node work; prints the figures and writes bench-batch.json.
     Batch(cmd_batch::BenchBatchArgs),
+    /// Time per pipeline stage of finished runs, from their run.json (any machine).
+    ///
+    /// Example: ras bench stages out/room
+    Stages(crate::cmd_timing::StagesArgs),
+    /// Load time and latency of each ONNX model a config names, on its execution provider
+    /// (`on cpu` / `on cuda:0`), on generated frames.
+    ///
+    /// Example: ras bench models --config configs/real-models.yaml --runs 5
+    Models(crate::cmd_timing::ModelsArgs),
 }
 
 const BENCH_RUN_ABOUT: &str = "\
@@ -267,6 +276,8 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         BenchCmd::Run(a) => a,
         BenchCmd::Demo(d) => return bench_demo(d),
         BenchCmd::Batch(b) => return cmd_batch::bench_batch(b),
+        BenchCmd::Stages(s) => return crate::cmd_timing::stages(s),
+        BenchCmd::Models(m) => return crate::cmd_timing::models(m),
     };
     std::fs::create_dir_all(&a.out)?;
     let mut scenes = Vec::new();

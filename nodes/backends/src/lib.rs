@@ -300,7 +300,7 @@ fn builtin_entries(r: &mut BackendRegistry) {
             "mast3r-onnx",
             "MASt3R through ONNX Runtime",
             &["model"],
-            |c| Ok(Built::Match(Arc::new(mast3r_onnx::Mast3rOnnx::new(c)?))),
+            |c| Ok(Built::Match(shared_mast3r(c)?)),
         )
         .probe(|c: mast3r_onnx::Mast3rOnnxConfig| {
             mast3r_onnx::Mast3rOnnx::new(c).map(|m| m.summary())
@@ -347,4 +347,27 @@ fn builtin_entries(r: &mut BackendRegistry) {
             })
         }),
     );
+}
+
+/// One MASt3R session per process and config: every object's alignment asks for the matcher,
+/// and reloading MASt3R (a 1-3 GB file, its GPU memory and CUDA kernel selection) per object
+/// cost more than its matching. Sessions serialise their runs.
+fn shared_mast3r(
+    c: mast3r_onnx::Mast3rOnnxConfig,
+) -> Result<Arc<mast3r_onnx::Mast3rOnnx>, BackendError> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static LOADED: OnceLock<Mutex<HashMap<String, Arc<mast3r_onnx::Mast3rOnnx>>>> =
+        OnceLock::new();
+    let key = serde_json::to_string(&c).unwrap_or_default();
+    let mut loaded = LOADED
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(m) = loaded.get(&key) {
+        return Ok(m.clone());
+    }
+    let m = Arc::new(mast3r_onnx::Mast3rOnnx::new(c)?);
+    loaded.insert(key, m.clone());
+    Ok(m)
 }
