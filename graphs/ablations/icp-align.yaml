@@ -38,4 +38,5 @@ nodes:
   relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: instances.instances, frames: frames.frames } }
   scene:      { type: refine.apply_rules, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry, frames: frames.frames }, params: { enabled: $refine, align_axes: $refine_axes } }
   export:     { type: export.scene, inputs: { scene: scene.scene } }
-outputs: { files: export.files, categories: categories.categories, relations: relations.relations }
+  sim:        { type: export.sim, inputs: { scene: scene.scene, files: export.files } }   # sim/: MJCF, USD, URDF; adds physics to scene.json
+outputs: { files: sim.files, categories: categories.categories, relations: relations.relations }

@@ -9,7 +9,7 @@
 //! | 3 generation | `view.select`, `asset.generate` |
 //! | 4 alignment | `align.render_match_optimize` |
 //! | 5 refinement | `refine.room_frame`, `refine.infer_relations`, `refine.apply_rules` |
-//! | export | `export.scene` |
+//! | export | `export.scene`, `export.sim` |
 //!
 //! `debug.*` nodes are small arithmetic and control nodes used to test and benchmark the engine
 //! (cache behaviour, concurrency, failure handling); they are documented and stable so that users
@@ -54,6 +54,7 @@ pub fn register_all(reg: &mut Registry) {
     reg.builtin(refine::infer_relations::InferRelations::new(), id);
     reg.builtin(refine::apply_rules::ApplyRules::new(), id);
     reg.builtin(export::scene::ExportScene::new(), id);
+    reg.builtin(export::sim::ExportSim::new(), id);
 }
 
 /// A registry with every built-in node type.

@@ -17,11 +17,13 @@
 //! plausibility is measured in the prediction's own room frame (it needs no ground truth).
 //!
 //! Modules: [`prediction`] (inputs), [`textual`], [`sampling`], [`geometric`], [`align`],
-//! [`visual`], [`physical`], [`settle`], [`report`], [`tables`].
+//! [`visual`], [`physical`], [`settle`], [`mujoco`] (settle in MuJoCo of the `sim/` export),
+//! [`report`], [`tables`].
 
 pub mod align;
 pub mod error;
 pub mod geometric;
+pub mod mujoco;
 pub mod options;
 pub mod physical;
 pub mod prediction;
@@ -88,7 +90,12 @@ pub fn evaluate(
     for (o, m) in gt.gt.objects.iter().zip(&gt.meshes) {
         prediction::validate_mesh(m, &gt_dir.join(&o.mesh))?;
     }
-    evaluate_loaded(&pred, &gt, opts, t0)
+    let mut report = evaluate_loaded(&pred, &gt, opts, t0)?;
+    if opts.settle {
+        report.mujoco = mujoco::settle(pred_dir, &gt, opts.settle_seconds);
+        report.eval_seconds = t0.elapsed().as_secs_f64();
+    }
+    Ok(report)
 }
 
 /// [`evaluate`] on already-loaded inputs (lets callers evaluate in-memory predictions).
@@ -339,6 +346,7 @@ pub fn evaluate_loaded(
         physical,
         alignment,
         timings: pred.run.as_ref().map(Timings::from),
+        mujoco: mujoco::MujocoReport::not_run("not run (in-memory prediction or settle disabled)"),
         eval_seconds: started.elapsed().as_secs_f64(),
     })
 }

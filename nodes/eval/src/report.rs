@@ -28,6 +28,10 @@
 //!                  "icp_rmse": .., "chamfer_identity": .., "chamfer_final": .., "notes": [..] },
 //!   "timings": { "graph": "graphs/replicate.yaml", "status": "ok", "total_seconds": 22.3,
 //!                "per_node_type": { "asset.generate": { "runs": 8, "seconds": 3.1, "compute_seconds": 3.1 } } } | null,
+//!   "mujoco": { "available": true, "seconds": 2.0, "note": null,
+//!               "prediction": { "dynamic_bodies": 7, "max_displacement": .., "mean_displacement": ..,
+//!                               "max_tilt_degrees": .., "over_limits": [..], "warnings": 0 },
+//!               "ground_truth": { same } | null },
 //!   "eval_seconds": 1.9 }
 //! ```
 //! `compute_seconds` counts a cached node at its original compute time (`saved_seconds`), so a
@@ -165,5 +169,7 @@ pub struct EvalReport {
     pub physical: PhysicalReport,
     pub alignment: AlignmentReport,
     pub timings: Option<Timings>,
+    /// Settle test of the `sim/` export in MuJoCo, beside the ground truth's (see `mujoco.rs`).
+    pub mujoco: crate::mujoco::MujocoReport,
     pub eval_seconds: f64,
 }

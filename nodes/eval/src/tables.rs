@@ -9,7 +9,7 @@
 use crate::report::EvalReport;
 
 /// Columns after the graph name.
-const N: usize = 15;
+const N: usize = 16;
 
 const HEADER: [&str; N + 1] = [
     "Graph",
@@ -27,11 +27,13 @@ const HEADER: [&str; N + 1] = [
     "Gap (mm)",
     "Tilt (°)",
     "Settle (mm)",
+    // Largest displacement of the `sim/` export in MuJoCo (mujoco.rs), beside rapier's.
+    "MuJoCo settle (mm)",
     "Time (s)",
 ];
 
 /// Decimal places per column (Rec..Time).
-const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1];
+const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1];
 
 /// The numbers of one report's row, in table units (percentages as 0–100).
 fn values(r: &EvalReport) -> [Option<f64>; N] {
@@ -55,6 +57,10 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
             .settle
             .available
             .then_some(1000.0 * r.physical.settle.displacement.max),
+        r.mujoco
+            .prediction
+            .as_ref()
+            .map(|m| 1000.0 * m.max_displacement),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }

@@ -1,0 +1,180 @@
+//! MuJoCo settle test: the prediction's own `sim/scene.xml` (written by `export.sim`) and the
+//! ground truth's, exported the same way (`ras-simready`), simulated for `settle_seconds` in
+//! MuJoCo through `scripts/sim_check.py` (embedded here, run with `python3` or `RAS_PYTHON`).
+//!
+//! Unlike the rapier test in [`crate::settle`] (one box per object), this collides the
+//! exported convex hulls with the exported masses and friction, in the simulator users will
+//! load. It runs only when the prediction has `sim/scene.xml`; where Python or the `mujoco`
+//! package is missing the report says so (`available: false`) instead of failing the
+//! evaluation. Ground-truth objects hung on or built into walls are static, like the
+//! prediction's `attached_to` / `embedded_in` objects.
+
+use std::path::Path;
+use std::process::Command;
+
+use serde::Serialize;
+
+const SCRIPT: &str = include_str!("../../../scripts/sim_check.py");
+
+/// Settle numbers of one scene in MuJoCo.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MujocoScene {
+    pub dynamic_bodies: usize,
+    /// Largest centre-of-mass displacement (metres).
+    pub max_displacement: f64,
+    pub mean_displacement: f64,
+    pub max_tilt_degrees: f64,
+    /// Objects over the limits (2 cm, 5°).
+    pub over_limits: Vec<String>,
+    /// Compile-time plus run-time MuJoCo warnings.
+    pub warnings: usize,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MujocoReport {
+    pub available: bool,
+    pub seconds: f64,
+    pub prediction: Option<MujocoScene>,
+    pub ground_truth: Option<MujocoScene>,
+    pub note: Option<String>,
+}
+
+impl MujocoReport {
+    pub fn not_run(note: impl Into<String>) -> Self {
+        MujocoReport {
+            note: Some(note.into()),
+            ..Default::default()
+        }
+    }
+}
+
+fn python() -> String {
+    std::env::var("RAS_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// Runs the embedded check script's `mujoco` check on a sim folder.
+fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<MujocoScene, String> {
+    let script = work.join("sim_check.py");
+    if !script.exists() {
+        std::fs::write(&script, SCRIPT).map_err(|e| e.to_string())?;
+    }
+    let out_json = work.join(format!(
+        "{}.json",
+        sim_dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("sim")
+    ));
+    let out = Command::new(python())
+        .arg(&script)
+        .args(["mujoco"])
+        .arg(sim_dir)
+        .args(["--seconds", &seconds.to_string(), "--json"])
+        .arg(&out_json)
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", python()))?;
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).trim().to_string());
+    }
+    let text = std::fs::read_to_string(&out_json).map_err(|e| e.to_string())?;
+    let j: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let m = &j["mujoco"];
+    if let Some(u) = m["unavailable"].as_str().or(m["error"].as_str()) {
+        return Err(u.to_string());
+    }
+    let runtime: u64 = m["runtime_warnings"]
+        .as_object()
+        .map(|o| o.values().filter_map(|v| v.as_u64()).sum())
+        .unwrap_or(0);
+    Ok(MujocoScene {
+        dynamic_bodies: m["dynamic_bodies"].as_u64().unwrap_or(0) as usize,
+        max_displacement: m["max_displacement"].as_f64().unwrap_or(f64::NAN),
+        mean_displacement: m["mean_displacement"].as_f64().unwrap_or(f64::NAN),
+        max_tilt_degrees: m["max_tilt_degrees"].as_f64().unwrap_or(f64::NAN),
+        over_limits: m["over_limits"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|v| v.as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default(),
+        warnings: m["warnings"].as_array().map_or(0, Vec::len) + runtime as usize,
+    })
+}
+
+/// Exports the ground-truth scene with the default sim settings into `dir`.
+pub fn export_ground_truth(gt: &ras_synth::loader::LoadedScene, dir: &Path) -> Result<(), String> {
+    let poses = gt.poses();
+    let objects: Vec<ras_simready::ObjectInput<'_>> = gt
+        .gt
+        .objects
+        .iter()
+        .zip(&gt.meshes)
+        .zip(&poses)
+        .map(|((o, m), p)| ras_simready::ObjectInput {
+            id: o.id as usize,
+            label: &o.label,
+            mesh: m,
+            pose: *p,
+            fixed: o.mount == "wall" || o.mount == "embedded",
+            material: None,
+        })
+        .collect();
+    let room = ras_simready::RoomInput {
+        walls: gt
+            .gt
+            .room
+            .walls
+            .iter()
+            .map(|w| (w.normal, w.offset))
+            .collect(),
+    };
+    let scene = ras_simready::build(
+        &objects,
+        &room,
+        &ras_simready::ExportSettings::default(),
+        dir,
+    )
+    .map_err(|e| e.to_string())?;
+    for (rel, bytes) in ras_simready::write_files(&scene) {
+        let p = dir.join(rel);
+        if let Some(parent) = p.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| e.to_string())?;
+        }
+        std::fs::write(&p, bytes).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The MuJoCo settle test of a prediction folder and its ground truth.
+pub fn settle(pred_dir: &Path, gt: &ras_synth::loader::LoadedScene, seconds: f64) -> MujocoReport {
+    let sim = pred_dir.join("sim");
+    if !sim.join("scene.xml").exists() {
+        return MujocoReport::not_run(
+            "the prediction has no sim/scene.xml (graph without export.sim)",
+        );
+    }
+    let work = match tempfile::tempdir() {
+        Ok(w) => w,
+        Err(e) => return MujocoReport::not_run(format!("no temporary folder: {e}")),
+    };
+    let prediction = match run_check(&sim, seconds, work.path()) {
+        Ok(p) => p,
+        Err(e) => return MujocoReport::not_run(format!("MuJoCo check unavailable: {e}")),
+    };
+    let gt_dir = work.path().join("gt-sim");
+    let (ground_truth, note) = match export_ground_truth(gt, &gt_dir)
+        .and_then(|_| run_check(&gt_dir, seconds, work.path()))
+    {
+        Ok(g) => (Some(g), None),
+        Err(e) => (None, Some(format!("ground-truth settle failed: {e}"))),
+    };
+    MujocoReport {
+        available: true,
+        seconds,
+        prediction: Some(prediction),
+        ground_truth,
+        note,
+    }
+}

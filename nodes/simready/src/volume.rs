@@ -1,0 +1,401 @@
+//! Watertight volume estimate of a triangle mesh, the `V` of `mass = V × density`.
+//!
+//! Meshes arrive in every state: the synthetic benchmark's furniture is a union of separately
+//! gridded parts (closed once coincident vertices are welded, but parts may overlap), generated
+//! assets may have holes or inconsistent winding. Two estimators cover them:
+//!
+//! - **closed surface** (exact): after welding, every edge is used once in each direction and
+//!   the connected components' bounding boxes are disjoint; the volume is the divergence
+//!   theorem's `Σ a·(b×c)/6`.
+//! - **column winding** (otherwise): a grid of vertical rays through the mesh's footprint; each
+//!   crossing counts +1 or −1 by the sign of the triangle's normal z, and a point of a ray is
+//!   inside where the count of the crossings above it is ≥ 1. Overlapping parts therefore count
+//!   once (their union). Where the surface below an inside stretch is missing (a mesh open at
+//!   the bottom) the ray is inside down to the mesh's lowest point, and an unbalanced ray that
+//!   is never inside is filled from its lowest to its highest crossing: the watertight shell a
+//!   simulator would see.
+//!   The error is the grid's footprint discretisation (`resolution` columns along the longer
+//!   footprint side); heights are exact.
+
+use serde::Serialize;
+
+pub type P3 = [f64; 3];
+
+fn sub(a: P3, b: P3) -> P3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: P3, b: P3) -> P3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn dot(a: P3, b: P3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// How the volume was obtained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VolumeMethod {
+    ClosedSurface,
+    ColumnWinding,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct VolumeEstimate {
+    /// m³.
+    pub volume: f64,
+    pub method: VolumeMethod,
+    /// Whether the welded mesh is closed and consistently oriented.
+    pub closed: bool,
+}
+
+/// A mesh with coincident vertices merged and degenerate triangles dropped.
+#[derive(Clone, Debug, Default)]
+pub struct Welded {
+    pub positions: Vec<P3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Merges vertices closer than `tol` (on a grid of cell `tol`; two vertices within `tol` that
+/// straddle a cell border stay apart, which only makes the mesh look open, never wrong).
+pub fn weld(positions: &[P3], triangles: &[[u32; 3]], tol: f64) -> Welded {
+    use std::collections::HashMap;
+    let mut map: HashMap<[i64; 3], u32> = HashMap::new();
+    let mut out = Welded::default();
+    let mut remap = Vec::with_capacity(positions.len());
+    for p in positions {
+        let key = [
+            (p[0] / tol).round() as i64,
+            (p[1] / tol).round() as i64,
+            (p[2] / tol).round() as i64,
+        ];
+        let id = *map.entry(key).or_insert_with(|| {
+            out.positions.push(*p);
+            (out.positions.len() - 1) as u32
+        });
+        remap.push(id);
+    }
+    for t in triangles {
+        let [a, b, c] = t.map(|i| remap[i as usize]);
+        if a != b && b != c && a != c {
+            out.triangles.push([a, b, c]);
+        }
+    }
+    out
+}
+
+impl Welded {
+    /// Every directed edge used exactly once and its reverse exactly once.
+    pub fn is_closed_oriented(&self) -> bool {
+        use std::collections::HashMap;
+        if self.triangles.is_empty() {
+            return false;
+        }
+        let mut count: HashMap<(u32, u32), i32> = HashMap::new();
+        for t in &self.triangles {
+            for k in 0..3 {
+                *count.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        count
+            .iter()
+            .all(|(&(a, b), &n)| n == 1 && count.get(&(b, a)) == Some(&1))
+    }
+
+    /// Bounding boxes of the connected components.
+    fn component_bounds(&self) -> Vec<(P3, P3)> {
+        let n = self.positions.len();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        for t in &self.triangles {
+            let a = find(&mut parent, t[0]);
+            for &v in &t[1..] {
+                let b = find(&mut parent, v);
+                if a != b {
+                    parent[b as usize] = a;
+                }
+            }
+        }
+        let mut boxes: std::collections::HashMap<u32, (P3, P3)> = Default::default();
+        for t in &self.triangles {
+            let r = find(&mut parent, t[0]);
+            let e = boxes.entry(r).or_insert(([f64::MAX; 3], [f64::MIN; 3]));
+            for &v in t {
+                for (k, &c) in self.positions[v as usize].iter().enumerate() {
+                    e.0[k] = e.0[k].min(c);
+                    e.1[k] = e.1[k].max(c);
+                }
+            }
+        }
+        boxes.into_values().collect()
+    }
+
+    pub fn signed_volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.positions[i as usize]);
+                dot(a, cross(b, c)) / 6.0
+            })
+            .sum()
+    }
+}
+
+fn boxes_overlap(a: &(P3, P3), b: &(P3, P3)) -> bool {
+    (0..3).all(|k| a.0[k] < b.1[k] && b.0[k] < a.1[k])
+}
+
+/// Column-winding volume (see the module docs).
+pub fn column_winding_volume(w: &Welded, resolution: usize) -> f64 {
+    if w.triangles.is_empty() {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for p in &w.positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let (ex, ey) = (hi[0] - lo[0], hi[1] - lo[1]);
+    if ex <= 0.0 || ey <= 0.0 || hi[2] <= lo[2] {
+        return 0.0;
+    }
+    let cell = ex.max(ey) / resolution.max(1) as f64;
+    let nx = ((ex / cell).ceil() as usize).max(1);
+    let ny = ((ey / cell).ceil() as usize).max(1);
+    let (cx, cy) = (ex / nx as f64, ey / ny as f64);
+    // Bucket triangles by the columns their footprint covers.
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+    for (ti, t) in w.triangles.iter().enumerate() {
+        let [a, b, c] = t.map(|i| w.positions[i as usize]);
+        let x0 = a[0].min(b[0]).min(c[0]);
+        let x1 = a[0].max(b[0]).max(c[0]);
+        let y0 = a[1].min(b[1]).min(c[1]);
+        let y1 = a[1].max(b[1]).max(c[1]);
+        let i0 = (((x0 - lo[0]) / cx - 0.5).ceil().max(0.0)) as usize;
+        let i1 = (((x1 - lo[0]) / cx - 0.5).floor() as isize).min(nx as isize - 1);
+        let j0 = (((y0 - lo[1]) / cy - 0.5).ceil().max(0.0)) as usize;
+        let j1 = (((y1 - lo[1]) / cy - 0.5).floor() as isize).min(ny as isize - 1);
+        if i1 < 0 || j1 < 0 {
+            continue;
+        }
+        for j in j0..=j1 as usize {
+            for i in i0..=i1 as usize {
+                buckets[j * nx + i].push(ti as u32);
+            }
+        }
+    }
+    // Globally flipped winding must not read as "everything outside".
+    let orient = if w.signed_volume() < 0.0 { -1 } else { 1 };
+    let mut total = 0.0;
+    let mut hits: Vec<(f64, i32)> = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            let px = lo[0] + (i as f64 + 0.5) * cx;
+            let py = lo[1] + (j as f64 + 0.5) * cy;
+            hits.clear();
+            for &ti in &buckets[j * nx + i] {
+                let [a, b, c] = w.triangles[ti as usize].map(|v| w.positions[v as usize]);
+                // 2D barycentric test of (px, py) in the projected triangle.
+                let d = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]);
+                if d.abs() < 1e-18 {
+                    continue; // vertical triangle: parallel to the ray
+                }
+                let u = ((px - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (py - a[1])) / d;
+                let v = ((b[0] - a[0]) * (py - a[1]) - (px - a[0]) * (b[1] - a[1])) / d;
+                // Inclusive test; a ray through an edge shared by two triangles hits both
+                // at the same height with the same sign, and the duplicate is dropped below.
+                if u < -1e-12 || v < -1e-12 || u + v > 1.0 + 1e-12 {
+                    continue;
+                }
+                let z = a[2] + u * (b[2] - a[2]) + v * (c[2] - a[2]);
+                hits.push((z, if d > 0.0 { 1 } else { -1 }));
+            }
+            if hits.is_empty() {
+                continue;
+            }
+            hits.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+            hits.dedup_by(|q, p| q.1 == p.1 && (q.0 - p.0).abs() < 1e-9);
+            let balance: i32 = hits.iter().map(|h| h.1).sum();
+            // Walk downwards: count = Σ signs of the crossings above (orientation-corrected).
+            let mut count = 0;
+            let mut len = 0.0;
+            for k in (0..hits.len()).rev() {
+                count += orient * hits[k].1;
+                if count >= 1 {
+                    // Inside down to the next crossing, or to the bottom of the mesh when the
+                    // surface below is missing (meshes open at the bottom, as unseen
+                    // undersides of generated assets are).
+                    let below = if k > 0 { hits[k - 1].0 } else { lo[2] };
+                    len += hits[k].0 - below;
+                }
+            }
+            if balance != 0 && len == 0.0 && hits.len() >= 2 {
+                len = hits.last().unwrap().0 - hits[0].0;
+            }
+            total += len * cx * cy;
+        }
+    }
+    total
+}
+
+/// The watertight volume estimate of a mesh (see the module docs).
+pub fn estimate(positions: &[P3], triangles: &[[u32; 3]], resolution: usize) -> VolumeEstimate {
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for p in positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let diag = if positions.is_empty() {
+        1.0
+    } else {
+        dot(sub(hi, lo), sub(hi, lo)).sqrt().max(1e-9)
+    };
+    let w = weld(positions, triangles, 1e-6 * diag);
+    let closed = w.is_closed_oriented();
+    if closed {
+        let comps = w.component_bounds();
+        let disjoint = comps
+            .iter()
+            .enumerate()
+            .all(|(i, a)| comps[i + 1..].iter().all(|b| !boxes_overlap(a, b)));
+        if disjoint {
+            return VolumeEstimate {
+                volume: w.signed_volume().abs(),
+                method: VolumeMethod::ClosedSurface,
+                closed,
+            };
+        }
+    }
+    VolumeEstimate {
+        volume: column_winding_volume(&w, resolution),
+        method: VolumeMethod::ColumnWinding,
+        closed,
+    }
+}
+
+/// Deterministic, area-weighted surface samples (a low-discrepancy sequence per triangle
+/// budget), for containment checks.
+pub fn surface_samples(positions: &[P3], triangles: &[[u32; 3]], n: usize) -> Vec<P3> {
+    let areas: Vec<f64> = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            let x = cross(sub(b, a), sub(c, a));
+            0.5 * dot(x, x).sqrt()
+        })
+        .collect();
+    let total: f64 = areas.iter().sum();
+    if total <= 0.0 || n == 0 {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut acc = 0.0;
+    let mut next = 0usize;
+    // Stratified over the cumulative area: sample k sits at area (k + 0.5) / n.
+    for (t, a) in triangles.iter().zip(&areas) {
+        acc += a / total;
+        while next < n && (next as f64 + 0.5) / n as f64 <= acc {
+            let k = next as f64;
+            // R2 sequence for the barycentric coordinates.
+            let (mut u, mut v) = (
+                (0.5 + k * 0.754_877_666).fract(),
+                (0.5 + k * 0.569_840_291).fract(),
+            );
+            if u + v > 1.0 {
+                u = 1.0 - u;
+                v = 1.0 - v;
+            }
+            let [p0, p1, p2] = t.map(|i| positions[i as usize]);
+            out.push([
+                p0[0] + u * (p1[0] - p0[0]) + v * (p2[0] - p0[0]),
+                p0[1] + u * (p1[1] - p0[1]) + v * (p2[1] - p0[1]),
+                p0[2] + u * (p1[2] - p0[2]) + v * (p2[2] - p0[2]),
+            ]);
+            next += 1;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// An axis-aligned box as 12 outward triangles (8 shared vertices).
+    pub fn box_mesh(min: P3, max: P3) -> (Vec<P3>, Vec<[u32; 3]>) {
+        let mut p = Vec::new();
+        for k in 0..8 {
+            p.push([
+                if k & 1 == 0 { min[0] } else { max[0] },
+                if k & 2 == 0 { min[1] } else { max[1] },
+                if k & 4 == 0 { min[2] } else { max[2] },
+            ]);
+        }
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3], // z-
+            [4, 5, 6],
+            [5, 7, 6], // z+
+            [0, 1, 4],
+            [1, 5, 4], // y-
+            [2, 6, 3],
+            [3, 6, 7], // y+
+            [0, 4, 2],
+            [2, 4, 6], // x-
+            [1, 3, 5],
+            [3, 7, 5], // x+
+        ];
+        (p, t)
+    }
+
+    #[test]
+    fn a_closed_box_is_exact() {
+        let (p, t) = box_mesh([0.0, 0.0, 0.0], [1.0, 0.5, 0.2]);
+        let e = estimate(&p, &t, 64);
+        assert_eq!(e.method, VolumeMethod::ClosedSurface);
+        assert!((e.volume - 0.1).abs() < 1e-12, "{}", e.volume);
+    }
+
+    #[test]
+    fn overlapping_parts_count_once_and_holes_are_filled() {
+        // Two unit boxes overlapping by half: union 1.5, sum 2.
+        let (mut p, mut t) = box_mesh([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+        let (p2, t2) = box_mesh([0.5, 0.0, 0.0], [1.5, 1.0, 1.0]);
+        let base = p.len() as u32;
+        p.extend(p2);
+        t.extend(t2.iter().map(|x| x.map(|i| i + base)));
+        let e = estimate(&p, &t, 120);
+        assert_eq!(e.method, VolumeMethod::ColumnWinding);
+        assert!((e.volume - 1.5).abs() < 0.02, "{}", e.volume);
+        // A box with its bottom removed is filled to a full box.
+        let (p, mut t) = box_mesh([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+        t.drain(0..2);
+        let e = estimate(&p, &t, 64);
+        assert!(!e.closed);
+        assert!((e.volume - 1.0).abs() < 0.03, "{}", e.volume);
+    }
+
+    #[test]
+    fn samples_lie_on_the_surface_and_cover_it() {
+        let (p, t) = box_mesh([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+        let s = surface_samples(&p, &t, 600);
+        assert_eq!(s.len(), 600);
+        let on_face = |q: &P3| q.iter().any(|&c| c.abs() < 1e-9 || (c - 1.0).abs() < 1e-9);
+        assert!(s.iter().all(on_face));
+        let top = s.iter().filter(|q| (q[2] - 1.0).abs() < 1e-9).count();
+        assert!((80..=120).contains(&top), "{top}");
+    }
+}
