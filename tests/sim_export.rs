@@ -140,7 +140,7 @@ fn the_full_graph_writes_a_sim_folder_that_loads_and_settles_in_the_real_simulat
     // ras eval: the MuJoCo column for the reconstruction and the ground truth's settle test.
     let eval = t.path().join("report.json");
     ok(ras()
-        .args(["eval", "--fast", "--pred"])
+        .args(["eval", "--pred"])
         .arg(&out)
         .arg("--gt")
         .arg(&scene)
