@@ -580,6 +580,10 @@ pub fn decompose(
         // Leave room for the hulls that cover what V-HACD's voxels lost.
         let budget = (s.max_hulls - s.max_hulls / 4).max(1);
         let mut hulls = vhacd(points, triangles, res, conc, budget);
+        // parry's hull limit bounds its recursion, not the result: keep the largest ones and
+        // let the covering step below hull whatever they leave out.
+        hulls.sort_by(|a, b| b.volume().total_cmp(&a.volume()));
+        hulls.truncate(budget as usize);
         cover_uncovered(
             points,
             triangles,
