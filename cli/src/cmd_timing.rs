@@ -159,6 +159,36 @@ fn time_calls(runs: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, Ve
     Ok((first, calls))
 }
 
+fn backend_name(section: &serde_json::Value) -> String {
+    section
+        .get("backend")
+        .and_then(|b| b.as_str())
+        .unwrap_or_default()
+        .to_string()
+}
+
+/// A real backend's typed config: the section without `backend`, with relative `model` / `dir`
+/// paths resolved against the config file's folder (as the backend registry does for a run).
+fn real_config<T: serde::de::DeserializeOwned>(
+    section: &str,
+    cfg: Option<&serde_json::Value>,
+    base: &std::path::Path,
+) -> Result<T> {
+    let mut c = cfg.cloned().unwrap_or_else(|| serde_json::json!({}));
+    if let Some(m) = c.as_object_mut() {
+        m.remove("backend");
+        for key in ["model", "dir"] {
+            if let Some(serde_json::Value::String(p)) = m.get(key) {
+                if std::path::Path::new(p).is_relative() {
+                    let abs = base.join(p).display().to_string();
+                    m.insert(key.to_string(), serde_json::Value::String(abs));
+                }
+            }
+        }
+    }
+    serde_json::from_value(c).with_context(|| format!("backends.{section}: bad config"))
+}
+
 /// Loads each configured ONNX backend (timed) and times its calls on generated frames.
 pub fn models(a: ModelsArgs) -> Result<ExitCode> {
     use ras_backends::mast3r_onnx::{Mast3rOnnx, Mast3rOnnxConfig};
@@ -171,13 +201,13 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
         (a.only.is_empty() || a.only.iter().any(|o| o == s))
             && cfg
                 .backend(s)
-                .is_some_and(|c| ras_nodes::backends::backend_name(Some(c)).ends_with("-onnx"))
+                .is_some_and(|c| backend_name(c).ends_with("-onnx"))
     };
     let (w, h) = (a.width, a.height);
     let mut rows: Vec<Timing> = Vec::new();
     if want("geometry") {
         let c: VggtOnnxConfig =
-            ras_nodes::backends::real_config("geometry", cfg.backend("geometry"), &base)?;
+            real_config("geometry", cfg.backend("geometry"), &base)?;
         let t = Instant::now();
         let m = VggtOnnx::new(c)?;
         let load = t.elapsed().as_secs_f64();
@@ -200,7 +230,7 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
     }
     if want("segment") {
         let c: Sam3OnnxConfig =
-            ras_nodes::backends::real_config("segment", cfg.backend("segment"), &base)?;
+            real_config("segment", cfg.backend("segment"), &base)?;
         let t = Instant::now();
         let m = Sam3Onnx::new(c)?;
         let load = t.elapsed().as_secs_f64();
@@ -224,7 +254,7 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
     }
     if want("match") {
         let c: Mast3rOnnxConfig =
-            ras_nodes::backends::real_config("match", cfg.backend("match"), &base)?;
+            real_config("match", cfg.backend("match"), &base)?;
         let t = Instant::now();
         let m = Mast3rOnnx::new(c)?;
         let load = t.elapsed().as_secs_f64();

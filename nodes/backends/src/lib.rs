@@ -354,11 +354,10 @@ fn builtin_entries(r: &mut BackendRegistry) {
 /// cost more than its matching. Sessions serialise their runs.
 fn shared_mast3r(
     c: mast3r_onnx::Mast3rOnnxConfig,
-) -> Result<Arc<mast3r_onnx::Mast3rOnnx>, BackendError> {
+) -> Result<std::sync::Arc<mast3r_onnx::Mast3rOnnx>, BackendError> {
     use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static LOADED: OnceLock<Mutex<HashMap<String, Arc<mast3r_onnx::Mast3rOnnx>>>> =
-        OnceLock::new();
+    use std::sync::{Arc, Mutex, OnceLock};
+    static LOADED: OnceLock<Mutex<HashMap<String, Arc<mast3r_onnx::Mast3rOnnx>>>> = OnceLock::new();
     let key = serde_json::to_string(&c).unwrap_or_default();
     let mut loaded = LOADED
         .get_or_init(Default::default)
