@@ -206,8 +206,7 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
     let (w, h) = (a.width, a.height);
     let mut rows: Vec<Timing> = Vec::new();
     if want("geometry") {
-        let c: VggtOnnxConfig =
-            real_config("geometry", cfg.backend("geometry"), &base)?;
+        let c: VggtOnnxConfig = real_config("geometry", cfg.backend("geometry"), &base)?;
         let t = Instant::now();
         let m = VggtOnnx::new(c)?;
         let load = t.elapsed().as_secs_f64();
@@ -229,8 +228,7 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
         });
     }
     if want("segment") {
-        let c: Sam3OnnxConfig =
-            real_config("segment", cfg.backend("segment"), &base)?;
+        let c: Sam3OnnxConfig = real_config("segment", cfg.backend("segment"), &base)?;
         let t = Instant::now();
         let m = Sam3Onnx::new(c)?;
         let load = t.elapsed().as_secs_f64();
@@ -253,8 +251,7 @@ pub fn models(a: ModelsArgs) -> Result<ExitCode> {
         });
     }
     if want("match") {
-        let c: Mast3rOnnxConfig =
-            real_config("match", cfg.backend("match"), &base)?;
+        let c: Mast3rOnnxConfig = real_config("match", cfg.backend("match"), &base)?;
         let t = Instant::now();
         let m = Mast3rOnnx::new(c)?;
         let load = t.elapsed().as_secs_f64();
