@@ -254,7 +254,13 @@ fn nodes_know_nothing_of_the_simulation() {
     let nodes = root().join("nodes/builtin");
     let manifest = std::fs::read_to_string(nodes.join("Cargo.toml")).unwrap();
     for dep in ["ras-synth", "ras-sim"] {
-        assert!(!manifest.contains(dep), "ras-nodes depends on {dep}");
+        // The dependency itself, not a crate whose name starts the same (`ras-simready`).
+        let depends = manifest.lines().any(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(dep)
+                .is_some_and(|rest| rest.starts_with(['.', ' ', '=']))
+        });
+        assert!(!depends, "ras-nodes depends on {dep}");
     }
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         for e in std::fs::read_dir(dir).unwrap().flatten() {
