@@ -50,12 +50,34 @@ fn the_full_graph_runs_on_real_backends_swapped_in_by_config() {
         .unwrap());
     let run: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
-    assert_eq!(run["status"], "ok");
+    // The relation queries the simulated VLM cannot answer fall back to `none`: the run
+    // succeeds, says so (`degraded`), and does not cache that fallback as a good result.
+    let degraded: Vec<&serde_json::Value> = run["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|n| n["status"] == "degraded")
+        .collect();
+    assert!(
+        degraded
+            .iter()
+            .all(|n| n["type"] == "refine.infer_relations"),
+        "{run}"
+    );
+    assert_eq!(
+        run["status"],
+        if degraded.is_empty() {
+            "ok"
+        } else {
+            "degraded"
+        },
+        "{run}"
+    );
     assert!(run["nodes"]
         .as_array()
         .unwrap()
         .iter()
-        .all(|n| n["status"] == "computed"));
+        .all(|n| n["status"] == "computed" || n["status"] == "degraded"));
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
     let b = &s["provenance"]["backends"];
@@ -74,4 +96,36 @@ fn the_full_graph_runs_on_real_backends_swapped_in_by_config() {
     }
     assert_eq!(s["relations"].as_array().unwrap().len(), objects.len());
     assert!(out.join("scene.glb").is_file());
+    // The same run again: everything is a cache hit except the degraded relations, which are
+    // asked again.
+    let out2 = t.path().join("out2");
+    ok(ras()
+        .arg("run")
+        .arg(root().join("graphs/replicate.yaml"))
+        .arg("-i")
+        .arg(format!("video={}", scene.display()))
+        .arg("-o")
+        .arg(&out2)
+        .arg("--config")
+        .arg(&config)
+        .arg("--cache-dir")
+        .arg(t.path().join("cache"))
+        .output()
+        .unwrap());
+    let rerun: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out2.join("run.json")).unwrap()).unwrap();
+    for n in rerun["nodes"].as_array().unwrap() {
+        let was_degraded = degraded.iter().any(|d| d["id"] == n["id"]);
+        if was_degraded {
+            assert_ne!(
+                n["status"], "cached",
+                "a degraded result was a cache hit: {n}"
+            );
+        } else if n["type"] != "refine.apply_rules"
+            && n["type"] != "export.scene"
+            && n["type"] != "export.sim"
+        {
+            assert_eq!(n["status"], "cached", "{n}");
+        }
+    }
 }
