@@ -339,6 +339,19 @@ impl BackendRegistry {
             .collect()
     }
 
+    /// [`BackendRegistry::entry_for`] as a backend failure, for callers that build or probe.
+    fn entry_or_fail(
+        &self,
+        role: Role,
+        section: &serde_json::Value,
+    ) -> Result<&Entry, BackendError> {
+        self.entry_for(role, section)
+            .map_err(|e| BackendError::Failed {
+                backend: role.section().into(),
+                message: e.to_string(),
+            })
+    }
+
     /// Builds the section's backend (paths resolved against `base`).
     pub fn build(
         &self,
@@ -346,12 +359,7 @@ impl BackendRegistry {
         section: &serde_json::Value,
         base: &Path,
     ) -> Result<Built, BackendError> {
-        let entry = self
-            .entry_for(role, section)
-            .map_err(|e| BackendError::Failed {
-                backend: role.section().into(),
-                message: e.to_string(),
-            })?;
+        let entry = self.entry_or_fail(role, section)?;
         (entry.build)(&resolved(entry, section, base))
     }
 
@@ -362,12 +370,7 @@ impl BackendRegistry {
         section: &serde_json::Value,
         base: &Path,
     ) -> Result<String, BackendError> {
-        let entry = self
-            .entry_for(role, section)
-            .map_err(|e| BackendError::Failed {
-                backend: role.section().into(),
-                message: e.to_string(),
-            })?;
+        let entry = self.entry_or_fail(role, section)?;
         let v = resolved(entry, section, base);
         match &entry.probe {
             Some(p) => p(&v),

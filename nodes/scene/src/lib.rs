@@ -409,6 +409,33 @@ impl Mask {
     }
 }
 
+/// Object files are named `id + sanitise(label)` by every exporter (`export.scene`, the sim
+/// export), because labels come from models and are data, never paths.
+/// A file-name-safe version of a model-produced label: lowercase ASCII letters, digits and
+/// `_` only, at most 48 characters, never empty, never `.` or `..`.
+pub fn sanitise(label: &str) -> String {
+    let mut s: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect::<String>()
+        .split('_')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("_");
+    s.truncate(48);
+    if s.is_empty() {
+        "object".into()
+    } else {
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

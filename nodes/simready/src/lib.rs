@@ -145,30 +145,7 @@ pub struct SimScene {
     pub settings: ExportSettings,
 }
 
-/// A file-name-safe version of a model-produced label (lowercase ASCII letters, digits, `_`;
-/// at most 48 characters; never empty). The same rule as `export.scene`'s object files.
-pub fn sanitise(label: &str) -> String {
-    let mut s = label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() {
-                c.to_ascii_lowercase()
-            } else {
-                '_'
-            }
-        })
-        .collect::<String>()
-        .split('_')
-        .filter(|p| !p.is_empty())
-        .collect::<Vec<_>>()
-        .join("_");
-    s.truncate(48);
-    if s.is_empty() {
-        "object".into()
-    } else {
-        s
-    }
-}
+use ras_scene::sanitise;
 
 fn build_object(
     o: &ObjectInput<'_>,

@@ -44,31 +44,6 @@ impl Default for ExportScene {
     }
 }
 
-/// A file-name-safe version of a model-produced label: lowercase ASCII letters, digits and
-/// `_` only, at most 48 characters, never empty, never `.` or `..`.
-pub fn sanitise(label: &str) -> String {
-    let mut s: String = label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() {
-                c.to_ascii_lowercase()
-            } else {
-                '_'
-            }
-        })
-        .collect::<String>()
-        .split('_')
-        .filter(|p| !p.is_empty())
-        .collect::<Vec<_>>()
-        .join("_");
-    s.truncate(48);
-    if s.is_empty() {
-        "object".into()
-    } else {
-        s
-    }
-}
-
 pub fn pose_json(p: &Sim3) -> serde_json::Value {
     let q = p.rotation.coords;
     let m = p.to_matrix();
@@ -89,7 +64,7 @@ impl Node for ExportScene {
         let mut gl = GltfScene::default();
         let mut objects_json = Vec::new();
         for o in &scene.objects {
-            let stem = format!("{}_{}", o.id, sanitise(&o.label));
+            let stem = format!("{}_{}", o.id, ras_scene::sanitise(&o.label));
             let rels: Vec<_> = scene
                 .relations
                 .iter()
@@ -173,15 +148,14 @@ impl Node for ExportScene {
 
 #[cfg(test)]
 mod tests {
-    use super::sanitise;
 
     #[test]
     fn labels_become_safe_file_names() {
-        assert_eq!(sanitise("Table Lamp"), "table_lamp");
-        assert_eq!(sanitise("../../etc/passwd"), "etc_passwd");
-        assert_eq!(sanitise("a/b\\c\u{0}d"), "a_b_c_d");
-        assert_eq!(sanitise(".."), "object");
-        assert_eq!(sanitise(""), "object");
-        assert!(sanitise(&"x".repeat(100)).len() <= 48);
+        assert_eq!(ras_scene::sanitise("Table Lamp"), "table_lamp");
+        assert_eq!(ras_scene::sanitise("../../etc/passwd"), "etc_passwd");
+        assert_eq!(ras_scene::sanitise("a/b\\c\u{0}d"), "a_b_c_d");
+        assert_eq!(ras_scene::sanitise(".."), "object");
+        assert_eq!(ras_scene::sanitise(""), "object");
+        assert!(ras_scene::sanitise(&"x".repeat(100)).len() <= 48);
     }
 }
