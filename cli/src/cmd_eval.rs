@@ -55,6 +55,10 @@ pub struct MetricArgs {
     /// MUSIQ ONNX export (input image [N,3,H,W] in [0,1], output score).
     #[arg(long, value_name = "FILE")]
     pub musiq_onnx: Option<PathBuf>,
+    /// Also render the prediction before alignment and report psnr_unaligned/ssim_unaligned
+    /// (what the alignment is worth; costs about a third more time).
+    #[arg(long)]
+    pub unaligned_visual: bool,
 }
 
 pub fn options(m: &MetricArgs) -> EvalOptions {
@@ -65,6 +69,7 @@ pub fn options(m: &MetricArgs) -> EvalOptions {
     };
     o.lpips_onnx = m.lpips_onnx.clone();
     o.musiq_onnx = m.musiq_onnx.clone();
+    o.unaligned_visual = m.unaligned_visual;
     o
 }
 

@@ -344,6 +344,7 @@ pub fn evaluate_loaded(
             height: opts.render_height,
             lpips_onnx: opts.lpips_onnx.as_deref(),
             musiq_onnx: opts.musiq_onnx.as_deref(),
+            unaligned: opts.unaligned_visual,
         })
     } else {
         visual::VisualReport {

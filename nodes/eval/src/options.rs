@@ -27,6 +27,10 @@ pub struct EvalOptions {
     pub render_width: u32,
     pub render_height: u32,
     pub visual: bool,
+    /// Also render the prediction *before* alignment and report `psnr_unaligned` /
+    /// `ssim_unaligned`. A diagnostic of what the alignment contributes, off by default: it
+    /// is a third render pass and a second SSIM pass, about a third of the evaluation's time.
+    pub unaligned_visual: bool,
     /// Run the rigid-body settle test (needs the `physics` feature).
     pub settle: bool,
     pub settle_seconds: f64,
@@ -63,6 +67,7 @@ impl Default for EvalOptions {
             render_width: 0,
             render_height: 0,
             visual: true,
+            unaligned_visual: false,
             settle: true,
             settle_seconds: 2.0,
             categories: None,

@@ -22,7 +22,8 @@
 //!     "per_object_mean": M | null }
 //!     // M = { "accuracy", "completeness", "chamfer", "precision", "recall", "fscore", "normal_consistency" }
 //!   "visual": { "available": true, "views": [0, 10, ..], "width": 160, "height": 120,
-//!               "psnr": .., "ssim": .., "psnr_unaligned": .., "ssim_unaligned": ..,
+//!               "psnr": .., "ssim": .., "psnr_unaligned": null, "ssim_unaligned": null,
+//!               // *_unaligned: before alignment, only with --unaligned-visual (null otherwise)
 //!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)" },
 //!   "physical": { "floating_gap": S, "sinking_depth": S, "support_gaps": [..], "interpenetration": S,
 //!                 "interpenetration_per_object": S, "penetrating_pairs": [..], "floor_penetration": S,

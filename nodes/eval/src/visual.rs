@@ -35,6 +35,7 @@ pub struct VisualReport {
     pub height: u32,
     pub psnr: Option<f64>,
     pub ssim: Option<f64>,
+    /// Before alignment; `None` unless [`crate::EvalOptions::unaligned_visual`] asked for it.
     pub psnr_unaligned: Option<f64>,
     pub ssim_unaligned: Option<f64>,
     pub lpips: Option<f64>,
@@ -190,6 +191,8 @@ pub struct VisualInputs<'a> {
     /// LPIPS / MUSIQ exports (see `ras_backends::perceptual_onnx` for the contracts).
     pub lpips_onnx: Option<&'a Path>,
     pub musiq_onnx: Option<&'a Path>,
+    /// Also render and score the prediction before alignment (a diagnostic).
+    pub unaligned: bool,
 }
 
 /// Mean of a learned metric over views, or why it is unavailable.
@@ -251,12 +254,22 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             // The prediction's meshes are uploaded once for both of its renders.
             let pred = upload(&renderer, inp.pred.iter().map(|(m, _)| *m))?;
             let a = render_rgb(&renderer, &pred, &aligned, &cams, &opts)?;
-            let u = render_rgb(&renderer, &pred, &unaligned, &cams, &opts)?;
+            let u = if inp.unaligned {
+                Some(render_rgb(&renderer, &pred, &unaligned, &cams, &opts)?)
+            } else {
+                None
+            };
             (g, a, u)
         };
         let _metrics = tracing::info_span!("psnr_ssim").entered();
         let (pa, sa) = image_metrics(&a, &g).map_err(|e| e.to_string())?;
-        let (pu, su) = image_metrics(&u, &g).map_err(|e| e.to_string())?;
+        let (pu, su) = match &u {
+            Some(u) => {
+                let (p, s) = image_metrics(u, &g).map_err(|e| e.to_string())?;
+                (Some(p), Some(s))
+            }
+            None => (None, None),
+        };
         Ok((g[0].width, g[0].height, pa, sa, pu, su, a, g))
     })();
     match result {
@@ -290,8 +303,8 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             rep.height = h;
             rep.psnr = Some(pa);
             rep.ssim = Some(sa);
-            rep.psnr_unaligned = Some(pu);
-            rep.ssim_unaligned = Some(su);
+            rep.psnr_unaligned = pu;
+            rep.ssim_unaligned = su;
             rep.renders = Some(Renders {
                 views: rep.views.clone(),
                 prediction: a,

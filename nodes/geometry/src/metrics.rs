@@ -96,7 +96,9 @@ pub fn geometry_metrics(
 /// The queries walk `src` in its own tree order, so consecutive queries are spatial
 /// neighbours and descend the same branches of `dst` (its nodes stay in cache); in input
 /// order (samples drawn triangle by triangle, objects one after another) the same queries
-/// ran about twice as long. Each query's answer is the same in any order; only the order of
+/// ran about twice as long. (Starting each query from the previous answer was measured
+/// slower, 301 vs 266 ms for 200k queries: the descent to the query's leaf is the cost, not
+/// the backtracking.) Each query's distance is the same in any order; only the order of
 /// the sums changes. Blocks of queries are summed in a fixed order, so the result does not
 /// depend on how rayon split the work.
 fn one_way(
@@ -227,6 +229,23 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
 
     let (ow, oh) = (w - WIN + 1, h - WIN + 1);
     let (row, orow) = (w * c, ow * c);
+    // The first and last pixel of each row where the images differ (in any channel). A
+    // window with no differing pixel has SSIM exactly 1 (ux = uy and vx = vy = vxy make the
+    // numerator and denominator the same product, bit for bit), so only the output columns
+    // whose window meets a differing pixel are computed; renders of a few objects on a shared
+    // background differ in a small part of each view.
+    let spans: Vec<Option<(usize, usize)>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let (ra, rb) = (
+                &a.data[y * row..(y + 1) * row],
+                &b.data[y * row..(y + 1) * row],
+            );
+            let first = ra.iter().zip(rb).position(|(p, q)| p != q)?;
+            let last = ra.iter().zip(rb).rposition(|(p, q)| p != q)?;
+            Some((first / c, last / c))
+        })
+        .collect();
     // Output rows per parallel task: enough to amortise the scratch, few enough to balance.
     const ROWS_PER_TASK: usize = 16;
     let per_task: Vec<f64> = (0..oh.div_ceil(ROWS_PER_TASK))
@@ -237,6 +256,20 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
             let mut sum = 0.0;
             let rows = task * ROWS_PER_TASK..((task + 1) * ROWS_PER_TASK).min(oh);
             for y in rows {
+                // Output columns ox0..=ox1 have a differing pixel in their window.
+                let band = spans[y..y + WIN].iter().flatten();
+                let lo = band.clone().map(|s| s.0).min();
+                let hi = band.map(|s| s.1).max();
+                let (Some(lo), Some(hi)) = (lo, hi) else {
+                    // Same sums in the same order as computing each 1.0 below.
+                    for _ in 0..orow {
+                        sum += 1.0;
+                    }
+                    continue;
+                };
+                let (ox0, ox1) = (lo.saturating_sub(WIN - 1), hi.min(ow - 1));
+                let (in0, in1) = (ox0 * c, (ox1 + WIN) * c);
+                let (out0, out1) = (ox0 * c, (ox1 + 1) * c);
                 v.iter_mut().for_each(|x| *x = 0.0);
                 let (vx, rest) = v.split_at_mut(row);
                 let (vy, rest) = rest.split_at_mut(row);
@@ -245,7 +278,7 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
                 for (t, &k) in kernel.iter().enumerate() {
                     let ra = &a.data[(y + t) * row..(y + t + 1) * row];
                     let rb = &b.data[(y + t) * row..(y + t + 1) * row];
-                    for i in 0..row {
+                    for i in in0..in1 {
                         let p = f64::from(ra[i]);
                         let q = f64::from(rb[i]);
                         vx[i] += k * p;
@@ -258,8 +291,8 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
                 hsum.iter_mut().for_each(|x| *x = 0.0);
                 for (m, src) in hsum.chunks_exact_mut(orow).zip(v.chunks_exact(row)) {
                     for (t, &k) in kernel.iter().enumerate() {
-                        let s = &src[t * c..t * c + orow];
-                        for (mi, si) in m.iter_mut().zip(s) {
+                        let s = &src[t * c + out0..t * c + out1];
+                        for (mi, si) in m[out0..out1].iter_mut().zip(s) {
                             *mi += k * si;
                         }
                     }
@@ -269,6 +302,10 @@ pub fn ssim(a: &Image, b: &Image) -> Result<f64> {
                 let (exx, rest) = rest.split_at(orow);
                 let (eyy, exy) = rest.split_at(orow);
                 for i in 0..orow {
+                    if !(out0..out1).contains(&i) {
+                        sum += 1.0;
+                        continue;
+                    }
                     let (ux, uy) = (ux[i], uy[i]);
                     let vx = exx[i] - ux * ux;
                     let vy = eyy[i] - uy * uy;
@@ -433,6 +470,36 @@ mod tests {
                 "{w}x{h}x{c}: {fast} vs {direct}"
             );
         }
+    }
+
+    #[test]
+    fn ssim_skipping_identical_windows_equals_the_direct_sum() {
+        // Renders of a few objects on one background: equal almost everywhere, with patches
+        // that differ, at the borders and inside, so skipped and computed columns interleave.
+        let (w, h, c) = (90u32, 61u32, 3u32);
+        let a = gradient(w, h, c as u8);
+        let mut b = a.clone();
+        for (x0, y0, x1, y1) in [
+            (0, 0, 4, 3),
+            (40, 20, 47, 33),
+            (85, 55, 90, 61),
+            (60, 2, 61, 3),
+        ] {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    for k in 0..c {
+                        let i = ((y * w + x) * c + k) as usize;
+                        b.data[i] = b.data[i].wrapping_add(37 + (x * 3 + y) as u8);
+                    }
+                }
+            }
+        }
+        let fast = ssim(&a, &b).unwrap();
+        let direct = ssim_direct(&a, &b);
+        assert!((fast - direct).abs() < 1e-12, "{fast} vs {direct}");
+        assert!(fast < 1.0);
+        // Identical images: every window is skipped, and the mean is exactly 1.
+        assert_eq!(ssim(&a, &a).unwrap(), 1.0);
     }
 
     #[test]

@@ -173,6 +173,24 @@ impl KdTree {
         }
     }
 
+    /// The closest point to `q`, starting from the point at tree position `hint` as the best
+    /// so far; returns the answer's tree position with it, to serve as the next query's hint.
+    ///
+    /// Why: a sweep of queries in a tree's own order (Chamfer, F-score) asks about spatial
+    /// neighbours one after another, so the previous answer is already close; starting from
+    /// its distance prunes most of the tree before the first leaf. The distance found is the
+    /// exact nearest distance; among points at exactly equal distance the hint wins, where a
+    /// cold search would keep the first one it met.
+    pub fn nearest_hinted(
+        &self,
+        q: &Point3<f32>,
+        hint: Option<usize>,
+    ) -> Option<(Neighbor, usize)> {
+        let seed = hint.filter(|&h| h < self.points.len());
+        self.search_nearest_from(q, NO_CHILD, f32::NEG_INFINITY, f32::INFINITY, seed)
+            .map(|(pos, d)| (self.neighbor(pos, d), pos))
+    }
+
     fn neighbor(&self, pos: usize, d: f32) -> Neighbor {
         Neighbor {
             index: self.original[pos] as usize,
@@ -187,17 +205,42 @@ impl KdTree {
         stop_sq: f32,
         limit_sq: f32,
     ) -> Option<(usize, f32)> {
+        self.search_nearest_from(q, exclude, stop_sq, limit_sq, None)
+    }
+
+    /// [`Self::search_nearest`] with an optional starting candidate (a tree position that is
+    /// not `exclude`): the search then only looks for points strictly closer than it.
+    fn search_nearest_from(
+        &self,
+        q: &Point3<f32>,
+        exclude: u32,
+        stop_sq: f32,
+        limit_sq: f32,
+        seed: Option<usize>,
+    ) -> Option<(usize, f32)> {
         if self.nodes.is_empty() {
             return None;
         }
         let qa = [q.x, q.y, q.z];
         let mut best_d = limit_sq;
         let mut best: Option<usize> = None;
+        if let Some(pos) = seed.filter(|&p| self.original[p] != exclude) {
+            let p = &self.points[pos];
+            let (dx, dy, dz) = (p.x - qa[0], p.y - qa[1], p.z - qa[2]);
+            let dd = dx * dx + dy * dy + dz * dz;
+            if dd < best_d {
+                best_d = dd;
+                best = Some(pos);
+                if dd < stop_sq {
+                    return Some((pos, dd));
+                }
+            }
+        }
         let mut stack = [(0u32, 0f32); STACK];
         let mut sp = 0;
         let root_d = box_dist_sq(&self.nodes[0], &qa);
         if root_d >= best_d {
-            return None;
+            return best.map(|pos| (pos, best_d));
         }
         stack[0] = (0, root_d);
         sp += 1;
@@ -605,6 +648,35 @@ mod tests {
             assert_ne!(nn.index, i);
             assert_eq!(nn.distance_sq, brute_nearest(&pts, &pts[i], i).1);
         }
+    }
+
+    #[test]
+    fn hinted_nearest_is_exact_for_any_hint() {
+        let pts = cloud(7, 3000);
+        let tree = KdTree::new(&pts).unwrap();
+        let queries = cloud(8, 400);
+        let mut prev = None;
+        for (k, q) in queries.iter().enumerate() {
+            let (_, d) = brute_nearest(&pts, q, usize::MAX);
+            // The previous answer (a sweep), a far-off arbitrary point, and no hint.
+            for hint in [prev, Some((k * 7919) % pts.len()), None] {
+                let (nn, pos) = tree.nearest_hinted(q, hint).unwrap();
+                assert_eq!(nn.distance_sq, d, "hint {hint:?}");
+                assert_eq!(tree.original_index(pos), nn.index);
+            }
+            prev = tree.nearest_hinted(q, prev).map(|f| f.1);
+        }
+        // Far outside the cloud's box, where the hint alone may already beat the root box.
+        let far = Point3::new(10.0f32, -10.0, 10.0);
+        let (_, d) = brute_nearest(&pts, &far, usize::MAX);
+        for hint in [Some(0), Some(pts.len() - 1), None] {
+            assert_eq!(tree.nearest_hinted(&far, hint).unwrap().0.distance_sq, d);
+        }
+        assert!(tree.nearest_hinted(&queries[0], Some(usize::MAX)).is_some());
+        assert!(KdTree::new(&[])
+            .unwrap()
+            .nearest_hinted(&queries[0], Some(0))
+            .is_none());
     }
 
     #[test]
