@@ -65,6 +65,29 @@ fn bench_run_writes_mean_and_per_scene_tables_and_shares_upstream_work() {
         assert!(half.parse::<f64>().unwrap() >= 0.0, "{ci}");
         assert_eq!(ci_row[ci_row.len() - 2], "2", "{ci}");
     }
+    // table-paired.md: no-refine minus replicate on the same scene; its F1 difference is
+    // the mean of the per-scene differences.
+    let paired = std::fs::read_to_string(out.join("table-paired.md")).unwrap();
+    assert!(paired.starts_with("Each graph minus replicate"), "{paired}");
+    let p = rows(&paired);
+    assert_eq!(p.len(), 1, "{paired}");
+    assert_eq!(p[0][1], "no-refine");
+    let f1 = |name: &str| -> Vec<f64> {
+        s.iter()
+            .filter(|r| r[1].starts_with(&format!("{name} (scene")))
+            .map(|r| r[3].parse().unwrap())
+            .collect()
+    };
+    let (a, b) = (f1("no-refine"), f1("replicate"));
+    let want = ((a[0] - b[0]) + (a[1] - b[1])) / 2.0;
+    let (got, _) = p[0][3]
+        .split_once(" ± ")
+        .expect("paired cell is mean ± half-width");
+    let got: f64 = got.parse().unwrap();
+    assert!(
+        (got - want).abs() <= 0.011,
+        "paired F1 {got} vs {want}\n{paired}"
+    );
     // no-refine differs from the full graph only downstream of alignment: everything the two
     // graphs share was computed by the first and is a cache hit for the second.
     // runs/ is a `ras batch` folder: batch.json names every run's output folder.

@@ -151,11 +151,13 @@ pub enum BenchCmd {
 const BENCH_RUN_ABOUT: &str = "\
 Run graphs on synthetic scenes and tabulate the C3DR metrics like the paper's tables.
 
-Scenes are seeds 0..N of --preset. Every graph runs on every scene through one shared cache,
-so nodes that graphs share upstream (frames, geometry, discovery, ...) are computed once.
-OUT receives table.md / table.csv (one row per graph, the mean over the scenes, as the paper
-reports), table-ci.md (each mean ± its 95% confidence interval over the scenes, Student t),
-table-per-scene.md / .csv (one row per graph and scene), timings.csv (per node type)
+Scenes are seeds S..S+N of --preset (S = --first-seed). Every graph runs on every scene
+through one shared cache, so nodes that graphs share upstream (frames, geometry, discovery,
+...) are computed once. OUT receives table.md / table.csv (one row per graph, the mean over
+the scenes, as the paper reports), table-ci.md (each mean ± its 95% confidence interval over
+the scenes, Student t), table-paired.md (each graph minus the first graph on the same scene,
+mean ± 95% CI, marked worse/better where the interval excludes 0: the test of whether an
+ablation really loses), table-per-scene.md / .csv (one row per graph and scene), timings.csv (per node type)
 and runs/, a `ras batch` folder: runs/batch.json lists every run, runs/<item-id>/ holds its
 outputs and report.json. Rerunning skips finished runs.
 
@@ -253,9 +255,13 @@ fn bench_demo(a: BenchDemoArgs) -> Result<ExitCode> {
 pub struct BenchArgs {
     #[arg(long, default_value = "small")]
     pub preset: String,
-    /// Number of scenes (seeds 0..N).
+    /// Number of scenes (seeds S..S+N, S = --first-seed).
     #[arg(long, default_value_t = 1)]
     pub scenes: u64,
+    /// First scene seed. Keep development seeds and reported seeds apart: tune on some, then
+    /// report on others the method was never run on (e.g. --first-seed 1000).
+    #[arg(long, default_value_t = 0)]
+    pub first_seed: u64,
     /// Frames per scene (default: the preset's).
     #[arg(long)]
     pub frames: Option<usize>,
@@ -287,7 +293,9 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
     };
     std::fs::create_dir_all(&a.out)?;
     let mut scenes = Vec::new();
-    for seed in 0..a.scenes {
+    let seeds = a.first_seed..a.first_seed + a.scenes;
+    let seed_range = format!("seeds {}..{}", seeds.start, seeds.end);
+    for seed in seeds.clone() {
         let scene = a.out.join(format!("scenes/{}-{seed}", a.preset));
         if !scene.join("gt/scene.json").exists() {
             cmd_synth::run(cmd_synth::SynthArgs {
@@ -327,21 +335,28 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
     let c = cmd_batch::collect_items(&layout, &items, Some(&a.metrics))?;
     let (groups, rows, timings) = (c.groups, c.rows, c.timings);
     let md = format!(
-        "Mean over {} {} scene(s) (seeds 0..{}):\n\n{}",
+        "Mean over {} {} scene(s) ({seed_range}):\n\n{}",
         a.scenes,
         a.preset,
-        a.scenes,
         ras_eval::markdown_table_mean(&groups)
     );
     cmd_run::write_atomic(&a.out.join("table.md"), md.as_bytes())?;
     let ci = format!(
-        "Mean ± 95% CI (Student t) over {} {} scene(s) (seeds 0..{}):\n\n{}",
+        "Mean ± 95% CI (Student t) over {} {} scene(s) ({seed_range}):\n\n{}",
         a.scenes,
         a.preset,
-        a.scenes,
         ras_eval::markdown_table_ci(&groups)
     );
     cmd_run::write_atomic(&a.out.join("table-ci.md"), ci.as_bytes())?;
+    let paired = format!(
+        "Each graph minus {} on the same scene, mean ± 95% CI over {} {} scene(s) ({seed_range}); \
+         `worse`/`better`: the interval excludes 0 in that direction:\n\n{}",
+        groups.first().map_or("-", |g| g.0.as_str()),
+        a.scenes,
+        a.preset,
+        ras_eval::markdown_table_paired(&groups)
+    );
+    cmd_run::write_atomic(&a.out.join("table-paired.md"), paired.as_bytes())?;
     cmd_run::write_atomic(
         &a.out.join("table.csv"),
         ras_eval::csv_table_mean(&groups).as_bytes(),
@@ -355,6 +370,6 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         ras_eval::csv_table(&rows).as_bytes(),
     )?;
     cmd_run::write_atomic(&a.out.join("timings.csv"), timings.as_bytes())?;
-    print!("{md}\n{ci}");
+    print!("{md}\n{ci}\n{paired}");
     Ok(ExitCode::SUCCESS)
 }

@@ -45,6 +45,7 @@ pub use options::EvalOptions;
 pub use report::EvalReport;
 pub use tables::{
     csv_table, csv_table_mean, markdown_table, markdown_table_ci, markdown_table_mean,
+    markdown_table_paired,
 };
 
 use geometric::{

@@ -233,6 +233,106 @@ pub fn markdown_table_ci(groups: &[(String, Vec<EvalReport>)]) -> String {
     out
 }
 
+/// Which way each column improves (Rec..Time): `Some(true)` higher is better, `Some(false)`
+/// lower is better, `None` no direction (MuJoCo beside rapier is a cross-check, not a goal).
+/// From the paper's arrows (Tables 1, 2: Rec, F1, PSNR, SSIM, MUSIQ, F, NC, DGR up; LPIPS, CD,
+/// SRR, Time down) and, for the physical columns, the refinement stage's purpose.
+const HIGHER_IS_BETTER: [Option<bool>; N] = [
+    Some(true),
+    Some(true),
+    Some(true),
+    Some(true),
+    Some(false),
+    Some(true),
+    Some(false),
+    Some(true),
+    Some(true),
+    Some(false),
+    Some(true),
+    Some(false),
+    Some(false),
+    Some(false),
+    Some(false),
+    Some(false),
+    None,
+    Some(false),
+];
+
+/// Each graph against the first (the reference row), scene by scene: every cell is the mean
+/// of the per-scene difference `graph − reference` ± its 95% CI (Student t over the paired
+/// differences), marked `worse` or `better` when the interval excludes 0 in that direction.
+///
+/// Why paired: the scenes of a preset differ far more from each other than two graphs differ
+/// on one scene, so the per-graph intervals of [`markdown_table_ci`] overlap even when a graph
+/// loses on every scene; the difference on the same scene removes the scene's own spread.
+/// Rows need the same scenes in the same order as the reference (as `ras bench run` makes
+/// them); a graph with another count of scenes gets a row saying so instead of numbers.
+pub fn markdown_table_paired(groups: &[(String, Vec<EvalReport>)]) -> String {
+    let rows: Vec<(String, Vec<[Option<f64>; N]>)> = groups
+        .iter()
+        .map(|(n, rs)| (n.clone(), rs.iter().map(values).collect()))
+        .collect();
+    paired(&rows)
+}
+
+fn paired(groups: &[(String, Vec<[Option<f64>; N]>)]) -> String {
+    let mut out = format!("| {} | n |\n|", HEADER.join(" | "));
+    out.push_str(&" --- |".repeat(HEADER.len() + 1));
+    out.push('\n');
+    let Some((_, base)) = groups.first() else {
+        return out;
+    };
+    for (name, all) in &groups[1..] {
+        let name = name.replace('|', "\\|");
+        if all.len() != base.len() {
+            out.push_str(&format!(
+                "| {name} | not paired: {} scenes vs the reference's {} |{}\n",
+                all.len(),
+                base.len(),
+                " |".repeat(N)
+            ));
+            continue;
+        }
+        let c: Vec<String> = (0..N)
+            .map(|k| {
+                let d: Option<Vec<f64>> = all
+                    .iter()
+                    .zip(base.iter())
+                    .map(|(v, b)| Some(v[k]? - b[k]?))
+                    .collect();
+                let Some(d) = d.filter(|d| !d.is_empty()) else {
+                    return "-".into();
+                };
+                let m = d.iter().sum::<f64>() / d.len() as f64;
+                let dec = DECIMALS[k];
+                let Some(h) = ci95_half_width(&d) else {
+                    return format!("{m:+.dec$}");
+                };
+                let verdict = match HIGHER_IS_BETTER[k] {
+                    Some(up) if m - h > 0.0 => {
+                        if up {
+                            " better"
+                        } else {
+                            " worse"
+                        }
+                    }
+                    Some(up) if m + h < 0.0 => {
+                        if up {
+                            " worse"
+                        } else {
+                            " better"
+                        }
+                    }
+                    _ => "",
+                };
+                format!("{m:+.dec$} ± {h:.dec$}{verdict}")
+            })
+            .collect();
+        out.push_str(&format!("| {name} | {} | {} |\n", c.join(" | "), all.len()));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -250,5 +350,53 @@ mod tests {
         let sd = (25.0f64 / 99.0).sqrt(); // sample sd of 50 zeros and 50 ones
         let want = 1.96 * sd / 10.0;
         assert!((ci95_half_width(&x).unwrap() - want).abs() < 1e-3);
+    }
+
+    #[test]
+    fn paired_differences_mark_a_graph_that_loses_on_every_scene() {
+        // Scenes differ a lot (F1 60..95); the ablation is 2 points lower on each scene, so
+        // its own interval overlaps the reference's, but the paired one excludes 0.
+        let row = |f1: f64, cd: f64| {
+            let mut v = [None; N];
+            v[1] = Some(f1);
+            v[6] = Some(cd);
+            v
+        };
+        let full: Vec<_> = [60.0, 80.0, 95.0, 70.0]
+            .iter()
+            .map(|&f| row(f, 0.02))
+            .collect();
+        let ablation: Vec<_> = [58.0, 78.5, 92.5, 68.0]
+            .iter()
+            .map(|&f| row(f, 0.02))
+            .collect();
+        let noisy: Vec<_> = [62.0, 77.0, 96.0, 69.0]
+            .iter()
+            .map(|&f| row(f, 0.02))
+            .collect();
+        let t = paired(&[
+            ("full".into(), full.clone()),
+            ("ablation".into(), ablation),
+            ("noisy".into(), noisy),
+            ("short".into(), full[..2].to_vec()),
+        ]);
+        let line = |name: &str| {
+            t.lines()
+                .find(|l| l.starts_with(&format!("| {name} |")))
+                .unwrap()
+                .to_string()
+        };
+        let a = line("ablation");
+        assert!(a.contains("-2.00 ± ") && a.contains(" worse"), "{a}");
+        // Equal CD on every scene: a zero difference, no verdict.
+        assert!(a.contains("+0.000 ± 0.000 |"), "{a}");
+        let n = line("noisy");
+        assert!(!n.contains("worse") && !n.contains("better"), "{n}");
+        assert!(line("short").contains("not paired: 2 scenes vs the reference's 4"));
+        assert!(!t.contains("| full |"));
+        // The per-graph intervals of the same numbers overlap (why the paired table exists).
+        let f1 = |v: &[[Option<f64>; N]]| v.iter().map(|r| r[1].unwrap()).collect::<Vec<_>>();
+        let hf = ci95_half_width(&f1(&full)).unwrap();
+        assert!(76.25 - hf < 74.25, "full 76.25 ± {hf} vs ablation 74.25");
     }
 }
