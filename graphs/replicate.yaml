@@ -1,31 +1,26 @@
 # The full ReplicateAnyScene method (paper Section 3): casual video in, compositional scene out.
 # Every model-backed node takes its backend from the config (configs/*.yaml), so swapping a
-# foundation model never touches this file. Ablations (graphs/ablations/) differ only in params
-# and wiring.
+# foundation model never touches this file. Ablations (graphs/ablations/) are rewirings of it:
+# they remove nodes, replace them by another node type, or wire a port to another source.
 version: 1
 description: ReplicateAnyScene, full method (discovery, deduplication, optimal view, alignment, refinement)
 inputs: { video: Path }
 params:
   keyframes: 20          # N_k, space-aware sampling
-  discovery: progressive # progressive | single_frame | global
-  dedup: true            # spatial-guided deduplication
-  view: surface_area     # surface_area | pixel_area
   iterations: 5          # K
   radius: 3              # r
-  refine: true           # relation rules
-  refine_axes: true      # rules align canonical axes (false: scene-graph-only placement)
 nodes:
   frames:     { type: io.load_frames, inputs: { source: $video } }
   geometry:   { type: geometry.estimate, inputs: { frames: frames.frames } }
   keyframes:  { type: frames.space_aware_sample, inputs: { geometry: geometry.geometry }, params: { k: $keyframes } }
-  categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices }, params: { mode: $discovery } }
+  categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices } }
   tracks:     { type: segment.track, inputs: { frames: frames.frames, categories: categories.categories } }
-  instances:  { type: dedup.spatial, inputs: { tracks: tracks.tracks, geometry: geometry.geometry }, params: { enabled: $dedup, tau_scale: 3.0, overlap: 0.5 } }
+  instances:  { type: dedup.spatial, inputs: { tracks: tracks.tracks, geometry: geometry.geometry }, params: { tau_scale: 3.0, overlap: 0.5 } }
   objects:
     map: instances.instances
     as: instance
     nodes:
-      view:  { type: view.select, inputs: { instance: $instance, geometry: geometry.geometry }, params: { criterion: $view } }
+      view:  { type: view.select, inputs: { instance: $instance, geometry: geometry.geometry } }
       asset: { type: asset.generate, inputs: { frames: frames.frames, geometry: geometry.geometry, view: view.view } }
       # Stage 4: views V = k*±r; T0 rendered and scored; then K iterations of
       # render T(i-1) → match real vs rendered → lift both sides → robust Umeyama → render → IoU,
@@ -45,11 +40,13 @@ nodes:
           render: { type: render.views, inputs: { asset: asset.asset, pose: solve.pose, views: views.views } }
           score:  { type: score.mask_iou, inputs: { renders: render.renders, views: views.views } }
         next: { pose: solve.pose, renders: render.renders, iou: score.iou }
-      pose:    { type: align.object, inputs: { asset: asset.asset, view: view.view, pose: align.pose, iou_history: align.iou_history } }
+      pose:    { type: align.object, inputs: { asset: asset.asset, view: view.view, pose: align.pose, iou_history: align.iou_history, pose_history: align.pose_history } }
     outputs: { object: pose.object }
   room:       { type: refine.room_frame, inputs: { geometry: geometry.geometry } }
   relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: instances.instances, frames: frames.frames } }
-  scene:      { type: refine.apply_rules, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry, frames: frames.frames }, params: { enabled: $refine, align_axes: $refine_axes } }
+  # Stage 5: the scene assembled in the room frame, then the relation rules (Scene -> Scene).
+  layout:     { type: scene.assemble, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry } }
+  scene:      { type: refine.apply_rules, inputs: { scene: layout.scene } }
   export:     { type: export.scene, inputs: { scene: scene.scene } }
   sim:        { type: export.sim, inputs: { scene: scene.scene, files: export.files } }   # sim/: MJCF, USD, URDF; adds physics to scene.json
 outputs: { files: sim.files, categories: categories.categories, relations: relations.relations }

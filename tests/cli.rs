@@ -262,13 +262,27 @@ fn stage_four_is_a_visible_scope_and_ablations_diff_node_by_node() {
         .stdout,
     )
     .unwrap();
-    assert!(
-        diff.contains("~ objects/align/solve (replaced)")
-            && diff.contains("type: solve.umeyama -> solve.icp")
-            && diff.contains("- objects/align/match [match.correspondences]"),
-        "{diff}"
-    );
-    assert!(!diff.contains("objects/view"), "{diff}");
+    // The ablation is one node replaced, and nothing else: the node lines of the diff (those
+    // not indented under a node) are that one line.
+    let changed: Vec<&str> = diff.lines().filter(|l| !l.starts_with(' ')).collect();
+    assert_eq!(changed, ["~ objects/align/solve (replaced)"], "{diff}");
+    assert!(diff.contains("type: solve.umeyama -> solve.icp"), "{diff}");
+    // The matcher and the lifting it bypassed stay in the graph, shown as not run.
+    let text = String::from_utf8(
+        ok(ras()
+            .args(["graph", "show"])
+            .arg(root().join("graphs/ablations/icp-align.yaml"))
+            .output()
+            .unwrap())
+        .stdout,
+    )
+    .unwrap();
+    for n in ["match", "lift"] {
+        assert!(
+            text.contains(&format!("({n} is unused: ")),
+            "{n} is not shown as unused: {text}"
+        );
+    }
 }
 
 /// Builds the sample plugin in a target folder of its own (so it never waits for the lock of

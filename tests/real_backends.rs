@@ -121,7 +121,8 @@ fn the_full_graph_runs_on_real_backends_swapped_in_by_config() {
                 n["status"], "cached",
                 "a degraded result was a cache hit: {n}"
             );
-        } else if n["type"] != "refine.apply_rules"
+        } else if n["type"] != "scene.assemble"
+            && n["type"] != "refine.apply_rules"
             && n["type"] != "export.scene"
             && n["type"] != "export.sim"
         {

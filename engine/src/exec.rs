@@ -14,7 +14,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use futures::future::{BoxFuture, FutureExt, Shared};
@@ -36,20 +36,35 @@ use crate::CACHE_SCHEMA_VERSION;
 mod iterate;
 use iterate::{run_iterate, IterSpec};
 
-/// A value together with its content hash (computed once, reused by every consumer's key).
+/// A value together with its content hash, computed once, on first use, and reused by every
+/// consumer's key. Lazily: inside an iteration body nothing is cached, so the renders and
+/// views passed from node to node every iteration are never encoded or hashed unless a key
+/// outside the body reads them.
 #[derive(Clone, Debug)]
 pub struct Resolved {
     pub value: Arc<Value>,
-    pub hash: Digest,
+    hash: Arc<OnceLock<Digest>>,
 }
 
 impl Resolved {
     pub fn new(value: Value) -> Resolved {
-        let hash = hash_value(&value);
         Resolved {
             value: Arc::new(value),
-            hash,
+            hash: Arc::default(),
         }
+    }
+
+    /// A value whose hash is already known (it was just encoded for the cache, or read from it).
+    pub fn with_hash(value: Value, hash: Digest) -> Resolved {
+        Resolved {
+            value: Arc::new(value),
+            hash: Arc::new(OnceLock::from(hash)),
+        }
+    }
+
+    /// The content hash: the hash of the value's wire bytes.
+    pub fn hash(&self) -> Digest {
+        *self.hash.get_or_init(|| hash_value(&self.value))
     }
 
     /// A graph input. A `Path` is known to the cache by its content digest alone: its location
@@ -57,12 +72,12 @@ impl Resolved {
     /// path (another machine's mount, a copied folder) gives the same keys everywhere below.
     pub fn graph_input(value: Value) -> Resolved {
         match (&value.ty, path_digest(&value)) {
-            (PortType::Path, Some(digest)) => Resolved {
-                hash: KeyBuilder::new()
+            (PortType::Path, Some(digest)) => {
+                let hash = KeyBuilder::new()
                     .field("path-content", digest.to_hex().as_bytes())
-                    .finish(),
-                value: Arc::new(value),
-            },
+                    .finish();
+                Resolved::with_hash(value, hash)
+            }
             _ => Resolved::new(value),
         }
     }
@@ -515,19 +530,24 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let start = Instant::now();
     let manifest = task.reg.manifest().clone();
-    let mut key = KeyBuilder::new();
-    key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes());
-    let backend = static_key(&inner, &task.type_name, &task.reg, &task.params, &mut key);
-    for (port, r) in &values {
-        key.field("input", port.as_bytes()).field("hash", &r.hash.0);
-    }
-    let key = key.finish();
-    let span = tracing::info_span!("node", node = %task.path, object = task.object.as_deref().unwrap_or("-"), ty = %task.type_name);
     let cache = if task.cache {
         inner.cache.clone()
     } else {
         None
     };
+    let mut key = KeyBuilder::new();
+    key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes());
+    let backend = static_key(&inner, &task.type_name, &task.reg, &task.params, &mut key);
+    // The inputs' hashes only matter to a key that is looked up: an uncached node (inside an
+    // iteration body) hashes nothing.
+    if cache.is_some() {
+        for (port, r) in &values {
+            key.field("input", port.as_bytes())
+                .field("hash", &r.hash().0);
+        }
+    }
+    let key = key.finish();
+    let span = tracing::info_span!("node", node = %task.path, object = task.object.as_deref().unwrap_or("-"), ty = %task.type_name);
     if let Some(c) = &cache {
         if let Some(hit) = load_hit(c, &key, &task) {
             let _e = span.enter();
@@ -645,25 +665,21 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let mut stored_all = true;
     for (port, v) in out.values {
+        let Some(c) = &cache else {
+            resolved.insert(port, Resolved::new(v));
+            continue;
+        };
         let bytes = v.encode();
         let hash = hash_bytes(&bytes);
-        if let Some(c) = &cache {
-            if let Err(e) = c.put_encoded(&hash, &bytes) {
-                stored_all = false;
-                tracing::warn!(
-                    "could not store output `{port}` of `{}` in the cache: {e}",
-                    task.path
-                );
-            }
+        if let Err(e) = c.put_encoded(&hash, &bytes) {
+            stored_all = false;
+            tracing::warn!(
+                "could not store output `{port}` of `{}` in the cache: {e}",
+                task.path
+            );
         }
         entry.outputs.insert(port.clone(), hash.to_hex());
-        resolved.insert(
-            port,
-            Resolved {
-                value: Arc::new(v),
-                hash,
-            },
-        );
+        resolved.insert(port, Resolved::with_hash(v, hash));
     }
     // The action goes in last: an entry exists only once every object it names does. A
     // degraded result gets no entry, so the next run computes it again; nor does a result whose
@@ -754,13 +770,7 @@ fn load_entry(
         let hash = Digest::from_hex(entry.outputs.get(port)?)?;
         match cache.get_value(&hash) {
             Ok(Some(v)) if &v.ty == ty => {
-                out.insert(
-                    port.clone(),
-                    Resolved {
-                        value: Arc::new(v),
-                        hash,
-                    },
-                );
+                out.insert(port.clone(), Resolved::with_hash(v, hash));
             }
             Ok(_) => return None,
             Err(e) => {

@@ -336,6 +336,42 @@ outputs: { x: loop.x, h: loop.x_history }
 }
 
 #[test]
+fn body_nodes_that_neither_next_nor_stop_reads_are_not_run() {
+    // `unused` (and `feeds_unused`, which only it reads) are what an overlay leaves behind when
+    // it replaces a node by one that reads other inputs: they stay in the graph, unread.
+    let src = "version: 1
+nodes:
+  zero: { type: t.const, params: { value: 0 } }
+  loop:
+    iterate: { times: 3 }
+    state: { x: zero.out }
+    nodes:
+      feeds_unused: { type: t.add, inputs: { a: $x }, params: { k: 100 } }
+      unused: { type: t.add, inputs: { a: feeds_unused.out } }
+      inc: { type: t.const, params: { value: 7 } }
+    next: { x: inc.out }
+outputs: { x: loop.x }
+";
+    let (r, c) = run(src, None);
+    assert_eq!(r.report.status, RunStatus::Ok);
+    assert_eq!(num(&r, "x"), 7.0);
+    assert_eq!(c.add.load(Ordering::SeqCst), 0, "an unread node ran");
+    assert!(
+        r.report.nodes.iter().all(|n| !n.id.contains("unused")),
+        "{:?}",
+        r.report.nodes.iter().map(|n| &n.id).collect::<Vec<_>>()
+    );
+    let shown = plan(src, &Arc::default()).unwrap().to_text();
+    for n in ["feeds_unused", "unused"] {
+        assert!(
+            shown.contains(&format!("({n} is unused: ")),
+            "{n} not marked: {shown}"
+        );
+    }
+    assert!(!shown.contains("(inc is unused"), "{shown}");
+}
+
+#[test]
 fn the_scope_is_cached_as_a_whole_and_inner_iterations_are_not() {
     let dir = tempfile::tempdir().unwrap();
     let (r1, c1) = run(COUNT, Some(dir.path()));

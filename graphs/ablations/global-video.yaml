@@ -1,5 +1,7 @@
-# Ablation `global-video`: the full method with the discovery node's strategy set to one global query (a node param, not yet a separate node type).
+# Ablation `global-video` (paper Stage 1): all keyframes in one VLM query, by the node type
+# `discovery.global` in place of progressive discovery.
 version: 1
 extends: ../replicate.yaml
 description: "Stage 1 ablation: all keyframes in one VLM query"
-params: { discovery: global }
+replace:
+  categories: { type: discovery.global, inputs: { frames: frames.frames, keyframes: keyframes.indices } }

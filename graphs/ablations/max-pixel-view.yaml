@@ -1,5 +1,7 @@
-# Ablation `max-pixel-view`: the full method with the view criterion set to pixel area (a node param, not yet a separate node type).
+# Ablation `max-pixel-view` (paper Stage 3): the view with the largest mask, by the node type
+# `view.max_pixels` in place of the lifted-surface-area criterion.
 version: 1
 extends: ../replicate.yaml
 description: "Stage 3 ablation: the view with the largest mask instead of the largest lifted surface"
-params: { view: pixel_area }
+replace:
+  objects/view: { type: view.max_pixels, inputs: { instance: $instance, geometry: geometry.geometry } }

@@ -1,5 +1,9 @@
-# Ablation `no-refine`: the full method with the relation rules off (a node param until scene assembly is its own node).
+# Ablation `no-refine` (paper Stage 5): no relation rules. The rule refiner is removed and the
+# exports read the assembled scene (objects in the room frame, the scene graph resolved).
 version: 1
 extends: ../replicate.yaml
 description: "Stage 5 ablation: no relation rules"
-params: { refine: false }
+remove: [scene]
+rewire:
+  export.scene: layout.scene
+  sim.scene: layout.scene

@@ -1,5 +1,7 @@
-# Ablation `single-frame-merge`: the full method with the discovery node's strategy set to per-frame queries merged (a node param, not yet a separate node type).
+# Ablation `single-frame-merge` (paper Stage 1): each keyframe queried independently and the
+# answers unioned, by the node type `discovery.single_frame` in place of progressive discovery.
 version: 1
 extends: ../replicate.yaml
 description: "Stage 1 ablation: query each keyframe independently and union the answers"
-params: { discovery: single_frame }
+replace:
+  categories: { type: discovery.single_frame, inputs: { frames: frames.frames, keyframes: keyframes.indices } }

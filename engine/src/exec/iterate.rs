@@ -90,6 +90,8 @@ pub(super) async fn run_iterate(
             }
         }
     }
+    // Only what the next state and `stop` read runs (and enters the key).
+    let scope = &scope.live_iterate_body(next, stop.as_ref());
     let start = Instant::now();
     // The key: structure and static keys of the body, initial state, everything read from
     // outside the body (awaited here; the body would wait for it anyway).
@@ -105,19 +107,18 @@ pub(super) async fn run_iterate(
                 "iterate",
                 spec.path.rsplit('/').next().unwrap_or("").as_bytes(),
             );
-        scope_key(&inner, &spec.node, &mut key);
+        iterate_key(&inner, &spec.node, scope, &mut key);
         for (name, r) in &initial {
-            key.field("state", name.as_bytes()).field("hash", &r.hash.0);
+            key.field("state", name.as_bytes())
+                .field("hash", &r.hash().0);
         }
         let mut ext = Vec::new();
-        if let Some(body) = spec.node.kind.body() {
-            external_refs(body, 0, &mut ext, &mut HashSet::new());
-        }
+        external_refs(scope, 0, &mut ext, &mut HashSet::new());
         for r in &ext {
             match source_of(r, &env, &inputs).get().await {
                 Ok(v) => {
                     key.field("reads", format!("{r:?}").as_bytes())
-                        .field("hash", &v.hash.0);
+                        .field("hash", &v.hash().0);
                 }
                 Err(upstream) => {
                     record(
@@ -269,6 +270,8 @@ fn store(
     for (port, r) in out {
         let bytes = r.value.encode();
         let hash = hash_bytes(&bytes);
+        // Downstream keys read this hash: it is known now.
+        let _ = r.hash.set(hash);
         if let Err(e) = cache.put_encoded(&hash, &bytes) {
             tracing::warn!("could not store output `{port}` of `{path}` in the cache: {e}");
             return;
@@ -282,10 +285,18 @@ fn store(
 
 /// The structure of a scope node and the static key of every task inside it, recursively.
 fn scope_key(inner: &Inner, node: &PlanNode, key: &mut KeyBuilder) {
-    key.field("node", node.path.as_bytes());
-    for (p, r) in &node.inputs {
-        key.field("in", format!("{p}={r:?}").as_bytes());
+    if let PlanKind::Iterate {
+        next, stop, scope, ..
+    } = &node.kind
+    {
+        return iterate_key(
+            inner,
+            node,
+            &scope.live_iterate_body(next, stop.as_ref()),
+            key,
+        );
     }
+    node_header(node, key);
     match &node.kind {
         PlanKind::Task {
             type_name,
@@ -308,29 +319,45 @@ fn scope_key(inner: &Inner, node: &PlanNode, key: &mut KeyBuilder) {
             }
             body_key(inner, scope, key);
         }
-        PlanKind::Iterate {
-            times,
-            keep,
-            stop,
-            index_name,
-            state,
-            next,
-            scope,
-            cache_iterations,
-        } => {
-            key.field("times", &(*times as u64).to_le_bytes())
-                .field("keep", keep.to_string().as_bytes())
-                .field("stop", format!("{stop:?}").as_bytes())
-                .field("index", format!("{index_name:?}").as_bytes())
-                .field("cache_iterations", &[*cache_iterations as u8]);
-            for (s, t) in state {
-                key.field("state", format!("{s}:{t}").as_bytes());
-            }
-            for (s, r) in next {
-                key.field("next", format!("{s}={r:?}").as_bytes());
-            }
-            body_key(inner, scope, key);
-        }
+        PlanKind::Iterate { .. } => unreachable!("iterate nodes are keyed above"),
+    }
+}
+
+/// An iterate node's header (its path, initial-state wiring and loop settings) and the key of
+/// its live body.
+fn iterate_key(inner: &Inner, node: &PlanNode, live: &Scope, key: &mut KeyBuilder) {
+    let PlanKind::Iterate {
+        times,
+        keep,
+        stop,
+        index_name,
+        state,
+        next,
+        cache_iterations,
+        ..
+    } = &node.kind
+    else {
+        return scope_key(inner, node, key);
+    };
+    node_header(node, key);
+    key.field("times", &(*times as u64).to_le_bytes())
+        .field("keep", keep.to_string().as_bytes())
+        .field("stop", format!("{stop:?}").as_bytes())
+        .field("index", format!("{index_name:?}").as_bytes())
+        .field("cache_iterations", &[*cache_iterations as u8]);
+    for (s, t) in state {
+        key.field("state", format!("{s}:{t}").as_bytes());
+    }
+    for (s, r) in next {
+        key.field("next", format!("{s}={r:?}").as_bytes());
+    }
+    body_key(inner, live, key);
+}
+
+fn node_header(node: &PlanNode, key: &mut KeyBuilder) {
+    key.field("node", node.path.as_bytes());
+    for (p, r) in &node.inputs {
+        key.field("in", format!("{p}={r:?}").as_bytes());
     }
 }
 

@@ -1,6 +1,6 @@
 //! A validated graph, ready to run.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::path::PathBuf;
 
 use ras_plugin_api::PortType;
@@ -117,6 +117,80 @@ impl PlanKind {
         match self {
             PlanKind::Task { .. } => None,
             PlanKind::Map { scope, .. } | PlanKind::Iterate { scope, .. } => Some(scope),
+        }
+    }
+}
+
+impl Scope {
+    /// The nodes of this body that `roots` (references from the body's own level, `up` 0) need,
+    /// directly or through other nodes of the body, nested scopes included.
+    pub fn needed_by<'a>(&self, roots: impl IntoIterator<Item = &'a Ref>) -> HashSet<String> {
+        let mut needed = HashSet::new();
+        let mut todo: Vec<String> = roots
+            .into_iter()
+            .filter_map(|r| match r {
+                Ref::Node { up: 0, node, .. } => Some(node.clone()),
+                _ => None,
+            })
+            .collect();
+        while let Some(id) = todo.pop() {
+            if !needed.insert(id.clone()) {
+                continue;
+            }
+            if let Some(n) = self.nodes.iter().find(|n| n.id == id) {
+                refs_to_level(n, 0, &mut todo);
+            }
+        }
+        needed
+    }
+
+    /// The body of an `iterate` scope with only the nodes its `next` state and `stop` read:
+    /// an iteration's only results are those, so a node a rewiring bypassed (the matcher when
+    /// `solve.icp` replaces `solve.umeyama`) is neither run nor part of the scope's cache key.
+    pub fn live_iterate_body(&self, next: &[(String, Ref)], stop: Option<&Ref>) -> Scope {
+        let needed = self.needed_by(next.iter().map(|(_, r)| r).chain(stop));
+        Scope {
+            nodes: self
+                .nodes
+                .iter()
+                .filter(|n| needed.contains(&n.id))
+                .cloned()
+                .collect(),
+        }
+    }
+}
+
+/// Ids of the nodes at `level` scopes above `n`'s own (0 = its scope) that `n` reads, nested
+/// scopes included.
+fn refs_to_level(n: &PlanNode, level: usize, out: &mut Vec<String>) {
+    for (_, r) in &n.inputs {
+        if let Ref::Node { up, node, .. } = r {
+            if *up == level {
+                out.push(node.clone());
+            }
+        }
+    }
+    match &n.kind {
+        PlanKind::Task { .. } => {}
+        // A map's `over` is among its inputs; its gathers name nodes of its own body.
+        PlanKind::Map { scope, .. } => {
+            for m in &scope.nodes {
+                refs_to_level(m, level + 1, out);
+            }
+        }
+        PlanKind::Iterate {
+            next, stop, scope, ..
+        } => {
+            for r in next.iter().map(|(_, r)| r).chain(stop) {
+                if let Ref::Node { up, node, .. } = r {
+                    if *up == level + 1 {
+                        out.push(node.clone());
+                    }
+                }
+            }
+            for m in &scope.nodes {
+                refs_to_level(m, level + 1, out);
+            }
         }
     }
 }
@@ -339,10 +413,18 @@ fn text_scope(s: &Scope, depth: usize, out: &mut String) {
                 keep,
                 scope,
                 next,
+                stop,
                 ..
             } => {
                 out.push_str(&format!("{pad}{} [iterate x{times}, keep {keep}]\n", n.id));
                 text_scope(scope, depth + 1, out);
+                let live = scope.needed_by(next.iter().map(|(_, r)| r).chain(stop.as_ref()));
+                for m in scope.nodes.iter().filter(|m| !live.contains(&m.id)) {
+                    out.push_str(&format!(
+                        "{pad}    ({} is unused: neither the next state nor stop reads it, so it is not run)\n",
+                        m.id
+                    ));
+                }
                 for (s, r) in next {
                     out.push_str(&format!("{pad}    next ${s} <- {}\n", ref_text(r)));
                 }

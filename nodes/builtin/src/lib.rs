@@ -4,12 +4,15 @@
 //! | --- | --- |
 //! | input | `io.load_frames` |
 //! | geometry | `geometry.estimate`, `frames.space_aware_sample` |
-//! | 1 discovery | `discovery.progressive` |
-//! | 2 deduplication | `segment.track`, `dedup.spatial` |
-//! | 3 generation | `view.select`, `asset.generate` |
+//! | 1 discovery | `discovery.progressive` (ablations: `discovery.single_frame`, `discovery.global`) |
+//! | 2 deduplication | `segment.track`, `dedup.spatial` (ablation: `dedup.none`) |
+//! | 3 generation | `view.select` (ablation: `view.max_pixels`), `asset.generate` |
 //! | 4 alignment | `align.views`, `asset.initial_pose`, `render.views`, `match.correspondences`, `geometry.lift`, `solve.umeyama`, `solve.icp`, `score.mask_iou`, `align.object` (and the coarse `align.render_match_optimize`) |
-//! | 5 refinement | `refine.room_frame`, `refine.infer_relations`, `refine.apply_rules` |
+//! | 5 refinement | `refine.room_frame`, `refine.infer_relations`, `scene.assemble`, `refine.apply_rules` (ablation: `refine.scene_graph`) |
 //! | export | `export.scene`, `export.sim` |
+//!
+//! An ablation is a rewiring: it wires another node type in, or removes one, never flips a switch
+//! inside a node (`graphs/ablations/`).
 //!
 //! `debug.*` nodes are small arithmetic and control nodes used to test and benchmark the engine
 //! (cache behaviour, concurrency, failure handling); they are documented and stable so that users
@@ -38,6 +41,7 @@ pub mod io;
 pub mod matching;
 pub mod refine;
 pub mod render;
+pub mod scene;
 pub mod score;
 pub mod segment;
 pub mod solve;
@@ -55,9 +59,13 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     reg.builtin(geometry::estimate::Estimate::new(b()), id);
     reg.builtin(geometry::space_aware_sample::SpaceAwareSample::new(), id);
     reg.builtin(discovery::progressive::Progressive::new(b()), id);
+    reg.builtin(discovery::single_frame::SingleFrame::new(b()), id);
+    reg.builtin(discovery::global::Global::new(b()), id);
     reg.builtin(segment::track::Track::new(b()), id);
     reg.builtin(dedup::spatial::Spatial::new(), id);
+    reg.builtin(dedup::none::NoDedup::new(), id);
     reg.builtin(view::select::Select::new(), id);
+    reg.builtin(view::max_pixels::MaxPixels::new(), id);
     reg.builtin(asset::generate::Generate::new(b()), id);
     reg.builtin(
         align::render_match_optimize::RenderMatchOptimize::new(b()),
@@ -75,7 +83,9 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     reg.builtin(refine::room_frame::RoomFrame::new(), id);
     reg.builtin(refine::infer_relations::InferRelations::new(b()), id);
     reg.builtin(refine::materials::QueryMaterials::new(b()), id);
+    reg.builtin(scene::assemble::Assemble::new(), id);
     reg.builtin(refine::apply_rules::ApplyRules::new(), id);
+    reg.builtin(refine::scene_graph::SceneGraphOnly::new(), id);
     reg.builtin(export::scene::ExportScene::new(), id);
     reg.builtin(export::sim::ExportSim::new(), id);
 }

@@ -13,14 +13,15 @@ pub struct AssembleObject(NodeManifest);
 impl AssembleObject {
     pub fn new() -> Self {
         AssembleObject(
-            NodeManifest::new("align.object", "1", "The aligned object: the asset at its kept pose, with the IoU of every iterate.")
+            NodeManifest::new("align.object", "2", "The aligned object: the asset at its kept pose, with the IoU of every iterate.")
                 .input("asset", PortType::Asset, "mesh and T0")
                 .input("view", PortType::View, "the optimal view k*")
                 .input("pose", PortType::Sim3, "the kept pose")
                 .optional_input("iou_history", PortType::list_of(PortType::Scalar), "mean mask IoU of every iterate, T0 first")
                 .optional_input("iou", PortType::Scalar, "the pose's mean mask IoU, when there was no iteration (no alignment)")
+                .optional_input("pose_history", PortType::list_of(PortType::Sim3), "every iterate's pose, T0 first: the solver that wrote them names the alignment")
                 .output("object", PortType::Object, "the aligned object")
-                .param("label", ParamKind::Enum { choices: vec!["visual".into(), "icp".into(), "none".into()] }, Some(serde_json::json!("visual")), "how the pose was found, as scene.json reports it; a label, it changes nothing else"),
+                .param("label", ParamKind::Enum { choices: vec!["visual".into(), "icp".into(), "none".into()] }, Some(serde_json::json!("visual")), "how the pose was found, as scene.json reports it, when no iterate's pose names its solver (no iteration, or the solver stopped at once); a label, it changes nothing else"),
         )
     }
 }
@@ -67,7 +68,13 @@ impl Node for AssembleObject {
             pose,
             view_frame: view.frame,
             iou_history: ious,
-            alignment: ctx.params.str("label")?.to_string(),
+            alignment: match inputs
+                .get_opt("pose_history")
+                .and_then(|h| h.items.iter().find_map(Pose::solver_of))
+            {
+                Some(solver) => solver.to_string(),
+                None => ctx.params.str("label")?.to_string(),
+            },
         };
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }

@@ -29,12 +29,15 @@ fn encode_split<T: Serialize>(
     v
 }
 
-/// The skeleton and the bulk blobs of a value written by [`encode_split`], `count` of them.
+/// The skeleton and the bulk blobs of a value written by [`encode_split`], `count` of them,
+/// copying only the blobs `want` picks by index (the others come back empty): a node that reads
+/// the masks of seven views need not copy their images and depth.
 fn decode_split<T: DeserializeOwned>(
     v: &Value,
     ty: PortType,
     port: &str,
     count: impl Fn(&T) -> usize,
+    want: impl Fn(usize) -> bool,
 ) -> Result<(T, Vec<Vec<u8>>), NodeError> {
     if v.ty != ty {
         return Err(NodeError::input(
@@ -54,8 +57,48 @@ fn decode_split<T: DeserializeOwned>(
     }
     Ok((
         skeleton,
-        v.blobs[1..].iter().map(|b| b.as_ref().to_vec()).collect(),
+        v.blobs[1..]
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                if want(i) {
+                    b.as_ref().to_vec()
+                } else {
+                    Vec::new()
+                }
+            })
+            .collect(),
     ))
+}
+
+/// Which bulk arrays of each view a partial decode copies ([`AlignViews::from_value_parts`],
+/// [`Renders::from_value_parts`]); the rest is left empty (`data` of length 0). Cameras, sizes
+/// and every scalar always come.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Parts {
+    /// The real image (`AlignViews`) or the rendered colour (`Renders`).
+    pub image: bool,
+    pub depth: bool,
+    pub mask: bool,
+}
+
+impl Parts {
+    pub const ALL: Parts = Parts {
+        image: true,
+        depth: true,
+        mask: true,
+    };
+
+    /// Whether bulk blob `i` of a per-view (image, depth, mask) layout after `lead` leading
+    /// blobs is wanted (the leading ones always are).
+    fn wants(self, lead: usize, i: usize) -> bool {
+        i < lead
+            || match (i - lead) % 3 {
+                0 => self.image,
+                1 => self.depth,
+                _ => self.mask,
+            }
+    }
 }
 
 fn floats(b: Vec<u8>, port: &str) -> Result<Vec<f32>, NodeError> {
@@ -112,8 +155,20 @@ impl PortData for AlignViews {
     }
 
     fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
-        let (mut out, bulk) =
-            decode_split::<AlignViews>(v, Self::TYPE, port, |s| 1 + 3 * s.views.len())?;
+        Self::from_value_parts(v, port, Parts::ALL)
+    }
+}
+
+impl AlignViews {
+    /// The views with only `parts` of their bulk arrays (the object mask always comes).
+    pub fn from_value_parts(v: &Value, port: &str, parts: Parts) -> Result<Self, NodeError> {
+        let (mut out, bulk) = decode_split::<AlignViews>(
+            v,
+            Self::TYPE,
+            port,
+            |s| 1 + 3 * s.views.len(),
+            |i| parts.wants(1, i),
+        )?;
         let mut bulk = bulk.into_iter();
         out.object_mask.data = bulk.next().unwrap_or_default();
         for view in &mut out.views {
@@ -161,7 +216,20 @@ impl PortData for Renders {
     }
 
     fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
-        let (mut out, bulk) = decode_split::<Renders>(v, Self::TYPE, port, |s| 3 * s.views.len())?;
+        Self::from_value_parts(v, port, Parts::ALL)
+    }
+}
+
+impl Renders {
+    /// The renders with only `parts` of their bulk arrays.
+    pub fn from_value_parts(v: &Value, port: &str, parts: Parts) -> Result<Self, NodeError> {
+        let (mut out, bulk) = decode_split::<Renders>(
+            v,
+            Self::TYPE,
+            port,
+            |s| 3 * s.views.len(),
+            |i| parts.wants(0, i),
+        )?;
         let mut bulk = bulk.into_iter();
         for view in &mut out.views {
             view.rgb.data = bulk.next().unwrap_or_default();
@@ -226,6 +294,22 @@ impl PortData for Pose {
     const TYPE: PortType = PortType::Sim3;
     fn summary(&self) -> serde_json::Value {
         serde_json::json!({ "scale": self.0.scale })
+    }
+}
+
+impl Pose {
+    /// The pose as a value that names the solver that found it (`visual`, `icp`), so that the
+    /// object assembled from the kept iterate reports its alignment without a graph switch
+    /// saying which solver the scope holds.
+    pub fn solved_by(self, solver: &str) -> Value {
+        let mut v = self.to_value();
+        v.meta["solver"] = serde_json::Value::from(solver);
+        v
+    }
+
+    /// The solver a pose value names, if a solver wrote it.
+    pub fn solver_of(v: &Value) -> Option<&str> {
+        v.meta.get("solver").and_then(|s| s.as_str())
     }
 }
 
@@ -324,5 +408,29 @@ mod tests {
         let mut short = v.clone();
         short.blobs.pop();
         assert!(Renders::from_value(&short, "renders").is_err());
+        // A partial decode copies exactly the parts asked for.
+        let masks = Parts {
+            mask: true,
+            ..Parts::default()
+        };
+        let part = Renders::from_value_parts(&v, "renders", masks).unwrap();
+        for (a, b) in part.views.iter().zip(&renders.views) {
+            assert_eq!(a.mask, b.mask);
+            assert!(a.rgb.data.is_empty() && a.depth.data.is_empty());
+            assert_eq!((a.depth.width, a.depth.height), (5, 4));
+        }
+        let v = views.to_value();
+        let depth_only = Parts {
+            depth: true,
+            ..Parts::default()
+        };
+        let part = AlignViews::from_value_parts(&v, "views", depth_only).unwrap();
+        assert_eq!(part.object_mask, views.object_mask);
+        assert_eq!(part.mesh_diagonal, views.mesh_diagonal);
+        for (a, b) in part.views.iter().zip(&views.views) {
+            assert_eq!(a.depth, b.depth);
+            assert_eq!(a.camera.intrinsics, b.camera.intrinsics);
+            assert!(a.image.data.is_empty() && a.mask.data.is_empty());
+        }
     }
 }

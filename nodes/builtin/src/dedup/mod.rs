@@ -1,2 +1,3 @@
-//! Stage 2, second half: spatial-guided deduplication.
+//! Stage 2, second half: spatial-guided deduplication (`spatial`), and its ablation `none`.
+pub mod none;
 pub mod spatial;

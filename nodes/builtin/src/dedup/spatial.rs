@@ -2,8 +2,8 @@
 //!
 //! Each track's masks are lifted to world points with the geometry's depth and cameras; then
 //! [`ras_geometry::dedup::deduplicate`] applies the paper's rule (r_i, tau_i = 3 r_i, overlap in
-//! either direction > 0.5, same category only, union-find). `enabled: false` is the
-//! no-deduplication ablation: every track is its own instance.
+//! either direction > 0.5, same category only, union-find). The no-deduplication ablation is
+//! `dedup.none`, wired in instead of this node.
 
 use nalgebra::Point3;
 use ras_engine::{
@@ -29,12 +29,6 @@ impl Spatial {
                 "instances",
                 PortType::list_of(PortType::Instance),
                 "deduplicated instances",
-            )
-            .param(
-                "enabled",
-                ParamKind::Bool,
-                Some(serde_json::json!(true)),
-                "false = no-deduplication ablation",
             )
             .param(
                 "tau_scale",
@@ -83,7 +77,11 @@ impl Default for Spatial {
 }
 
 /// World points of a track's observations (frames without geometry contribute nothing).
-fn lift(track: &crate::data::Track, g: &Geometry, max_points: usize) -> Vec<Point3<f32>> {
+pub(super) fn lift(
+    track: &crate::data::Track,
+    g: &Geometry,
+    max_points: usize,
+) -> Vec<Point3<f32>> {
     let total: usize = track.observations.iter().map(|o| o.mask.area()).sum();
     let step = (total / max_points.max(1)).max(1);
     let mut out = Vec::new();
@@ -125,53 +123,61 @@ impl Node for Spatial {
                 points: lift(t, &g, max_points),
             })
             .collect();
-        let ids: Vec<usize> = if ctx.params.bool("enabled")? {
-            let params = DedupParams {
-                tau_scale: ctx.params.f64("tau_scale")?,
-                overlap: ctx.params.f64("overlap")?,
-                ..DedupParams::default()
-            };
-            deduplicate(&fragments, &params)
-                .map_err(|e| NodeError::failed(format!("deduplication: {e}")))?
-                .instance_ids
-        } else {
-            (0..fragments.len()).collect()
+        let params = DedupParams {
+            tau_scale: ctx.params.f64("tau_scale")?,
+            overlap: ctx.params.f64("overlap")?,
+            ..DedupParams::default()
         };
-        let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
-        let mut instances: Vec<Instance> = (0..n)
-            .map(|i| Instance {
-                id: i + 1,
-                label: String::new(),
-                track_ids: vec![],
-                observations: vec![],
-                points: vec![],
-            })
-            .collect();
-        for (k, (t, frag)) in kept.iter().zip(&fragments).enumerate() {
-            let inst = &mut instances[ids[k]];
-            inst.label = t.label.clone();
-            inst.track_ids.push(t.id);
-            inst.observations.extend(t.observations.iter().cloned());
-            inst.points
-                .extend(frag.points.iter().map(|p| [p.x, p.y, p.z]));
-        }
-        for inst in &mut instances {
-            inst.observations.sort_by_key(|o| o.frame);
-            // Two fragments of one object may both see a frame: keep the larger mask.
-            inst.observations.dedup_by(|b, a| {
-                if a.frame == b.frame {
-                    if b.mask.area() > a.mask.area() {
-                        std::mem::swap(a, b);
-                    }
-                    true
-                } else {
-                    false
-                }
-            });
-            let step = (inst.points.len() / max_points).max(1);
-            inst.points = inst.points.iter().step_by(step).copied().collect();
-        }
-        instances.retain(|i| !i.observations.is_empty());
+        let ids: Vec<usize> = deduplicate(&fragments, &params)
+            .map_err(|e| NodeError::failed(format!("deduplication: {e}")))?
+            .instance_ids;
+        let instances = assemble(&kept, &fragments, &ids, max_points);
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
+}
+
+/// The instances of `ids` (one id per kept track): each gathers its tracks' observations (one
+/// per frame, the larger mask where two fragments see a frame) and lifted points.
+pub(super) fn assemble(
+    kept: &[&crate::data::Track],
+    fragments: &[Fragment],
+    ids: &[usize],
+    max_points: usize,
+) -> Vec<Instance> {
+    let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
+    let mut instances: Vec<Instance> = (0..n)
+        .map(|i| Instance {
+            id: i + 1,
+            label: String::new(),
+            track_ids: vec![],
+            observations: vec![],
+            points: vec![],
+        })
+        .collect();
+    for (k, (t, frag)) in kept.iter().zip(fragments).enumerate() {
+        let inst = &mut instances[ids[k]];
+        inst.label = t.label.clone();
+        inst.track_ids.push(t.id);
+        inst.observations.extend(t.observations.iter().cloned());
+        inst.points
+            .extend(frag.points.iter().map(|p| [p.x, p.y, p.z]));
+    }
+    for inst in &mut instances {
+        inst.observations.sort_by_key(|o| o.frame);
+        // Two fragments of one object may both see a frame: keep the larger mask.
+        inst.observations.dedup_by(|b, a| {
+            if a.frame == b.frame {
+                if b.mask.area() > a.mask.area() {
+                    std::mem::swap(a, b);
+                }
+                true
+            } else {
+                false
+            }
+        });
+        let step = (inst.points.len() / max_points).max(1);
+        inst.points = inst.points.iter().step_by(step).copied().collect();
+    }
+    instances.retain(|i| !i.observations.is_empty());
+    instances
 }

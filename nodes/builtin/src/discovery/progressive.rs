@@ -1,15 +1,15 @@
 //! `discovery.progressive`: the category list of the video (paper Stage 1).
 //!
-//! `mode: progressive` (the method) queries the keyframes one by one, each time asking only for
-//! objects not already in the registry; `single_frame` (ablation) queries each keyframe
-//! independently and unions the answers; `global` (ablation) sends all keyframes in one query.
+//! The method queries the keyframes one by one, each time asking only for objects not already in
+//! the registry, which folds synonyms. Its ablations are node types of their own that a graph
+//! wires in instead: `discovery.single_frame` (each keyframe independently, answers unioned) and
+//! `discovery.global` (all keyframes in one query).
 
 use std::sync::Arc;
 
 use ras_backends::BackendRegistry;
 use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
-    ResourceClass,
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
 };
 
 use super::registry::Registry;
@@ -25,7 +25,6 @@ impl Progressive {
                 .input("frames", PortType::Frames, "the video")
                 .input("keyframes", PortType::Indices, "frames to query")
                 .output("categories", PortType::Categories, "the registry")
-                .param("mode", ParamKind::Enum { choices: vec!["progressive".into(), "single_frame".into(), "global".into()] }, Some(serde_json::json!("progressive")), "discovery strategy")
                 .backend("vlm")
                 .resource(ResourceClass::Net),
             backends,
@@ -42,9 +41,8 @@ impl Node for Progressive {
         let frames: Frames = input(inputs, "frames")?;
         let keys: Indices = input(inputs, "keyframes")?;
         let vlm = backends::vlm(&self.1, ctx)?;
-        let mode = ctx.params.str("mode")?;
         let mut reg = Registry {
-            merge_synonyms: mode == "progressive",
+            merge_synonyms: true,
             ..Default::default()
         };
         let mut queries = 0;
@@ -58,29 +56,14 @@ impl Node for Progressive {
                 ));
             }
         }
-        if mode == "global" {
-            let images: Vec<_> = keys.0.iter().map(|&f| frames.images[f].clone()).collect();
-            let answer = vlm.discover_video(&images).map_err(err)?;
-            queries = 1;
+        for (n, &f) in keys.0.iter().enumerate() {
+            ctx.check_cancelled()?;
+            ctx.progress(n as u64, keys.0.len() as u64);
+            let answer = vlm.discover(&frames.images[f], &reg.names()).map_err(err)?;
+            queries += 1;
             raw += answer.len();
             for a in answer {
-                reg.add(&a, keys.0.first().copied().unwrap_or(0));
-            }
-        } else {
-            for (n, &f) in keys.0.iter().enumerate() {
-                ctx.check_cancelled()?;
-                ctx.progress(n as u64, keys.0.len() as u64);
-                let shown = if mode == "progressive" {
-                    reg.names()
-                } else {
-                    Vec::new()
-                };
-                let answer = vlm.discover(&frames.images[f], &shown).map_err(err)?;
-                queries += 1;
-                raw += answer.len();
-                for a in answer {
-                    reg.add(&a, f);
-                }
+                reg.add(&a, f);
             }
         }
         let cats = Categories {

@@ -4,7 +4,7 @@
 
 use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType};
 
-use crate::align::data::{AlignViews, PointPairs, Renders, ViewMatches};
+use crate::align::data::{AlignViews, Parts, PointPairs, Renders, ViewMatches};
 use crate::align::render_match_optimize::lift_matches;
 use crate::data::{input, PortData};
 
@@ -35,8 +35,13 @@ impl Node for Lift {
 
     fn run(&self, _ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let matches: ViewMatches = input(inputs, "matches")?;
-        let renders: Renders = input(inputs, "renders")?;
-        let views: AlignViews = input(inputs, "views")?;
+        // Depth only, on both sides (and the cameras, which always come).
+        let depth = Parts {
+            depth: true,
+            ..Parts::default()
+        };
+        let renders = Renders::from_value_parts(inputs.get("renders")?, "renders", depth)?;
+        let views = AlignViews::from_value_parts(inputs.get("views")?, "views", depth)?;
         let n = views.views.len();
         if matches.0.len() != n || renders.views.len() != n {
             return Err(NodeError::input(

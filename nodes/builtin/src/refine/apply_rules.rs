@@ -9,8 +9,11 @@
 //!
 //! After the rules, items resting on the same object whose boxes interpenetrate are pushed
 //! apart along the axis of least overlap (floor furniture is left to alignment: its boxes are
-//! poor proxies for concave shapes). `enabled: false` is the no-refinement ablation (objects are only
-//! expressed in the room frame).
+//! poor proxies for concave shapes).
+//!
+//! The node refines a scene that `scene.assemble` put together in the room frame, so the
+//! no-refinement ablation is this node removed (the export reads the assembled scene), and the
+//! scene-graph-only ablation is `refine.scene_graph` in its place.
 
 use std::collections::HashMap;
 
@@ -20,25 +23,17 @@ use ras_engine::{
 };
 use ras_scene::{Mesh, Sim3};
 
-use crate::data::{
-    input, input_list, Geometry, Object, Plane, PortData, RelationKind, Relations, Room, Scene,
-};
+use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
 pub struct ApplyRules(NodeManifest);
 
 impl ApplyRules {
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "1", "Applies relation rules (gravity alignment, contact, wall snapping) and resolves interpenetration; assembles the scene in the room frame.")
-                .input("objects", PortType::list_of(PortType::Object), "aligned objects")
-                .input("relations", PortType::Relations, "the scene graph")
-                .input("room", PortType::Json, "the room frame")
-                .input("geometry", PortType::Geometry, "cameras (carried into the scene)")
-                .input("frames", PortType::Frames, "the video (not read: the port stays so that existing graphs keep their wiring; graphs drop it when they are rewired)")
-                .output("scene", PortType::Scene, "the assembled scene")
-                .param("enabled", ParamKind::Bool, Some(serde_json::json!(true)), "false = no-refinement ablation")
-                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart")
-                .param("align_axes", ParamKind::Bool, Some(serde_json::json!(true)), "false = scene-graph-only placement (SimRecon-style): contacts from relations, rotations left as aligned"),
+            NodeManifest::new("refine.apply_rules", "2", "Applies relation rules (gravity alignment, contact, wall snapping) and resolves interpenetration (Stage 5).")
+                .input("scene", PortType::Scene, "the assembled scene, in the room frame")
+                .output("scene", PortType::Scene, "the refined scene")
+                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart"),
         )
     }
 }
@@ -309,58 +304,29 @@ impl Node for ApplyRules {
     }
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let mut objects: Vec<Object> = input_list(inputs, "objects")?;
-        let mut relations: Relations = input(inputs, "relations")?;
-        let room: Room = input(inputs, "room")?;
-        let g: Geometry = input(inputs, "geometry")?;
-        for o in &mut objects {
-            o.pose = room.world_to_room.compose(&o.pose);
-        }
-        // The scene graph is completed even without the rules (the no-refine ablation still
-        // exports relations).
-        resolve_supporters(&objects, &mut relations);
-        let enabled = ctx.params.bool("enabled")?;
-        if enabled {
-            refine(
-                &mut objects,
-                &relations,
-                &room.walls,
-                ctx.params.bool("separate")?,
-                ctx.params.bool("align_axes")?,
-            );
-        }
-        let to_world = room.world_to_room.inverse();
-        let cameras = g
-            .cameras
-            .iter()
-            .map(|c| {
-                // room -> camera = (world -> camera) ∘ (room -> world), re-expressed as a rigid
-                // camera in metric room units.
-                let s = to_world.scale;
-                let rot = c.world_to_camera.rotation * to_world.rotation;
-                let t = c.world_to_camera.rotation * to_world.translation
-                    + c.world_to_camera.translation.vector;
-                ras_scene::Camera {
-                    intrinsics: c.intrinsics,
-                    world_to_camera: nalgebra::Isometry3::from_parts((t / s).into(), rot),
-                }
-            })
-            .collect();
-        let scene = Scene {
-            objects,
-            relations: relations.0,
-            world_to_room: room.world_to_room,
-            walls: room.walls,
-            cameras,
-            camera_frames: g.frames.clone(),
-            refinement: match (enabled, ctx.params.bool("align_axes")?) {
-                (false, _) => "none".into(),
-                (true, true) => "rules".into(),
-                (true, false) => "scene_graph_only".into(),
-            },
-        };
+        let scene = refine_scene(input(inputs, "scene")?, ctx.params.bool("separate")?, true);
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
+}
+
+/// `scene` with the rules applied to its objects (`align_axes: false` is scene-graph-only
+/// placement), labelled with the refinement it got.
+pub(super) fn refine_scene(mut scene: Scene, separate: bool, align_axes: bool) -> Scene {
+    let relations = Relations(std::mem::take(&mut scene.relations));
+    refine(
+        &mut scene.objects,
+        &relations,
+        &scene.walls,
+        separate,
+        align_axes,
+    );
+    scene.relations = relations.0;
+    scene.refinement = if align_axes {
+        "rules".into()
+    } else {
+        "scene_graph_only".into()
+    };
+    scene
 }
 
 #[cfg(test)]

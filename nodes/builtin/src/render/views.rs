@@ -14,8 +14,8 @@ use ras_engine::{
 };
 use ras_render::RenderOptions;
 
-use crate::align::data::{AlignViews, Pose, RenderedView, Renders};
-use crate::data::{input, Asset, PortData};
+use crate::align::data::{AlignViews, Parts, Pose, RenderedView, Renders};
+use crate::data::{input, PortData};
 
 pub struct RenderViews(NodeManifest, Arc<BackendRegistry>);
 
@@ -52,13 +52,11 @@ impl Node for RenderViews {
     }
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let asset: Asset = input(inputs, "asset")?;
         let Pose(pose) = input(inputs, "pose")?;
-        let views: AlignViews = input(inputs, "views")?;
+        // The cameras only.
+        let views = AlignViews::from_value_parts(inputs.get("views")?, "views", Parts::default())?;
         let r = crate::render::renderer()?;
-        let handle = r
-            .upload(&asset.mesh)
-            .map_err(|e| NodeError::failed(format!("upload: {e}")))?;
+        let handle = crate::render::upload_asset(&r, inputs.get("asset")?, "asset")?;
         let cams: Vec<_> = views.views.iter().map(|v| v.camera).collect();
         let want_rgb = match ctx.params.str("rgb")? {
             "always" => true,

@@ -5,8 +5,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, Value,
 };
 
-use crate::align::data::{AlignViews, Renders};
-use crate::data::input;
+use crate::align::data::{AlignViews, Parts, Renders};
 
 pub struct MaskIou(NodeManifest);
 
@@ -41,8 +40,13 @@ impl Node for MaskIou {
     }
 
     fn run(&self, _ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let renders: Renders = input(inputs, "renders")?;
-        let views: AlignViews = input(inputs, "views")?;
+        // Masks only, on both sides.
+        let masks = Parts {
+            mask: true,
+            ..Parts::default()
+        };
+        let renders = Renders::from_value_parts(inputs.get("renders")?, "renders", masks)?;
+        let views = AlignViews::from_value_parts(inputs.get("views")?, "views", masks)?;
         if renders.views.len() != views.views.len() {
             return Err(NodeError::input(
                 "renders",

@@ -8,16 +8,16 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
 };
 
-use crate::align::data::{AlignViews, PointPairs, Pose};
+use crate::align::data::{AlignViews, Parts, PointPairs, Pose};
 use crate::align::render_match_optimize::solve_update;
-use crate::data::{input, PortData};
+use crate::data::input;
 
 pub struct Umeyama(NodeManifest);
 
 impl Umeyama {
     pub fn new() -> Self {
         Umeyama(
-            NodeManifest::new("solve.umeyama", "1", "Robust Umeyama similarity from 3D point pairs, composed onto the current pose (Stage 4).")
+            NodeManifest::new("solve.umeyama", "2", "Robust Umeyama similarity from 3D point pairs, composed onto the current pose (Stage 4).")
                 .input("pairs", PortType::PointPairs, "rendered (src) and real (dst) world points")
                 .input("pose", PortType::Sim3, "the current pose T(i-1)")
                 .input("views", PortType::AlignViews, "the object's size (inlier threshold)")
@@ -43,7 +43,8 @@ impl Node for Umeyama {
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let pairs: PointPairs = input(inputs, "pairs")?;
         let Pose(current) = input(inputs, "pose")?;
-        let views: AlignViews = input(inputs, "views")?;
+        // Only the object's size: no view's image, depth or mask.
+        let views = AlignViews::from_value_parts(inputs.get("views")?, "views", Parts::default())?;
         let iteration = inputs
             .get_opt("iteration")
             .and_then(|v| v.as_scalar())
@@ -57,7 +58,7 @@ impl Node for Umeyama {
             None => (current, 1.0),
         };
         Ok(NodeOutputs::new()
-            .with("pose", Pose(pose).to_value())
+            .with("pose", Pose(pose).solved_by("visual"))
             .with("stop", Value::scalar(stop)))
     }
 }

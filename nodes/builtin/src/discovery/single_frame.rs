@@ -1,0 +1,65 @@
+//! `discovery.single_frame`: the single-frame merging ablation of Stage 1. Each keyframe is
+//! queried on its own, with nothing shown of what earlier frames found, and the answers are
+//! unioned by exact label only (no synonym folding): the redundancy this leaves is what the
+//! ablation measures. A graph wires it in place of `discovery.progressive`.
+
+use std::sync::Arc;
+
+use ras_backends::BackendRegistry;
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
+};
+
+use super::registry::Registry;
+use crate::backends;
+use crate::data::{input, Categories, Frames, Indices, PortData};
+
+pub struct SingleFrame(NodeManifest, Arc<BackendRegistry>);
+
+impl SingleFrame {
+    pub fn new(backends: Arc<BackendRegistry>) -> Self {
+        SingleFrame(
+            NodeManifest::new("discovery.single_frame", "1", "Queries the VLM on each keyframe independently and unions the answers (Stage 1 ablation).")
+                .input("frames", PortType::Frames, "the video")
+                .input("keyframes", PortType::Indices, "frames to query")
+                .output("categories", PortType::Categories, "the union of the answers")
+                .backend("vlm")
+                .resource(ResourceClass::Net),
+            backends,
+        )
+    }
+}
+
+impl Node for SingleFrame {
+    fn manifest(&self) -> &NodeManifest {
+        &self.0
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+        let frames: Frames = input(inputs, "frames")?;
+        let keys: Indices = input(inputs, "keyframes")?;
+        super::check_keyframes(&keys, &frames)?;
+        let vlm = backends::vlm(&self.1, ctx)?;
+        let err = |e: ras_backends::BackendError| NodeError::backend("vlm", None, e.to_string());
+        let mut reg = Registry {
+            merge_synonyms: false,
+            ..Default::default()
+        };
+        let mut raw = 0;
+        for (n, &f) in keys.0.iter().enumerate() {
+            ctx.check_cancelled()?;
+            ctx.progress(n as u64, keys.0.len() as u64);
+            let answer = vlm.discover(&frames.images[f], &[]).map_err(err)?;
+            raw += answer.len();
+            for a in answer {
+                reg.add(&a, f);
+            }
+        }
+        let cats = Categories {
+            list: reg.entries,
+            queries: keys.0.len(),
+            raw_answers: raw,
+        };
+        Ok(NodeOutputs::new().with("categories", cats.to_value()))
+    }
+}
