@@ -262,9 +262,17 @@ fn stage_four_is_a_visible_scope_and_ablations_diff_node_by_node() {
         .stdout,
     )
     .unwrap();
-    // The ablation is one node replaced, and nothing else: the node lines of the diff (those
-    // not indented under a node) are that one line.
-    let changed: Vec<&str> = diff.lines().filter(|l| !l.starts_with(' ')).collect();
+    // The ablation is one node replaced, and nothing else: after the header ("A -> B: 1
+    // change(s)"), the node lines of the diff (those not indented under a node) are that one.
+    assert!(
+        diff.lines().next().unwrap_or("").ends_with(": 1 change(s)"),
+        "{diff}"
+    );
+    let changed: Vec<&str> = diff
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with(' '))
+        .collect();
     assert_eq!(changed, ["~ objects/align/solve (replaced)"], "{diff}");
     assert!(diff.contains("type: solve.umeyama -> solve.icp"), "{diff}");
     // The matcher and the lifting it bypassed stay in the graph, shown as not run.
