@@ -101,6 +101,8 @@ struct EnvFlags {
     /// Set by any node inside that degrades, so the enclosing `iterate` does not cache a
     /// result built on a fallback.
     degraded: Option<Arc<AtomicBool>>,
+    /// The iterate being computed (1-based) inside an `iterate` body, for recorders.
+    iteration: Option<usize>,
 }
 
 impl EnvFlags {
@@ -170,6 +172,7 @@ struct Inner {
     records: Mutex<Vec<NodeRecord>>,
     model_digests: Mutex<HashMap<PathBuf, Digest>>,
     bar: ProgressBar,
+    recorder: Option<Arc<crate::node::Recorder>>,
 }
 
 /// The outcome of a run: graph outputs that were produced, and the report.
@@ -211,8 +214,19 @@ impl Executor {
                 records: Mutex::new(Vec::new()),
                 model_digests: Mutex::new(HashMap::new()),
                 bar,
+                recorder: None,
             }),
         })
+    }
+
+    /// Gives every node run `recorder` (see [`crate::node::Recorder`]). A recording run reads
+    /// no cache entries, so that every node runs and records what it did; it still stores its
+    /// results, which equal the cached ones.
+    pub fn with_recorder(mut self, recorder: Arc<crate::node::Recorder>) -> Executor {
+        Arc::get_mut(&mut self.inner)
+            .expect("the recorder is set before the executor runs")
+            .recorder = Some(recorder);
+        self
     }
 
     /// A flag that stops the run: no new node starts, and nodes that poll
@@ -528,7 +542,7 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     } else {
         None
     };
-    if let Some(c) = &cache {
+    if let (Some(c), None) = (&cache, &inner.recorder) {
         if let Some(hit) = load_hit(c, &key, &task) {
             let _e = span.enter();
             tracing::debug!("cache hit {}", key.short());
@@ -575,6 +589,7 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         let path = task.path.clone();
         let object = task.object.clone();
         let span = span.clone();
+        let iteration = task.flags.iteration;
         let work = move || {
             let _e = span.enter();
             let scratch = inner2.scratch.join(path.replace('/', "_"));
@@ -588,6 +603,8 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
                 scratch: &scratch,
                 cancel: &inner2.cancel,
                 progress: None,
+                recorder: inner2.recorder.as_deref(),
+                iteration,
             };
             let r =
                 std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| node.run(&ctx, &inputs)));

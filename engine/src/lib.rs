@@ -29,7 +29,7 @@ pub mod report;
 
 pub use config::Config;
 pub use graph::{Plan, ValidationError};
-pub use node::{Node, NodeContext, NodeError, NodeInputs, NodeOutputs};
+pub use node::{Node, NodeContext, NodeError, NodeInputs, NodeOutputs, Recorder};
 pub use ras_plugin_api::abi::{NodeManifest, ParamKind, ParamSpec, PortSpec, ResourceClass};
 pub use ras_plugin_api::{bytes_to_f32s, f32s_to_bytes, PortType, Value};
 pub use registry::Registry;

@@ -1,5 +1,6 @@
 //! What a node type implements, and what it sees while it runs.
 
+use std::any::Any;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -141,7 +142,18 @@ pub struct NodeContext<'a> {
     pub scratch: &'a Path,
     pub(crate) cancel: &'a AtomicBool,
     pub(crate) progress: Option<&'a (dyn Fn(u64, u64) + Sync)>,
+    /// Where stage artefacts go (`ras run --record`), or `None`. Opaque to the engine: the
+    /// node crates define what a recorder is and downcast it (see `ras_nodes::record`).
+    pub(crate) recorder: Option<&'a Recorder>,
+    /// Inside an `iterate` scope: which iterate this run computes (1 for the first iteration;
+    /// 0 is the scope's initial state). `None` outside. Recorders use it as a time step.
+    pub iteration: Option<usize>,
 }
+
+/// A run's recorder, as the engine carries it: any type, shared by every node run. The engine
+/// never looks inside; a run with a recorder computes every node (a cache hit would run no
+/// node, so it would record nothing), and a run without one builds and records nothing.
+pub type Recorder = dyn Any + Send + Sync;
 
 impl NodeContext<'_> {
     /// Long-running nodes call this between steps so Ctrl-C stops them promptly.
@@ -160,6 +172,11 @@ impl NodeContext<'_> {
         }
     }
 
+    /// The run's recorder, if it has one (see [`Recorder`]).
+    pub fn recorder(&self) -> Option<&Recorder> {
+        self.recorder
+    }
+
     /// Resolves a path from the config relative to the config file's folder.
     pub fn resolve(&self, p: &str) -> PathBuf {
         let path = Path::new(p);
@@ -176,6 +193,16 @@ impl NodeContext<'_> {
         params: &Params,
         f: impl FnOnce(&NodeContext<'_>) -> R,
     ) -> R {
+        Self::standalone_recording(node_id, params, None, f)
+    }
+
+    /// [`NodeContext::standalone`] with a recorder (tests and benchmarks of recording).
+    pub fn standalone_recording<R>(
+        node_id: &str,
+        params: &Params,
+        recorder: Option<&Recorder>,
+        f: impl FnOnce(&NodeContext<'_>) -> R,
+    ) -> R {
         let cancel = AtomicBool::new(false);
         let scratch = std::env::temp_dir();
         let ctx = NodeContext {
@@ -187,6 +214,8 @@ impl NodeContext<'_> {
             scratch: &scratch,
             cancel: &cancel,
             progress: None,
+            recorder,
+            iteration: None,
         };
         f(&ctx)
     }

@@ -134,7 +134,7 @@ pub(super) async fn run_iterate(
     } else {
         None
     };
-    if let (Some(c), Some(k)) = (&cache, &key) {
+    if let (Some(c), Some(k), None) = (&cache, &key, &inner.recorder) {
         if let Some((hit, saved)) = load_entry(c, k, &spec.node.outputs, &spec.path) {
             tracing::debug!("cache hit {} for iterate `{}`", k.short(), spec.path);
             record(
@@ -151,6 +151,7 @@ pub(super) async fn run_iterate(
     let flags = EnvFlags {
         no_cache: env.flags.no_cache || !*cache_iterations,
         degraded: Some(degraded.clone()),
+        iteration: None,
     };
     let mut history: Vec<BTreeMap<String, Resolved>> = vec![initial];
     for i in 0..*times {
@@ -177,7 +178,10 @@ pub(super) async fn run_iterate(
             Some(env.clone()),
             elements,
             spec.object.clone(),
-            flags.clone(),
+            EnvFlags {
+                iteration: Some(i + 1),
+                ..flags.clone()
+            },
             &inputs,
         );
         let all = futures::future::join_all(child.nodes.values().cloned()).await;

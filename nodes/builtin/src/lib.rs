@@ -36,6 +36,7 @@ pub mod export;
 pub mod geometry;
 pub mod io;
 pub mod matching;
+pub mod record;
 pub mod refine;
 pub mod render;
 pub mod score;

@@ -69,6 +69,7 @@ impl Node for AssembleObject {
             iou_history: ious,
             alignment: ctx.params.str("label")?.to_string(),
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Aligned(&object));
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }
 }

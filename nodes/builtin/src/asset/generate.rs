@@ -101,6 +101,10 @@ impl Node for Generate {
                 .unwrap_or_default()
                 .to_string(),
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Asset {
+            asset: &asset,
+            image,
+        });
         Ok(NodeOutputs::new().with("asset", asset.to_value()))
     }
 }

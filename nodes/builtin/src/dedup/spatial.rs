@@ -125,7 +125,8 @@ impl Node for Spatial {
                 points: lift(t, &g, max_points),
             })
             .collect();
-        let ids: Vec<usize> = if ctx.params.bool("enabled")? {
+        let enabled = ctx.params.bool("enabled")?;
+        let ids: Vec<usize> = if enabled {
             let params = DedupParams {
                 tau_scale: ctx.params.f64("tau_scale")?,
                 overlap: ctx.params.f64("overlap")?,
@@ -172,6 +173,36 @@ impl Node for Spatial {
             inst.points = inst.points.iter().step_by(step).copied().collect();
         }
         instances.retain(|i| !i.observations.is_empty());
+        if crate::record::recording(ctx) {
+            let dropped = tracks.0.iter().filter(|t| t.observations.len() < min_obs);
+            let shown: Vec<crate::record::Fragment> = kept
+                .iter()
+                .zip(&fragments)
+                .zip(&ids)
+                .map(|((t, f), &i)| crate::record::Fragment {
+                    track: t.id,
+                    label: &t.label,
+                    points: &f.points,
+                    instance: Some(i + 1),
+                })
+                .chain(dropped.map(|t| crate::record::Fragment {
+                    track: t.id,
+                    label: &t.label,
+                    points: &[],
+                    instance: None,
+                }))
+                .collect();
+            let rule = enabled.then(|| {
+                (
+                    ctx.params.f64("tau_scale").unwrap_or_default(),
+                    ctx.params.f64("overlap").unwrap_or_default(),
+                )
+            });
+            crate::record::emit(ctx, || crate::record::Artefact::Fragments {
+                fragments: &shown,
+                rule,
+            });
+        }
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }

@@ -61,6 +61,11 @@ impl Node for Progressive {
         if mode == "global" {
             let images: Vec<_> = keys.0.iter().map(|&f| frames.images[f].clone()).collect();
             let answer = vlm.discover_video(&images).map_err(err)?;
+            crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+                frame: None,
+                prompt: ras_backends::vlm_prompts::discovery_video(images.len()),
+                answer: &answer,
+            });
             queries = 1;
             raw += answer.len();
             for a in answer {
@@ -76,6 +81,11 @@ impl Node for Progressive {
                     Vec::new()
                 };
                 let answer = vlm.discover(&frames.images[f], &shown).map_err(err)?;
+                crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+                    frame: Some(f),
+                    prompt: ras_backends::vlm_prompts::discovery(&shown),
+                    answer: &answer,
+                });
                 queries += 1;
                 raw += answer.len();
                 for a in answer {
@@ -88,6 +98,7 @@ impl Node for Progressive {
             queries,
             raw_answers: raw,
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

@@ -79,6 +79,7 @@ impl Node for Estimate {
                 .unwrap_or_default()
                 .to_string(),
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Geometry(&geometry));
         Ok(NodeOutputs::new().with("geometry", geometry.to_value()))
     }
 }

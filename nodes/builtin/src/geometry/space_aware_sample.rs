@@ -161,6 +161,7 @@ impl Node for SpaceAwareSample {
             .collect();
         let chosen = greedy_cover(&sets, ctx.params.usize("k")?);
         let indices: Vec<usize> = chosen.iter().map(|&i| g.frames[slots[i]]).collect();
+        crate::record::emit(ctx, || crate::record::Artefact::Keyframes(&indices));
         Ok(NodeOutputs::new().with("indices", Indices(indices).to_value()))
     }
 }

@@ -124,6 +124,7 @@ impl Node for LoadFrames {
                 source_index: keep,
                 fps: 30.0 / stride as f64,
             };
+            crate::record::emit(ctx, || crate::record::Artefact::Frames(&frames));
             return Ok(NodeOutputs::new().with("frames", frames.to_value()));
         };
         if files.is_empty() {
@@ -161,6 +162,7 @@ impl Node for LoadFrames {
             source_index: keep,
             fps: fps / stride as f64,
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Frames(&frames));
         Ok(NodeOutputs::new().with("frames", frames.to_value()))
     }
 }

@@ -359,6 +359,7 @@ impl Node for ApplyRules {
                 (true, false) => "scene_graph_only".into(),
             },
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Scene(&scene));
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
 }

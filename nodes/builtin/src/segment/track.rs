@@ -71,6 +71,8 @@ impl Node for Track {
                 .collect();
             tracker.push(f, dets);
         }
-        Ok(NodeOutputs::new().with("tracks", Tracks(tracker.finish()).to_value()))
+        let tracks = Tracks(tracker.finish());
+        crate::record::emit(ctx, || crate::record::Artefact::Tracks(&tracks.0));
+        Ok(NodeOutputs::new().with("tracks", tracks.to_value()))
     }
 }

@@ -65,6 +65,9 @@ impl Node for Icp {
             Ok(res) => (res.transform, 0.0),
             Err(_) => (start, 1.0),
         };
+        if stop == 0.0 {
+            crate::record::emit(ctx, || crate::record::Artefact::Iterate { pose: &pose });
+        }
         Ok(NodeOutputs::new()
             .with("pose", Pose(pose).to_value())
             .with("stop", Value::scalar(stop)))

@@ -56,6 +56,9 @@ impl Node for Umeyama {
             Some(next) => (next, 0.0),
             None => (current, 1.0),
         };
+        if stop == 0.0 {
+            crate::record::emit(ctx, || crate::record::Artefact::Iterate { pose: &pose });
+        }
         Ok(NodeOutputs::new()
             .with("pose", Pose(pose).to_value())
             .with("stop", Value::scalar(stop)))

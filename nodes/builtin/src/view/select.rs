@@ -107,6 +107,7 @@ impl Node for Select {
                 .map(|((_, o), s)| (o.frame, *s))
                 .collect(),
         };
+        crate::record::emit(ctx, || crate::record::Artefact::View(&view));
         Ok(NodeOutputs::new().with("view", view.to_value()))
     }
 }
