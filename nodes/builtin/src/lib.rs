@@ -39,6 +39,7 @@ pub mod export;
 pub mod geometry;
 pub mod io;
 pub mod matching;
+pub mod record;
 pub mod refine;
 pub mod render;
 pub mod scene;

@@ -76,6 +76,7 @@ impl Node for AssembleObject {
                 None => ctx.params.str("label")?.to_string(),
             },
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Aligned(&object));
         Ok(NodeOutputs::new().with("object", object.to_value()))
     }
 }

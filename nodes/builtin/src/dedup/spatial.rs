@@ -132,6 +132,31 @@ impl Node for Spatial {
             .map_err(|e| NodeError::failed(format!("deduplication: {e}")))?
             .instance_ids;
         let instances = assemble(&kept, &fragments, &ids, max_points);
+        if crate::record::recording(ctx) {
+            let dropped = tracks.0.iter().filter(|t| t.observations.len() < min_obs);
+            let shown: Vec<crate::record::Fragment> = kept
+                .iter()
+                .zip(&fragments)
+                .zip(&ids)
+                .map(|((t, f), &i)| crate::record::Fragment {
+                    track: t.id,
+                    label: &t.label,
+                    points: &f.points,
+                    instance: Some(i + 1),
+                })
+                .chain(dropped.map(|t| crate::record::Fragment {
+                    track: t.id,
+                    label: &t.label,
+                    points: &[],
+                    instance: None,
+                }))
+                .collect();
+            let rule = Some((params.tau_scale, params.overlap));
+            crate::record::emit(ctx, || crate::record::Artefact::Fragments {
+                fragments: &shown,
+                rule,
+            });
+        }
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }

@@ -59,7 +59,13 @@ impl Node for Progressive {
         for (n, &f) in keys.0.iter().enumerate() {
             ctx.check_cancelled()?;
             ctx.progress(n as u64, keys.0.len() as u64);
-            let answer = vlm.discover(&frames.images[f], &reg.names()).map_err(err)?;
+            let shown = reg.names();
+            let answer = vlm.discover(&frames.images[f], &shown).map_err(err)?;
+            crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+                frame: Some(f),
+                prompt: ras_backends::vlm_prompts::discovery(&shown),
+                answer: &answer,
+            });
             queries += 1;
             raw += answer.len();
             for a in answer {
@@ -71,6 +77,7 @@ impl Node for Progressive {
             queries,
             raw_answers: raw,
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

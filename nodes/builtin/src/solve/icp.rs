@@ -82,6 +82,7 @@ impl Node for Icp {
                 start
             }
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Iterate { pose: &pose });
         Ok(NodeOutputs::new()
             .with("pose", Pose(pose).solved_by("icp"))
             .with("stop", Value::scalar(0.0)))

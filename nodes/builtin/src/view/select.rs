@@ -53,6 +53,7 @@ impl Node for Select {
             max_depth_ratio: ctx.params.f64("max_depth_ratio")?,
         };
         let view = select(inputs, criterion)?;
+        crate::record::emit(ctx, || crate::record::Artefact::View(&view));
         Ok(NodeOutputs::new().with("view", view.to_value()))
     }
 }
