@@ -21,8 +21,9 @@ nodes:
   categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices }, params: { mode: $discovery } }
   tracks:     { type: segment.track, inputs: { frames: frames.frames, categories: categories.categories } }
   instances:  { type: dedup.spatial, inputs: { tracks: tracks.tracks, geometry: geometry.geometry }, params: { enabled: $dedup, tau_scale: 3.0, overlap: 0.5 } }
+  labels:     { type: dedup.canonical_labels, inputs: { instances: instances.instances, frames: frames.frames }, params: { merge: $dedup } }   # one VLM-voted label per instance
   objects:
-    map: instances.instances
+    map: labels.instances
     as: instance
     nodes:
       view:  { type: view.select, inputs: { instance: $instance, geometry: geometry.geometry }, params: { criterion: $view } }
@@ -48,7 +49,7 @@ nodes:
       pose:    { type: align.object, inputs: { asset: asset.asset, view: view.view, pose: align.pose, iou_history: align.iou_history } }
     outputs: { object: pose.object }
   room:       { type: refine.room_frame, inputs: { geometry: geometry.geometry } }
-  relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: instances.instances, frames: frames.frames } }
+  relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: labels.instances, frames: frames.frames } }
   scene:      { type: refine.apply_rules, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry, frames: frames.frames }, params: { enabled: $refine, align_axes: $refine_axes } }
   export:     { type: export.scene, inputs: { scene: scene.scene } }
   sim:        { type: export.sim, inputs: { scene: scene.scene, files: export.files } }   # sim/: MJCF, USD, URDF; adds physics to scene.json

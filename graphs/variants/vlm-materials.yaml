@@ -6,6 +6,6 @@ version: 1
 extends: ../replicate.yaml
 description: "Full method with VLM-chosen materials for the simulator export"
 add:
-  materials: { type: refine.materials, inputs: { objects: objects.object, instances: instances.instances, frames: frames.frames } }
+  materials: { type: refine.materials, inputs: { objects: objects.object, instances: labels.instances, frames: frames.frames } }
 rewire:
   sim.materials: materials.materials

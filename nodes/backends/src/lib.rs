@@ -256,6 +256,16 @@ pub trait Vlm: Send + Sync {
             message: "this VLM backend does not answer material queries".into(),
         })
     }
+    /// The everyday name of the object highlighted by `mask` in `image` (normalised), or
+    /// `None` when the model says the region is not one object. Optional, like
+    /// [`Vlm::material`]: `dedup.canonical_labels` asks it once per view to vote on each
+    /// instance's label.
+    fn name_object(&self, _image: &Image, _mask: &Mask) -> Result<Option<String>, BackendError> {
+        Err(BackendError::Failed {
+            backend: self.name().to_string(),
+            message: "this VLM backend does not answer naming queries".into(),
+        })
+    }
 }
 
 impl registry::Knobs for vggt_onnx::VggtOnnxConfig {

@@ -484,6 +484,16 @@ fn decode_material(v: &Value, choices: &[String]) -> Result<String, String> {
         .ok_or_else(|| format!("material {m:?} is not one of {}", choices.join(", ")))
 }
 
+/// `{"name": "..."}`; `none` (or an empty name) means the region is not one object.
+fn decode_name(v: &Value) -> Result<Option<String>, String> {
+    let n = v
+        .get("name")
+        .and_then(Value::as_str)
+        .ok_or_else(|| format!("expected {{\"name\": ...}}, got {v}"))?;
+    let n = vlm_prompts::normalise_label(n);
+    Ok((!n.is_empty() && n != "none").then_some(n))
+}
+
 fn decode_relation(v: &Value) -> Result<RelationAnswer, String> {
     let rel = v
         .get("relation")
@@ -555,6 +565,11 @@ impl Vlm for OpenAiVlm {
             |v| decode_material(v, choices),
         )
     }
+
+    fn name_object(&self, image: &Image, mask: &Mask) -> Result<Option<String>, BackendError> {
+        let highlighted = image_util::highlight_mask(image, mask);
+        self.ask_json(&[&highlighted], &vlm_prompts::name(), decode_name)
+    }
 }
 
 #[cfg(test)]
@@ -614,6 +629,14 @@ mod tests {
             "metal"
         );
         assert!(decode_material(&json!({"material": "unobtainium"}), &choices).is_err());
+        assert_eq!(
+            decode_name(&json!({"name": " Floor Lamp."}))
+                .unwrap()
+                .as_deref(),
+            Some("floor lamp")
+        );
+        assert_eq!(decode_name(&json!({"name": "None"})).unwrap(), None);
+        assert!(decode_name(&json!({"label": "cup"})).is_err());
         assert!(decode_relation(&json!({"relation": "attached_to"})).is_err());
         assert_eq!(
             decode_relation(&json!({"relation": "none", "target": null}))

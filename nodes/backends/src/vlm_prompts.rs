@@ -18,6 +18,8 @@ pub enum PromptKind {
     Relation { label: String, others: Vec<String> },
     /// The material most of the highlighted object `label` is made of, one of `choices`.
     Material { label: String, choices: Vec<String> },
+    /// The everyday name of the highlighted object, or `none` when it is not one object.
+    Name,
 }
 
 const REGISTRY_TAG: &str = "REGISTRY:";
@@ -25,6 +27,7 @@ const FRAMES_TAG: &str = "FRAMES:";
 const LABEL_TAG: &str = "OBJECT:";
 const OTHERS_TAG: &str = "OTHERS:";
 const MATERIALS_TAG: &str = "MATERIALS:";
+const QUERY_TAG: &str = "QUERY:";
 
 /// The follow-up sent when a reply was not parsable JSON.
 pub const JSON_ONLY_FOLLOW_UP: &str = "Your previous reply was not valid JSON in the requested \
@@ -96,6 +99,21 @@ name alone.\nAnswer JSON {{\"material\": \"...\"}}",
     )
 }
 
+/// The name of the highlighted object, asked per view to canonicalise the discovery's names
+/// (`dedup.canonical_labels`). The detection's own label is deliberately not shown: each view
+/// is meant to be an independent vote, and a model told a name tends to repeat it.
+pub fn name() -> String {
+    format!(
+        "Look at the object highlighted in red (tinted and outlined) in this image.\n\
+{QUERY_TAG} \"name\"\n\
+Name it with its most common everyday name: a short lowercase singular noun phrase for the \
+kind of object (\"chair\", \"floor lamp\", \"book\"), without colour, size, material or brand, \
+and the general word rather than a rare or regional one. If the highlighted region is not a \
+single object (a wall, the floor, empty space, or several unrelated things), answer \"none\".\n\
+Answer JSON {{\"name\": \"...\"}}"
+    )
+}
+
 fn tagged_json<T: serde::de::DeserializeOwned>(text: &str, tag: &str) -> Option<T> {
     let line = text.lines().find_map(|l| l.trim().strip_prefix(tag))?;
     serde_json::from_str(line.trim()).ok()
@@ -108,6 +126,9 @@ pub fn parse_prompt(text: &str) -> Option<PromptKind> {
     }
     if let Some(frames) = tagged_json::<usize>(text, FRAMES_TAG) {
         return Some(PromptKind::DiscoverVideo { frames });
+    }
+    if tagged_json::<String>(text, QUERY_TAG).as_deref() == Some("name") {
+        return Some(PromptKind::Name);
     }
     let label = tagged_json::<String>(text, LABEL_TAG)?;
     if let Some(choices) = tagged_json::<Vec<String>>(text, MATERIALS_TAG) {
@@ -154,6 +175,13 @@ mod tests {
                 choices
             })
         );
+    }
+
+    #[test]
+    fn name_prompts_round_trip_and_do_not_show_a_label() {
+        assert_eq!(parse_prompt(&name()), Some(PromptKind::Name));
+        assert!(!name().contains(LABEL_TAG) && !name().contains(REGISTRY_TAG));
+        assert!(name().contains("{\"name\": \"...\"}"));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! | input | `io.load_frames` |
 //! | geometry | `geometry.estimate`, `frames.space_aware_sample` |
 //! | 1 discovery | `discovery.progressive` |
-//! | 2 deduplication | `segment.track`, `dedup.spatial` |
+//! | 2 deduplication | `segment.track`, `dedup.spatial`, `dedup.canonical_labels` |
 //! | 3 generation | `view.select`, `asset.generate` |
 //! | 4 alignment | `align.views`, `asset.initial_pose`, `render.views`, `match.correspondences`, `geometry.lift`, `solve.umeyama`, `solve.icp`, `score.mask_iou`, `align.object` (and the coarse `align.render_match_optimize`) |
 //! | 5 refinement | `refine.room_frame`, `refine.infer_relations`, `refine.apply_rules` |
@@ -57,6 +57,7 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     reg.builtin(discovery::progressive::Progressive::new(b()), id);
     reg.builtin(segment::track::Track::new(b()), id);
     reg.builtin(dedup::spatial::Spatial::new(), id);
+    reg.builtin(dedup::labels::CanonicalLabels::new(b()), id);
     reg.builtin(view::select::Select::new(), id);
     reg.builtin(asset::generate::Generate::new(b()), id);
     reg.builtin(

@@ -30,6 +30,14 @@
 //!
 //! Categories are compared as exact strings: synonym folding (sofa/couch) belongs to the
 //! category registry upstream, not to geometry.
+//!
+//! [`deduplicate_linked`] adds what the images say about a pair, which depth cannot: two
+//! fragments seen as *different* masks in one frame are two objects ([`Link::Distinct`]),
+//! however close their noisy point clouds are (books side by side, chairs around a table);
+//! two whose masks coincide in a frame are one object seen twice ([`Link::Same`], e.g. found
+//! under two prompts). Merges are then made strongest first, and a merge that would put two
+//! `Distinct` fragments into one instance is refused, so union-find's transitivity cannot
+//! chain two neighbours together through a third fragment.
 
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -65,6 +73,14 @@ pub struct DedupParams {
     /// a fraction to within about ±0.5% (one standard error), which only matters for pairs
     /// within a hair of the threshold.
     pub overlap_samples: usize,
+    /// Compare a pair at the larger of their two thresholds, `max(tau_i, tau_j)`, in both
+    /// directions, instead of each direction at its own `tau_i` (the paper's rule, `false`).
+    /// Why: a fragment seen in two close frames is dense (small `r_i`) and the same object's
+    /// fragment seen from afar is sparse; at the dense one's own tau, its points find the
+    /// sparse one's neighbours too rarely, and real fragments of one object stay apart
+    /// (measured on a hard scene under the realistic simulation: cabinet fragments with r of
+    /// 0.9 mm and 3-4 mm overlapped 6-46%).
+    pub pair_tau: bool,
 }
 
 impl Default for DedupParams {
@@ -74,6 +90,7 @@ impl Default for DedupParams {
             overlap: 0.5,
             radius_samples: 2048,
             overlap_samples: 0,
+            pair_tau: false,
         }
     }
 }
@@ -107,14 +124,38 @@ pub struct DedupResult {
     /// Every same-category pair whose inflated bounding boxes intersect, sorted by `(i, j)`.
     /// Pairs not listed have zero overlap.
     pub overlaps: Vec<PairOverlap>,
+    /// Merges refused because they would join fragments linked [`Link::Distinct`].
+    pub refused: Vec<(usize, usize)>,
 }
 
-/// Runs spatial-guided deduplication over `fragments`.
+/// Image evidence about a pair of fragments (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Link {
+    /// Seen as one mask in a common frame: one object, whatever the overlap.
+    Same,
+    /// Seen as separate masks in a common frame: never one object.
+    Distinct,
+}
+
+/// Runs spatial-guided deduplication over `fragments` (no image evidence).
+pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<DedupResult> {
+    deduplicate_linked(fragments, params, &[])
+}
+
+/// Runs spatial-guided deduplication over `fragments`, honouring `links` `(i, j, link)`
+/// between fragment indices: `Same` pairs merge first; then pairs whose overlap exceeds the
+/// threshold merge in order of decreasing overlap, unless the merge would join two fragments
+/// linked `Distinct` (such pairs are listed in [`DedupResult::refused`]). Out-of-range indices
+/// are ignored.
 ///
 /// Empty fragments are allowed (they never merge); fragments with a single point have `r = 0`
 /// and so `tau = 0`, which makes their own overlap 0 (the test is strict), though others may
 /// still overlap onto them. Errors on invalid parameters or non-finite coordinates.
-pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<DedupResult> {
+pub fn deduplicate_linked(
+    fragments: &[Fragment],
+    params: &DedupParams,
+    links: &[(usize, usize, Link)],
+) -> Result<DedupResult> {
     if !(params.tau_scale.is_finite() && params.tau_scale > 0.0) {
         return Err(GeomError::InvalidParameter {
             name: "tau_scale",
@@ -162,32 +203,71 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
     let ovs: Vec<(f64, Option<f64>)> = pairs
         .par_iter()
         .map(|&(i, j)| {
+            let pair = taus[i].max(taus[j]);
             let ov = |a: usize, b: usize| {
-                directed_overlap(&trees[a], &trees[b], taus[a] as f32, params.overlap_samples)
+                let tau = if params.pair_tau { pair } else { taus[a] };
+                directed_overlap(&trees[a], &trees[b], tau as f32, params.overlap_samples)
             };
             let ov_ij = ov(i, j);
             (ov_ij, (ov_ij <= params.overlap).then(|| ov(j, i)))
         })
         .collect();
 
-    let mut uf = UnionFind::new(fragments.len());
     let overlaps: Vec<PairOverlap> = pairs
         .iter()
         .zip(ovs)
-        .map(|(&(i, j), (ov_ij, ov_ji))| {
-            let merged = ov_ij > params.overlap || ov_ji.is_some_and(|o| o > params.overlap);
-            if merged {
-                uf.union(i, j);
-            }
-            PairOverlap {
-                i,
-                j,
-                ov_ij,
-                ov_ji,
-                merged,
-            }
+        .map(|(&(i, j), (ov_ij, ov_ji))| PairOverlap {
+            i,
+            j,
+            ov_ij,
+            ov_ji,
+            merged: ov_ij > params.overlap || ov_ji.is_some_and(|o| o > params.overlap),
         })
         .collect();
+    let n = fragments.len();
+    let distinct: std::collections::HashSet<(usize, usize)> = links
+        .iter()
+        .filter(|l| l.2 == Link::Distinct && l.0 < n && l.1 < n && l.0 != l.1)
+        .map(|l| (l.0.min(l.1), l.0.max(l.1)))
+        .collect();
+    // Strongest evidence first: image links, then overlaps by their larger direction.
+    let mut order: Vec<(f64, usize, usize)> = links
+        .iter()
+        .filter(|l| l.2 == Link::Same && l.0 < n && l.1 < n)
+        .map(|l| (f64::INFINITY, l.0, l.1))
+        .chain(
+            overlaps
+                .iter()
+                .filter(|p| p.merged)
+                .map(|p| (p.ov_ij.max(p.ov_ji.unwrap_or(0.0)), p.i, p.j)),
+        )
+        .collect();
+    order.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+    let mut uf = UnionFind::new(n);
+    let mut members: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
+    let mut refused = Vec::new();
+    for (_, i, j) in order {
+        let (Some(ri), Some(rj)) = (uf.find(i), uf.find(j)) else {
+            continue;
+        };
+        if ri == rj {
+            continue;
+        }
+        let blocked = !distinct.is_empty()
+            && members[ri].iter().any(|&a| {
+                members[rj]
+                    .iter()
+                    .any(|&b| distinct.contains(&(a.min(b), a.max(b))))
+            });
+        if blocked {
+            refused.push((i, j));
+            continue;
+        }
+        uf.union(ri, rj);
+        let root = uf.find(ri).expect("in range");
+        let moved = std::mem::take(&mut members[if root == ri { rj } else { ri }]);
+        members[root].extend(moved);
+    }
     let instance_ids = uf.labels();
     let num_instances = instance_ids.iter().max().map_or(0, |m| m + 1);
     Ok(DedupResult {
@@ -196,6 +276,7 @@ pub fn deduplicate(fragments: &[Fragment], params: &DedupParams) -> Result<Dedup
         radii,
         taus,
         overlaps,
+        refused,
     })
 }
 
@@ -423,6 +504,72 @@ mod tests {
             !ac.merged && ac.ov_ij < 0.5 && ac.ov_ji.unwrap() < 0.5,
             "{ac:?}"
         );
+    }
+
+    #[test]
+    fn pair_tau_lets_a_dense_fragment_meet_a_sparse_one() {
+        // Half a strip sampled at 2 mm (close-up) and the whole strip at 1 cm (from afar),
+        // 5 mm apart: at its own tau (6 mm) a third of the dense points are near a sparse one,
+        // at the pair's (3 cm) all are; the other way only half of the sparse points can be.
+        let sparse = strip("cab", 0.0, 1.2);
+        let dense = Fragment {
+            category: "cab".into(),
+            points: (0..300)
+                .flat_map(|ix| {
+                    (0..250).map(move |iy| Point3::new(ix as f32 * 0.002, iy as f32 * 0.002, 0.005))
+                })
+                .collect(),
+        };
+        let frags = vec![dense, sparse];
+        let own = deduplicate(
+            &frags,
+            &DedupParams {
+                overlap: 0.9,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let pair = deduplicate(
+            &frags,
+            &DedupParams {
+                overlap: 0.9,
+                pair_tau: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(own.num_instances, 2, "{:?}", own.overlaps);
+        assert_eq!(pair.num_instances, 1, "{:?}", pair.overlaps);
+    }
+
+    #[test]
+    fn image_links_override_and_constrain_the_overlap() {
+        // A–B and B–C overlap by ~70%: alone they chain into one instance.
+        let frags = vec![
+            strip("book", 0.0, 1.0),
+            strip("book", 0.3, 1.3),
+            strip("book", 0.6, 1.6),
+            strip("book", 5.0, 5.5),
+        ];
+        let chained = deduplicate(&frags, &DedupParams::default()).unwrap();
+        assert_eq!(chained.instance_ids, vec![0, 0, 0, 1]);
+        // A and C were seen as two masks in one frame: B joins one of them (the stronger
+        // overlap), never both.
+        let res =
+            deduplicate_linked(&frags, &DedupParams::default(), &[(0, 2, Link::Distinct)]).unwrap();
+        let ids = &res.instance_ids;
+        assert_ne!(ids[0], ids[2]);
+        assert!(ids[1] == ids[0] || ids[1] == ids[2], "{ids:?}");
+        assert_eq!(res.num_instances, 3);
+        assert_eq!(res.refused.len(), 1);
+        // Two far-apart fragments seen as one mask merge whatever the geometry says.
+        let res =
+            deduplicate_linked(&frags, &DedupParams::default(), &[(0, 3, Link::Same)]).unwrap();
+        assert_eq!(res.instance_ids, vec![0, 0, 0, 0]);
+        // Out-of-range links are ignored.
+        let res =
+            deduplicate_linked(&frags, &DedupParams::default(), &[(0, 9, Link::Distinct)]).unwrap();
+        assert_eq!(res.instance_ids, chained.instance_ids);
     }
 
     #[test]

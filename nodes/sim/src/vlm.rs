@@ -486,6 +486,11 @@ impl Vlm for SimVlm {
         let f = self.frame_of(image)?;
         self.material_in(f, mask, choices)
     }
+
+    fn name_object(&self, image: &Image, mask: &Mask) -> Result<Option<String>, BackendError> {
+        let f = self.frame_of(image)?;
+        self.name_in(f, mask)
+    }
 }
 
 impl SimVlm {
@@ -524,6 +529,29 @@ impl SimVlm {
             return Ok(others[r.random_range(0..others.len())].clone());
         }
         Ok(truth.clone())
+    }
+
+    /// The name of the object under `mask` in frame `f`: drawn by [`name_object`], the same
+    /// naming model as discovery's answers (listed synonyms at `synonym_rate`, names outside
+    /// the vocabulary at `out_of_vocabulary_rate`, whose doc cites its figure), independently
+    /// per frame and object (another view is another look). `None` when no object lies under
+    /// the mask (the prompt's "not a single object" answer).
+    ///
+    /// Per-view draws are independent here; a real model shown two similar views of one
+    /// object may repeat an odd name, so voting over views helps it less than it helps this
+    /// simulation. Neither hallucination nor distractors apply: the question is about one
+    /// highlighted region, not a list.
+    pub fn name_in(&self, f: usize, mask: &Mask) -> Result<Option<String>, BackendError> {
+        let Some((gt_id, _)) =
+            crate::object_under(&self.scene, f, mask).map_err(|e| fail(e.to_string()))?
+        else {
+            return Ok(None);
+        };
+        let Some(obj) = self.scene.gt.objects.iter().position(|o| o.id == gt_id) else {
+            return Err(fail("unknown ground-truth id".into()));
+        };
+        let mut r = rng(self.cfg.seed, &format!("name/{f}/{gt_id}"));
+        Ok(Some(self.name(obj, &mut r)))
     }
 
     /// The relation of the object under `mask` in frame `f`, from ground truth. A supporting
@@ -615,6 +643,11 @@ impl SimAnswerer for SimVlm {
                     .material_in(f, &mask, &choices)
                     .map_err(|e| e.to_string())?;
                 serde_json::json!({ "material": m })
+            }
+            PromptKind::Name => {
+                let (f, mask) = self.recognise(first).map_err(|e| e.to_string())?;
+                let n = self.name_in(f, &mask).map_err(|e| e.to_string())?;
+                serde_json::json!({ "name": n.unwrap_or_else(|| "none".into()) })
             }
         };
         Ok(json.to_string())

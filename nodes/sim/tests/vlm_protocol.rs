@@ -59,6 +59,18 @@ impl SimAnswerer for GroundTruth {
                 // Loosely formatted, as models answer: the client normalises it.
                 Ok(r#"{"material": " Metal "}"#.into())
             }
+            PromptKind::Name => {
+                let red = req.images[0]
+                    .data
+                    .chunks(3)
+                    .filter(|p| p == &[255, 0, 0])
+                    .count();
+                Ok(if red == 0 {
+                    r#"{"name": "none"}"#.into()
+                } else {
+                    r#"{"name": " Floor Lamp "}"#.into()
+                })
+            }
         }
     }
 }
@@ -137,7 +149,13 @@ fn happy_path_discovery_video_and_relation() {
         )
         .unwrap();
     assert_eq!(m, "metal");
-    assert_eq!(srv.stats().completions_ok.load(Ordering::SeqCst), 5);
+    // The naming query: the client sends the highlighted view and normalises the answer.
+    assert_eq!(
+        vlm.name_object(&frame(), &lamp_mask()).unwrap().as_deref(),
+        Some("floor lamp")
+    );
+    assert_eq!(vlm.name_object(&frame(), &Mask::new(32, 24)).unwrap(), None);
+    assert_eq!(srv.stats().completions_ok.load(Ordering::SeqCst), 7);
 }
 
 #[test]

@@ -1,2 +1,3 @@
-//! Stage 2, second half: spatial-guided deduplication.
+//! Stage 2, second half: spatial-guided deduplication, and one voted label per instance.
+pub mod labels;
 pub mod spatial;

@@ -4,12 +4,21 @@
 //! [`ras_geometry::dedup::deduplicate`] applies the paper's rule (r_i, tau_i = 3 r_i, overlap in
 //! either direction > 0.5, same category only, union-find). `enabled: false` is the
 //! no-deduplication ablation: every track is its own instance.
+//!
+//! Three changes to the paper's rule, each from a failure measured on a hard scene under the
+//! realistic simulation (seed 181): fragments of one chair or cabinet seen in two or three
+//! frames overlapped 4-46% and stayed apart, and every cup, book and bottle was lost because
+//! their tracks were one frame long and dropped before merging. So: a pair is compared at the
+//! larger of its two thresholds (`pair_tau`, see [`DedupParams::pair_tau`]); one-frame tracks
+//! are fragments too, and `min_observations` applies to merged instances; and what the images
+//! say constrains the merge ([`image_links`]): separate masks in a common frame never end up
+//! in one instance, coinciding masks always do.
 
 use nalgebra::Point3;
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
-use ras_geometry::dedup::{deduplicate, DedupParams, Fragment};
+use ras_geometry::dedup::{deduplicate_linked, DedupParams, Fragment, Link};
 
 use crate::data::{input, list_value, Geometry, Instance, Tracks};
 
@@ -70,7 +79,13 @@ impl Spatial {
                     max: None,
                 },
                 Some(serde_json::json!(2)),
-                "tracks seen in fewer frames are dropped as noise",
+                "instances seen in fewer frames, after merging, are dropped as noise",
+            )
+            .param(
+                "pair_tau",
+                ParamKind::Bool,
+                Some(serde_json::json!(true)),
+                "compare a pair at max(tau_i, tau_j) both ways (false: the paper's own tau_i per direction)",
             ),
         )
     }
@@ -103,6 +118,182 @@ fn lift(track: &crate::data::Track, g: &Geometry, max_points: usize) -> Vec<Poin
     out
 }
 
+/// Share of the smaller mask covered by the other: above this in the common frames on average,
+/// two fragments are one object seen twice ([`Link::Same`]).
+pub const SAME_MASK: f64 = 0.7;
+/// Below this in every common frame, two fragments are two objects ([`Link::Distinct`]).
+pub const DISTINCT_MASK: f64 = 0.2;
+
+/// `intersection / smaller area` of two masks of one frame (0 when either is empty).
+pub fn containment(a: &crate::data::MaskCrop, b: &crate::data::MaskCrop) -> f64 {
+    let x0 = a.x0.max(b.x0);
+    let y0 = a.y0.max(b.y0);
+    let x1 = (a.x0 + a.width).min(b.x0 + b.width);
+    let y1 = (a.y0 + a.height).min(b.y0 + b.height);
+    let mut inter = 0usize;
+    for y in y0..y1.max(y0) {
+        for x in x0..x1.max(x0) {
+            let av = a.data[((y - a.y0) * a.width + (x - a.x0)) as usize] != 0;
+            let bv = b.data[((y - b.y0) * b.width + (x - b.x0)) as usize] != 0;
+            inter += (av && bv) as usize;
+        }
+    }
+    let small = a.area().min(b.area());
+    if small == 0 {
+        0.0
+    } else {
+        inter as f64 / small as f64
+    }
+}
+
+/// Image evidence between same-category fragments that share frames: coinciding masks are
+/// one object, separate masks in every shared frame are two (see
+/// [`ras_geometry::dedup::deduplicate_linked`]). Observations must be sorted by frame.
+pub fn image_links(
+    observations: &[&[crate::data::Observation]],
+    categories: &[String],
+) -> Vec<(usize, usize, Link)> {
+    let mut out = Vec::new();
+    for i in 0..observations.len() {
+        for j in i + 1..observations.len() {
+            if categories[i] != categories[j] {
+                continue;
+            }
+            let (a, b) = (observations[i], observations[j]);
+            let (mut p, mut q) = (0, 0);
+            let (mut sum, mut max, mut shared) = (0.0, 0.0f64, 0usize);
+            while p < a.len() && q < b.len() {
+                match a[p].frame.cmp(&b[q].frame) {
+                    std::cmp::Ordering::Less => p += 1,
+                    std::cmp::Ordering::Greater => q += 1,
+                    std::cmp::Ordering::Equal => {
+                        let c = containment(&a[p].mask, &b[q].mask);
+                        sum += c;
+                        max = max.max(c);
+                        shared += 1;
+                        p += 1;
+                        q += 1;
+                    }
+                }
+            }
+            if shared == 0 {
+                continue;
+            }
+            if sum / shared as f64 > SAME_MASK {
+                out.push((i, j, Link::Same));
+            } else if max < DISTINCT_MASK {
+                out.push((i, j, Link::Distinct));
+            }
+        }
+    }
+    out
+}
+
+/// Parameters of [`merge_fragments`] (those of [`DedupParams`] a graph sets).
+#[derive(Clone, Copy, Debug)]
+pub struct MergeParams {
+    pub tau_scale: f64,
+    pub overlap: f64,
+    /// Points kept per merged instance (evenly subsampled).
+    pub max_points: usize,
+    /// [`DedupParams::pair_tau`].
+    pub pair_tau: bool,
+}
+
+/// Runs the spatial merge over `items` (each already one fragment or instance), comparing
+/// labels by `category` (identity for tracks; concepts for voted labels), and returns the
+/// merged instances.
+pub fn merge_fragments(
+    items: Vec<Instance>,
+    params: &MergeParams,
+    category: impl Fn(&str) -> String,
+) -> Result<Vec<Instance>, ras_geometry::GeomError> {
+    let fragments: Vec<Fragment> = items
+        .iter()
+        .map(|i| Fragment {
+            category: category(&i.label),
+            points: i
+                .points
+                .iter()
+                .map(|p| Point3::new(p[0], p[1], p[2]))
+                .collect(),
+        })
+        .collect();
+    let dedup = DedupParams {
+        tau_scale: params.tau_scale,
+        overlap: params.overlap,
+        pair_tau: params.pair_tau,
+        ..DedupParams::default()
+    };
+    let cats: Vec<String> = fragments.iter().map(|f| f.category.clone()).collect();
+    let obs: Vec<&[crate::data::Observation]> =
+        items.iter().map(|i| i.observations.as_slice()).collect();
+    let links = image_links(&obs, &cats);
+    let ids = deduplicate_linked(&fragments, &dedup, &links)?.instance_ids;
+    Ok(group(items, &ids, params.max_points))
+}
+
+/// Instance ids dense from 1 again after some were dropped.
+pub fn renumber(mut instances: Vec<Instance>) -> Vec<Instance> {
+    for (k, i) in instances.iter_mut().enumerate() {
+        i.id = k + 1;
+    }
+    instances
+}
+
+/// Joins `items` that share an id in `ids` into one instance each (ids renumbered from 1 in
+/// order): tracks, observations (one per frame, the larger mask), points (subsampled to
+/// `max_points`); the label is that of the member seen in the most frames.
+fn group(items: Vec<Instance>, ids: &[usize], max_points: usize) -> Vec<Instance> {
+    let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
+    let mut groups: Vec<Vec<Instance>> = (0..n).map(|_| Vec::new()).collect();
+    for (item, &g) in items.into_iter().zip(ids) {
+        groups[g].push(item);
+    }
+    let mut out = Vec::new();
+    for members in groups {
+        let Some(label) = members
+            .iter()
+            .max_by_key(|m| m.observations.len())
+            .map(|m| m.label.clone())
+        else {
+            continue;
+        };
+        let mut inst = Instance {
+            id: 0,
+            label,
+            track_ids: vec![],
+            observations: vec![],
+            points: vec![],
+        };
+        for m in members {
+            inst.track_ids.extend(m.track_ids);
+            inst.observations.extend(m.observations);
+            inst.points.extend(m.points);
+        }
+        inst.track_ids.sort_unstable();
+        inst.observations.sort_by_key(|o| o.frame);
+        // Two fragments of one object may both see a frame: keep the larger mask.
+        inst.observations.dedup_by(|b, a| {
+            if a.frame == b.frame {
+                if b.mask.area() > a.mask.area() {
+                    std::mem::swap(a, b);
+                }
+                true
+            } else {
+                false
+            }
+        });
+        let step = (inst.points.len() / max_points.max(1)).max(1);
+        inst.points = inst.points.iter().step_by(step).copied().collect();
+        if !inst.observations.is_empty() {
+            inst.id = out.len() + 1;
+            out.push(inst);
+        }
+    }
+    out
+}
+
 impl Node for Spatial {
     fn manifest(&self) -> &NodeManifest {
         &self.0
@@ -112,11 +303,10 @@ impl Node for Spatial {
         let tracks: Tracks = input(inputs, "tracks")?;
         let g: Geometry = input(inputs, "geometry")?;
         let min_obs = ctx.params.usize("min_observations")?;
-        let kept: Vec<&crate::data::Track> = tracks
-            .0
-            .iter()
-            .filter(|t| t.observations.len() >= min_obs)
-            .collect();
+        // Every track is a fragment, a one-frame one too: a small object the segmenter finds
+        // only now and then (a cup, a book) leaves nothing but one-frame tracks, which merge
+        // in 3D into an instance seen in many frames. Noise is what stays thin after merging.
+        let kept: Vec<&crate::data::Track> = tracks.0.iter().collect();
         let max_points = ctx.params.usize("max_points")?;
         let fragments: Vec<Fragment> = kept
             .iter()
@@ -125,53 +315,36 @@ impl Node for Spatial {
                 points: lift(t, &g, max_points),
             })
             .collect();
-        let ids: Vec<usize> = if ctx.params.bool("enabled")? {
-            let params = DedupParams {
-                tau_scale: ctx.params.f64("tau_scale")?,
-                overlap: ctx.params.f64("overlap")?,
-                ..DedupParams::default()
-            };
-            deduplicate(&fragments, &params)
-                .map_err(|e| NodeError::failed(format!("deduplication: {e}")))?
-                .instance_ids
-        } else {
-            (0..fragments.len()).collect()
-        };
-        let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
-        let mut instances: Vec<Instance> = (0..n)
-            .map(|i| Instance {
-                id: i + 1,
-                label: String::new(),
-                track_ids: vec![],
-                observations: vec![],
-                points: vec![],
+        let items: Vec<Instance> = kept
+            .iter()
+            .zip(&fragments)
+            .map(|(t, f)| Instance {
+                id: 0,
+                label: t.label.clone(),
+                track_ids: vec![t.id],
+                observations: t.observations.clone(),
+                points: f.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
             })
             .collect();
-        for (k, (t, frag)) in kept.iter().zip(&fragments).enumerate() {
-            let inst = &mut instances[ids[k]];
-            inst.label = t.label.clone();
-            inst.track_ids.push(t.id);
-            inst.observations.extend(t.observations.iter().cloned());
-            inst.points
-                .extend(frag.points.iter().map(|p| [p.x, p.y, p.z]));
-        }
-        for inst in &mut instances {
-            inst.observations.sort_by_key(|o| o.frame);
-            // Two fragments of one object may both see a frame: keep the larger mask.
-            inst.observations.dedup_by(|b, a| {
-                if a.frame == b.frame {
-                    if b.mask.area() > a.mask.area() {
-                        std::mem::swap(a, b);
-                    }
-                    true
-                } else {
-                    false
-                }
-            });
-            let step = (inst.points.len() / max_points).max(1);
-            inst.points = inst.points.iter().step_by(step).copied().collect();
-        }
-        instances.retain(|i| !i.observations.is_empty());
+        let instances = if ctx.params.bool("enabled")? {
+            let params = MergeParams {
+                tau_scale: ctx.params.f64("tau_scale")?,
+                overlap: ctx.params.f64("overlap")?,
+                max_points,
+                pair_tau: ctx.params.bool("pair_tau")?,
+            };
+            merge_fragments(items, &params, str::to_string)
+                .map_err(|e| NodeError::failed(format!("deduplication: {e}")))?
+        } else {
+            let ids: Vec<usize> = (0..items.len()).collect();
+            group(items, &ids, max_points)
+        };
+        let instances = renumber(
+            instances
+                .into_iter()
+                .filter(|i| i.observations.len() >= min_obs)
+                .collect(),
+        );
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }
