@@ -71,7 +71,7 @@ const MODIFIERS: &[&str] = &[
 
 /// A name without leading modifiers (never emptied: "glass" alone stays "glass").
 pub fn strip_modifiers(name: &str) -> String {
-    let n = normalise(name);
+    let n = ras_backends::vlm_prompts::normalise_label(name);
     let mut words: Vec<&str> = n.split(' ').collect();
     while words.len() > 1 && MODIFIERS.contains(&words[0]) {
         words.remove(0);
@@ -81,7 +81,7 @@ pub fn strip_modifiers(name: &str) -> String {
 
 /// The concept a name denotes: its registry synonym set, else the modifier-free name.
 pub fn concept(name: &str) -> String {
-    let bare = strip_modifiers(name);
+    let bare = normalise(&strip_modifiers(name));
     match SYNONYMS
         .iter()
         .position(|set| set.iter().any(|s| normalise(s) == bare))
@@ -145,7 +145,11 @@ pub fn vote(current: &str, answers: &[Option<String>]) -> Verdict {
         .map(|(w, _)| w.clone())
         .min_by_key(|w| {
             let rank = set
-                .and_then(|i| SYNONYMS[i].iter().position(|s| normalise(s) == *w))
+                .and_then(|i| {
+                    SYNONYMS[i]
+                        .iter()
+                        .position(|s| normalise(s) == normalise(w))
+                })
                 .unwrap_or(usize::MAX);
             (*w != own, rank, w.len(), w.clone())
         })
