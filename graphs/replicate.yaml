@@ -16,8 +16,9 @@ nodes:
   categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices } }
   tracks:     { type: segment.track, inputs: { frames: frames.frames, categories: categories.categories } }
   instances:  { type: dedup.spatial, inputs: { tracks: tracks.tracks, geometry: geometry.geometry }, params: { tau_scale: 3.0, overlap: 0.5 } }
+  labels:     { type: dedup.canonical_labels, inputs: { instances: instances.instances, frames: frames.frames } }   # one VLM-voted label per instance
   objects:
-    map: instances.instances
+    map: labels.instances
     as: instance
     nodes:
       view:  { type: view.select, inputs: { instance: $instance, geometry: geometry.geometry } }
@@ -43,7 +44,7 @@ nodes:
       pose:    { type: align.object, inputs: { asset: asset.asset, view: view.view, pose: align.pose, iou_history: align.iou_history, pose_history: align.pose_history } }
     outputs: { object: pose.object }
   room:       { type: refine.room_frame, inputs: { geometry: geometry.geometry } }
-  relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: instances.instances, frames: frames.frames } }
+  relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: labels.instances, frames: frames.frames } }
   # Stage 5: the scene assembled in the room frame, then the relation rules (Scene -> Scene).
   layout:     { type: scene.assemble, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry } }
   scene:      { type: refine.apply_rules, inputs: { scene: layout.scene } }
