@@ -3,8 +3,8 @@
 //! Why this exists: discovery registers a concept once, in whichever words the VLM used the
 //! first time it saw one ("dresser" for the cabinets, the broader "lamp" for a floor lamp),
 //! and every instance the segmenter then finds for that prompt carries that word. A real VLM
-//! says such words for about one object in seven (the simulated one's
-//! `out_of_vocabulary_rate`, cited there), so one unlucky first answer renames a whole
+//! says such words for about one object in seven (the `realistic` preset's
+//! `out_of_vocabulary_rate`, whose source its config cites), so one unlucky first answer renames a whole
 //! category; and an object found under two prompts ("cabinet" and "dresser") is two instances
 //! that `dedup.spatial` must not merge, since it merges only within a category.
 //!
