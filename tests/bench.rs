@@ -88,6 +88,23 @@ fn bench_run_writes_mean_and_per_scene_tables_and_shares_upstream_work() {
         (got - want).abs() <= 0.011,
         "paired F1 {got} vs {want}\n{paired}"
     );
+    // paired.json holds the same cell as data, unrounded.
+    let pj: Json =
+        serde_json::from_slice(&std::fs::read(out.join("paired.json")).unwrap()).unwrap();
+    assert_eq!(pj["schema"], "ras.paired/1", "{pj}");
+    assert_eq!(pj["reference"], "replicate", "{pj}");
+    assert_eq!(pj["seeds"], serde_json::json!([0, 1]), "{pj}");
+    let cell = pj["differences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["graph"] == "no-refine" && d["metric"] == "F1")
+        .unwrap_or_else(|| panic!("no F1 cell for no-refine in {pj}"));
+    assert_eq!(cell["n"], 2, "{cell}");
+    assert!(
+        (cell["mean"].as_f64().unwrap() - want).abs() <= 0.011,
+        "{cell} vs {want}"
+    );
     // no-refine differs from the full graph only downstream of alignment: everything the two
     // graphs share was computed by the first and is a cache hit for the second.
     // runs/ is a `ras batch` folder: batch.json names every run's output folder.

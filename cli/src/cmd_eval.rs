@@ -157,9 +157,10 @@ through one shared cache, so nodes that graphs share upstream (frames, geometry,
 the scenes, as the paper reports), table-ci.md (each mean ± its 95% confidence interval over
 the scenes, Student t), table-paired.md (each graph minus the first graph on the same scene,
 mean ± 95% CI, marked worse/better where the interval excludes 0: the test of whether an
-ablation really loses), table-per-scene.md / .csv (one row per graph and scene), timings.csv (per node type)
-and runs/, a `ras batch` folder: runs/batch.json lists every run, runs/<item-id>/ holds its
-outputs and report.json. Rerunning skips finished runs.
+ablation really loses; the same as data in paired.json, schema ras.paired/1: reference, preset,
+seeds, differences[] of {graph, metric, mean, ci95, n, verdict}), table-per-scene.md / .csv
+(one row per graph and scene), timings.csv (per node type) and runs/, a `ras batch` folder:
+runs/batch.json lists every run, runs/<item-id>/ holds its outputs and report.json. Rerunning skips finished runs.
 
 Example: ras bench run --scenes 3 --graphs graphs/replicate.yaml graphs/ablations/*.yaml -o out/bench";
 
@@ -273,7 +274,9 @@ pub struct BenchArgs {
     /// Graphs to compare (the first is the reference row).
     #[arg(long, num_args = 1.., required = true)]
     pub graphs: Vec<PathBuf>,
-    #[arg(long, default_value = "configs/synthetic.yaml")]
+    /// Run config (default: the `realistic` simulation, the benchmark's default preset;
+    /// configs/synthetic.yaml is the `easy` one).
+    #[arg(long, default_value = "configs/synthetic-realistic.yaml")]
     pub config: PathBuf,
     #[arg(long, short = 'o')]
     pub out: PathBuf,
@@ -357,6 +360,17 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         ras_eval::markdown_table_paired(&groups)
     );
     cmd_run::write_atomic(&a.out.join("table-paired.md"), paired.as_bytes())?;
+    let paired_json = serde_json::json!({
+        "schema": "ras.paired/1",
+        "reference": groups.first().map(|g| g.0.clone()),
+        "preset": a.preset,
+        "seeds": seeds.clone().collect::<Vec<_>>(),
+        "differences": ras_eval::paired_differences(&groups),
+    });
+    cmd_run::write_atomic(
+        &a.out.join("paired.json"),
+        &serde_json::to_vec_pretty(&paired_json)?,
+    )?;
     cmd_run::write_atomic(
         &a.out.join("table.csv"),
         ras_eval::csv_table_mean(&groups).as_bytes(),

@@ -45,7 +45,7 @@ pub use options::EvalOptions;
 pub use report::EvalReport;
 pub use tables::{
     csv_table, csv_table_mean, markdown_table, markdown_table_ci, markdown_table_mean,
-    markdown_table_paired,
+    markdown_table_paired, paired_differences, PairedDifference,
 };
 
 use geometric::{

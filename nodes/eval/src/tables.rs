@@ -275,6 +275,38 @@ pub fn markdown_table_paired(groups: &[(String, Vec<EvalReport>)]) -> String {
     paired(&rows)
 }
 
+/// The verdict of one paired cell: the 95% interval of the mean difference excludes 0.
+fn verdict(k: usize, m: f64, h: f64) -> Option<&'static str> {
+    let up = HIGHER_IS_BETTER[k]?;
+    if m - h > 0.0 {
+        Some(if up { "better" } else { "worse" })
+    } else if m + h < 0.0 {
+        Some(if up { "worse" } else { "better" })
+    } else {
+        None
+    }
+}
+
+/// Column `k` of `all − base`, scene by scene: (mean, 95% half-width, verdict); `None` where a
+/// scene lacks the value (a mean never silently covers fewer scenes).
+fn paired_cell(
+    all: &[[Option<f64>; N]],
+    base: &[[Option<f64>; N]],
+    k: usize,
+) -> Option<(f64, Option<f64>, Option<&'static str>)> {
+    let d: Vec<f64> = all
+        .iter()
+        .zip(base)
+        .map(|(v, b)| Some(v[k]? - b[k]?))
+        .collect::<Option<_>>()?;
+    if d.is_empty() {
+        return None;
+    }
+    let m = d.iter().sum::<f64>() / d.len() as f64;
+    let h = ci95_half_width(&d);
+    Some((m, h, h.and_then(|h| verdict(k, m, h))))
+}
+
 fn paired(groups: &[(String, Vec<[Option<f64>; N]>)]) -> String {
     let mut out = format!("| {} | n |\n|", HEADER.join(" | "));
     out.push_str(&" --- |".repeat(HEADER.len() + 1));
@@ -295,40 +327,67 @@ fn paired(groups: &[(String, Vec<[Option<f64>; N]>)]) -> String {
         }
         let c: Vec<String> = (0..N)
             .map(|k| {
-                let d: Option<Vec<f64>> = all
-                    .iter()
-                    .zip(base.iter())
-                    .map(|(v, b)| Some(v[k]? - b[k]?))
-                    .collect();
-                let Some(d) = d.filter(|d| !d.is_empty()) else {
-                    return "-".into();
-                };
-                let m = d.iter().sum::<f64>() / d.len() as f64;
                 let dec = DECIMALS[k];
-                let Some(h) = ci95_half_width(&d) else {
-                    return format!("{m:+.dec$}");
-                };
-                let verdict = match HIGHER_IS_BETTER[k] {
-                    Some(up) if m - h > 0.0 => {
-                        if up {
-                            " better"
-                        } else {
-                            " worse"
-                        }
+                match paired_cell(all, base, k) {
+                    None => "-".into(),
+                    Some((m, None, _)) => format!("{m:+.dec$}"),
+                    Some((m, Some(h), v)) => {
+                        let v = v.map(|v| format!(" {v}")).unwrap_or_default();
+                        format!("{m:+.dec$} ± {h:.dec$}{v}")
                     }
-                    Some(up) if m + h < 0.0 => {
-                        if up {
-                            " worse"
-                        } else {
-                            " better"
-                        }
-                    }
-                    _ => "",
-                };
-                format!("{m:+.dec$} ± {h:.dec$}{verdict}")
+                }
             })
             .collect();
         out.push_str(&format!("| {name} | {} | {} |\n", c.join(" | "), all.len()));
+    }
+    out
+}
+
+/// One cell of the paired comparison (`paired.json`, schema `ras.paired/1`): `graph − reference`
+/// on column `metric` (the table's header, in its units), mean over `n` scenes ± `ci95` (the 95%
+/// Student t half-width; absent for one scene), and `verdict` `"worse"` / `"better"` where that
+/// interval excludes 0 in the column's direction (absent otherwise, or where the column has none).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairedDifference {
+    pub graph: String,
+    pub metric: String,
+    pub mean: f64,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ci95: Option<f64>,
+    pub n: usize,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub verdict: Option<String>,
+}
+
+/// What [`markdown_table_paired`] prints, as data: every graph after the first against the
+/// first, column by column. Graphs with another count of scenes than the reference and cells
+/// a scene lacks are left out. Why: a test or a script asks "does this ablation lose beyond
+/// the interval?" of these, not of a rendered table.
+pub fn paired_differences(groups: &[(String, Vec<EvalReport>)]) -> Vec<PairedDifference> {
+    let rows: Vec<(&str, Vec<[Option<f64>; N]>)> = groups
+        .iter()
+        .map(|(n, rs)| (n.as_str(), rs.iter().map(values).collect()))
+        .collect();
+    let Some((_, base)) = rows.first() else {
+        return vec![];
+    };
+    let mut out = Vec::new();
+    for (name, all) in rows.iter().skip(1) {
+        if all.len() != base.len() {
+            continue;
+        }
+        for k in 0..N {
+            if let Some((mean, ci95, v)) = paired_cell(all, base, k) {
+                out.push(PairedDifference {
+                    graph: name.to_string(),
+                    metric: HEADER[k + 1].to_string(),
+                    mean,
+                    ci95,
+                    n: all.len(),
+                    verdict: v.map(str::to_string),
+                });
+            }
+        }
     }
     out
 }
@@ -376,7 +435,7 @@ mod tests {
             .collect();
         let t = paired(&[
             ("full".into(), full.clone()),
-            ("ablation".into(), ablation),
+            ("ablation".into(), ablation.clone()),
             ("noisy".into(), noisy),
             ("short".into(), full[..2].to_vec()),
         ]);
@@ -398,5 +457,15 @@ mod tests {
         let f1 = |v: &[[Option<f64>; N]]| v.iter().map(|r| r[1].unwrap()).collect::<Vec<_>>();
         let hf = ci95_half_width(&f1(&full)).unwrap();
         assert!(76.25 - hf < 74.25, "full 76.25 ± {hf} vs ablation 74.25");
+        // paired.json's cells are the same computation.
+        let (m, h, v) = paired_cell(&ablation, &full, 1).unwrap();
+        assert!((m + 2.0).abs() < 1e-12 && h.unwrap() < 2.0, "{m} {h:?}");
+        assert_eq!(v, Some("worse"));
+        assert_eq!(paired_cell(&ablation, &full, 6).unwrap().2, None);
+        assert_eq!(
+            paired_cell(&ablation, &full, 0),
+            None,
+            "a column no scene has"
+        );
     }
 }

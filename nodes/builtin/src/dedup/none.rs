@@ -7,7 +7,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
 
-use super::spatial::{assemble, lift};
+use super::spatial::{group, lift, track_items};
 use crate::data::{input, list_value, Geometry, Tracks};
 
 pub struct NoDedup(NodeManifest);
@@ -82,7 +82,8 @@ impl Node for NoDedup {
             })
             .collect();
         let ids: Vec<usize> = (0..fragments.len()).collect();
-        let instances = assemble(&kept, &fragments, &ids, max_points);
+        // Every track its own instance: the same grouping as `dedup.spatial`'s, with no merge.
+        let instances = group(track_items(&kept, &fragments), &ids, max_points);
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }

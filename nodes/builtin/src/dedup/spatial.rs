@@ -239,10 +239,25 @@ pub fn renumber(mut instances: Vec<Instance>) -> Vec<Instance> {
     instances
 }
 
+/// Each track as a one-track instance carrying its lifted points (`fragments[k]` lifts
+/// `kept[k]`): the items [`group`] and [`merge_fragments`] join.
+pub(super) fn track_items(kept: &[&crate::data::Track], fragments: &[Fragment]) -> Vec<Instance> {
+    kept.iter()
+        .zip(fragments)
+        .map(|(t, f)| Instance {
+            id: 0,
+            label: t.label.clone(),
+            track_ids: vec![t.id],
+            observations: t.observations.clone(),
+            points: f.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        })
+        .collect()
+}
+
 /// Joins `items` that share an id in `ids` into one instance each (ids renumbered from 1 in
 /// order): tracks, observations (one per frame, the larger mask), points (subsampled to
 /// `max_points`); the label is that of the member seen in the most frames.
-fn group(items: Vec<Instance>, ids: &[usize], max_points: usize) -> Vec<Instance> {
+pub(super) fn group(items: Vec<Instance>, ids: &[usize], max_points: usize) -> Vec<Instance> {
     let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
     let mut groups: Vec<Vec<Instance>> = (0..n).map(|_| Vec::new()).collect();
     for (item, &g) in items.into_iter().zip(ids) {
@@ -313,17 +328,7 @@ impl Node for Spatial {
                 points: lift(t, &g, max_points),
             })
             .collect();
-        let items: Vec<Instance> = kept
-            .iter()
-            .zip(&fragments)
-            .map(|(t, f)| Instance {
-                id: 0,
-                label: t.label.clone(),
-                track_ids: vec![t.id],
-                observations: t.observations.clone(),
-                points: f.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
-            })
-            .collect();
+        let items = track_items(&kept, &fragments);
         let params = MergeParams {
             tau_scale: ctx.params.f64("tau_scale")?,
             overlap: ctx.params.f64("overlap")?,
@@ -363,50 +368,4 @@ impl Node for Spatial {
         }
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
-}
-
-/// The instances of `ids` (one id per kept track): each gathers its tracks' observations (one
-/// per frame, the larger mask where two fragments see a frame) and lifted points.
-pub(super) fn assemble(
-    kept: &[&crate::data::Track],
-    fragments: &[Fragment],
-    ids: &[usize],
-    max_points: usize,
-) -> Vec<Instance> {
-    let n = ids.iter().map(|i| i + 1).max().unwrap_or(0);
-    let mut instances: Vec<Instance> = (0..n)
-        .map(|i| Instance {
-            id: i + 1,
-            label: String::new(),
-            track_ids: vec![],
-            observations: vec![],
-            points: vec![],
-        })
-        .collect();
-    for (k, (t, frag)) in kept.iter().zip(fragments).enumerate() {
-        let inst = &mut instances[ids[k]];
-        inst.label = t.label.clone();
-        inst.track_ids.push(t.id);
-        inst.observations.extend(t.observations.iter().cloned());
-        inst.points
-            .extend(frag.points.iter().map(|p| [p.x, p.y, p.z]));
-    }
-    for inst in &mut instances {
-        inst.observations.sort_by_key(|o| o.frame);
-        // Two fragments of one object may both see a frame: keep the larger mask.
-        inst.observations.dedup_by(|b, a| {
-            if a.frame == b.frame {
-                if b.mask.area() > a.mask.area() {
-                    std::mem::swap(a, b);
-                }
-                true
-            } else {
-                false
-            }
-        });
-        let step = (inst.points.len() / max_points).max(1);
-        inst.points = inst.points.iter().step_by(step).copied().collect();
-    }
-    instances.retain(|i| !i.observations.is_empty());
-    instances
 }

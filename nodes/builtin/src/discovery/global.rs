@@ -5,29 +5,21 @@
 use std::sync::Arc;
 
 use ras_backends::BackendRegistry;
-use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
-};
+use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs};
 
-use super::registry::Registry;
 use crate::backends;
-use crate::data::{input, Categories, Frames, Indices, PortData};
+use crate::data::{input, Frames, Indices, PortData};
 
 pub struct Global(NodeManifest, Arc<BackendRegistry>);
 
 impl Global {
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Global(
-            NodeManifest::new(
+            super::manifest(
                 "discovery.global",
-                "1",
                 "Sends all keyframes to the VLM in one query (Stage 1 ablation).",
-            )
-            .input("frames", PortType::Frames, "the video")
-            .input("keyframes", PortType::Indices, "frames to query")
-            .output("categories", PortType::Categories, "the answer")
-            .backend("vlm")
-            .resource(ResourceClass::Net),
+                "the answer",
+            ),
             backends,
         )
     }
@@ -47,19 +39,8 @@ impl Node for Global {
         let answer = vlm
             .discover_video(&images)
             .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
-        let mut reg = Registry {
-            merge_synonyms: false,
-            ..Default::default()
-        };
-        let raw = answer.len();
-        for a in answer {
-            reg.add(&a, keys.0.first().copied().unwrap_or(0));
-        }
-        let cats = Categories {
-            list: reg.entries,
-            queries: 1,
-            raw_answers: raw,
-        };
+        let first = keys.0.first().copied().unwrap_or(0);
+        let cats = super::exact_union(vec![(answer, first)], 1);
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

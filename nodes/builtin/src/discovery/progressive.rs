@@ -8,9 +8,7 @@
 use std::sync::Arc;
 
 use ras_backends::BackendRegistry;
-use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
-};
+use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs};
 
 use super::registry::Registry;
 use crate::backends;
@@ -21,12 +19,11 @@ pub struct Progressive(NodeManifest, Arc<BackendRegistry>);
 impl Progressive {
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Progressive(
-            NodeManifest::new("discovery.progressive", "1", "Builds the open-vocabulary category list with the VLM and a dynamic registry (Stage 1).")
-                .input("frames", PortType::Frames, "the video")
-                .input("keyframes", PortType::Indices, "frames to query")
-                .output("categories", PortType::Categories, "the registry")
-                .backend("vlm")
-                .resource(ResourceClass::Net),
+            super::manifest(
+                "discovery.progressive",
+                "Builds the open-vocabulary category list with the VLM and a dynamic registry (Stage 1).",
+                "the registry",
+            ),
             backends,
         )
     }

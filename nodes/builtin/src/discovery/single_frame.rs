@@ -6,25 +6,21 @@
 use std::sync::Arc;
 
 use ras_backends::BackendRegistry;
-use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
-};
+use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs};
 
-use super::registry::Registry;
 use crate::backends;
-use crate::data::{input, Categories, Frames, Indices, PortData};
+use crate::data::{input, Frames, Indices, PortData};
 
 pub struct SingleFrame(NodeManifest, Arc<BackendRegistry>);
 
 impl SingleFrame {
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         SingleFrame(
-            NodeManifest::new("discovery.single_frame", "1", "Queries the VLM on each keyframe independently and unions the answers (Stage 1 ablation).")
-                .input("frames", PortType::Frames, "the video")
-                .input("keyframes", PortType::Indices, "frames to query")
-                .output("categories", PortType::Categories, "the union of the answers")
-                .backend("vlm")
-                .resource(ResourceClass::Net),
+            super::manifest(
+                "discovery.single_frame",
+                "Queries the VLM on each keyframe independently and unions the answers (Stage 1 ablation).",
+                "the union of the answers",
+            ),
             backends,
         )
     }
@@ -40,26 +36,16 @@ impl Node for SingleFrame {
         let keys: Indices = input(inputs, "keyframes")?;
         super::check_keyframes(&keys, &frames)?;
         let vlm = backends::vlm(&self.1, ctx)?;
-        let err = |e: ras_backends::BackendError| NodeError::backend("vlm", None, e.to_string());
-        let mut reg = Registry {
-            merge_synonyms: false,
-            ..Default::default()
-        };
-        let mut raw = 0;
+        let mut answers = Vec::with_capacity(keys.0.len());
         for (n, &f) in keys.0.iter().enumerate() {
             ctx.check_cancelled()?;
             ctx.progress(n as u64, keys.0.len() as u64);
-            let answer = vlm.discover(&frames.images[f], &[]).map_err(err)?;
-            raw += answer.len();
-            for a in answer {
-                reg.add(&a, f);
-            }
+            let answer = vlm
+                .discover(&frames.images[f], &[])
+                .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
+            answers.push((answer, f));
         }
-        let cats = Categories {
-            list: reg.entries,
-            queries: keys.0.len(),
-            raw_answers: raw,
-        };
+        let cats = super::exact_union(answers, keys.0.len());
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }
