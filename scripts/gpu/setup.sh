@@ -15,4 +15,5 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --tar
 bash "$HERE/sync.sh"
 bash "$HERE/keep_parts.sh" "$(dirname "$KIT")"
 setsid nohup bash "$HERE/exports.sh" $MODE > $W/log/exports.log 2>&1 < /dev/null &
+echo $! > $W/log/exports.pid  # setsid: also the process group's id (go.sh's KILL_EXPORTS)
 [ -d "$KIT/bin" ] && bash "$HERE/bins.sh" "$KIT/bin"
