@@ -24,7 +24,7 @@ ROOT=$(cd "$HERE/../.." && pwd)
 DEST=$(mkdir -p "${1:-.gpu}" && cd "${1:-.gpu}" && pwd)
 export CARGO_PROFILE_RELEASE_DEBUG=${CARGO_PROFILE_RELEASE_DEBUG:-false}  # smaller binaries to carry
 ORT_VERSION=${ORT_VERSION:-1.32.0}
-PART_MB=${PART_MB:-56}
+PART_MB=${PART_MB:-54}  # call 1 carries the tree + kit + sh + p0: under 64 MiB
 SKIP=${SKIP:-}
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT
