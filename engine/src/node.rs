@@ -44,6 +44,15 @@ pub enum NodeError {
     Cancelled,
 }
 
+impl From<ras_plugin_api::PortError> for NodeError {
+    fn from(e: ras_plugin_api::PortError) -> Self {
+        NodeError::Input {
+            port: e.port,
+            message: e.message,
+        }
+    }
+}
+
 impl NodeError {
     pub fn input(port: &str, message: impl Into<String>) -> Self {
         NodeError::Input {

@@ -1,7 +1,7 @@
 //! Loading external node plugins (shared libraries with the C ABI of [`ras_plugin_api::abi`]).
 //!
 //! A library is checked before use (its ABI version symbol first, then a manifest that must
-//! parse), and is never unloaded: node tasks may still hold function pointers into it, and some
+//! parse, then the typed port layout version of each node that declares one), and is never unloaded: node tasks may still hold function pointers into it, and some
 //! libraries (TLS destructors, runtime threads) cannot be unloaded safely anyway.
 
 use std::collections::BTreeMap;
@@ -28,6 +28,19 @@ pub enum PluginError {
         path: PathBuf,
         found: u32,
         expected: u32,
+    },
+    #[error("plugin {path}: node type `{node}` was built against port layout version {found} (ras-types), but this ras uses layout version {expected}; rebuild the plugin against the matching ras-types")]
+    LayoutMismatch {
+        path: PathBuf,
+        node: String,
+        found: u32,
+        expected: u32,
+    },
+    #[error("plugin {path}: node type `{node}` uses port layout version {found} (ras-types), but this ras registered no typed port layouts")]
+    NoLayouts {
+        path: PathBuf,
+        node: String,
+        found: u32,
     },
     #[error("plugin {path}: bad manifest: {message}")]
     Manifest { path: PathBuf, message: String },
@@ -154,6 +167,30 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<PluginManifes
             found: manifest.abi_version,
             expected: abi::ABI_VERSION,
         });
+    }
+    // Typed port layouts: every node that declares a version must declare this host's, checked
+    // for all nodes before any is registered (a refused plugin leaves the registry unchanged).
+    for m in &manifest.nodes {
+        if let Some(found) = m.layout_version {
+            match registry.layout_version() {
+                Some(expected) if expected == found => {}
+                Some(expected) => {
+                    return Err(PluginError::LayoutMismatch {
+                        path: path.into(),
+                        node: m.type_name.clone(),
+                        found,
+                        expected,
+                    })
+                }
+                None => {
+                    return Err(PluginError::NoLayouts {
+                        path: path.into(),
+                        node: m.type_name.clone(),
+                        found,
+                    })
+                }
+            }
+        }
     }
     // Never unloaded (see module docs).
     std::mem::forget(lib);

@@ -45,6 +45,9 @@ impl Registered {
 #[derive(Clone, Default)]
 pub struct Registry {
     nodes: BTreeMap<String, Registered>,
+    /// The version of the typed port layouts the built-in nodes speak, set by whoever registers
+    /// them (`ras-nodes`); the engine only compares it with what plugin nodes declare.
+    layout_version: Option<u32>,
 }
 
 /// Two registrations claimed the same type name.
@@ -90,6 +93,17 @@ impl Registry {
     pub fn builtin(&mut self, node: impl Node, build_id: &str) {
         self.register(Arc::new(node), build_id, Origin::Builtin)
             .expect("built-in node types are unique");
+    }
+
+    /// Sets the typed port layout version plugin nodes must declare to be loaded
+    /// ([`NodeManifest::layout_version`]). The engine knows no layout; it compares numbers.
+    pub fn set_layout_version(&mut self, version: u32) {
+        self.layout_version = Some(version);
+    }
+
+    /// The layout version set by [`Registry::set_layout_version`], if any.
+    pub fn layout_version(&self) -> Option<u32> {
+        self.layout_version
     }
 
     pub fn get(&self, type_name: &str) -> Option<&Registered> {

@@ -8,43 +8,23 @@
 
 use ras_engine::{NodeError, PortType, Value};
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
-use serde::de::DeserializeOwned;
+use ras_types::PortError;
 use serde::{Deserialize, Serialize};
 
-/// A Rust type carried on ports of one [`PortType`].
-pub trait PortData: Serialize + DeserializeOwned {
-    const TYPE: PortType;
+/// The trait of typed port data is `ras-types`' (shared with external plugins).
+pub use ras_types::PortData;
 
-    /// Small JSON summary stored beside the payload.
-    fn summary(&self) -> serde_json::Value {
-        serde_json::Value::Null
-    }
-
-    fn to_value(&self) -> Value {
-        let mut v = Value::json(Self::TYPE, self.summary());
-        v.push_blob(bincode::serialize(self).expect("port data serialises"));
-        v
-    }
-
-    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
-        if v.ty != Self::TYPE {
-            return Err(NodeError::input(
-                port,
-                format!("expected {}, got {}", Self::TYPE, v.ty),
-            ));
-        }
-        let blob = v
-            .blobs
-            .first()
-            .ok_or_else(|| NodeError::input(port, "value has no payload"))?;
-        bincode::deserialize(blob)
-            .map_err(|e| NodeError::input(port, format!("cannot decode {}: {e}", Self::TYPE)))
+/// A node error met while decoding port data, as the port error the codec reports.
+fn port_error(port: &str, e: NodeError) -> PortError {
+    match e {
+        NodeError::Input { port, message } => PortError { port, message },
+        other => PortError::new(port, other.to_string()),
     }
 }
 
 /// Reads input `port` as `T`.
 pub fn input<T: PortData>(inputs: &ras_engine::NodeInputs, port: &str) -> Result<T, NodeError> {
-    T::from_value(inputs.get(port)?, port)
+    Ok(T::from_value(inputs.get(port)?, port)?)
 }
 
 /// Reads input `port` as a list of `T`.
@@ -55,7 +35,7 @@ pub fn input_list<T: PortData>(
     let v = inputs.get(port)?;
     v.items
         .iter()
-        .map(|item| T::from_value(item, port))
+        .map(|item| T::from_value(item, port).map_err(NodeError::from))
         .collect()
 }
 
@@ -102,8 +82,8 @@ impl PortData for Frames {
         v
     }
 
-    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
-        Frames::from_value_frames(v, port, |_| true)
+    fn from_value(v: &Value, port: &str) -> Result<Self, PortError> {
+        Frames::from_value_frames(v, port, |_| true).map_err(|e| port_error(port, e))
     }
 }
 
@@ -220,8 +200,8 @@ impl PortData for Geometry {
         v
     }
 
-    fn from_value(v: &Value, port: &str) -> Result<Self, NodeError> {
-        Geometry::from_value_frames(v, port, |_| true)
+    fn from_value(v: &Value, port: &str) -> Result<Self, PortError> {
+        Geometry::from_value_frames(v, port, |_| true).map_err(|e| port_error(port, e))
     }
 }
 
@@ -562,14 +542,8 @@ impl Default for FileSet {
     }
 }
 
-/// The room frame is a `Json` port: small, and a user may supply their own
-/// (schema: [`ras_scene::Room`]).
-impl PortData for Room {
-    const TYPE: PortType = PortType::Json;
-    fn summary(&self) -> serde_json::Value {
-        serde_json::json!({ "metric_scale": self.metric_scale, "walls": self.walls.len(), "floor_inliers": self.floor_inliers })
-    }
-}
+// The room frame's codec (a `Json` port) is `ras-types`' (`ras_types::scene`): the trait and
+// `ras_scene::Room` are both foreign here.
 
 #[cfg(test)]
 mod tests {

@@ -53,6 +53,8 @@ pub const BUILD_ID: &str = env!("RAS_NODES_BUILD_ID");
 
 /// Registers every built-in node type; model-backed nodes build their backends from `backends`.
 pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
+    // Plugin nodes that read or write typed port data must speak these layouts.
+    reg.set_layout_version(ras_types::LAYOUT_VERSION);
     debug::register(reg);
     let id = BUILD_ID;
     let b = || backends.clone();

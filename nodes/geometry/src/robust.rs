@@ -253,6 +253,50 @@ fn select(
         .unzip()
 }
 
+/// [`pose_update`] on point pairs as the Stage 4 port data carries them (`[x, y, z]` arrays),
+/// with the inlier threshold `inlier_fraction` of the object's current size (`object_size`, the
+/// canonical mesh's diagonal, times the pose's scale). This is the whole of `solve.umeyama` and of
+/// the external `plugin.solve.umeyama` beyond reading and writing their ports.
+pub fn pose_update_from_pairs(
+    src: &[[f64; 3]],
+    dst: &[[f64; 3]],
+    current: &Sim3,
+    inlier_fraction: f64,
+    object_size: f64,
+    seed: u64,
+) -> Option<Sim3> {
+    let p = |a: &[f64; 3]| Point3::new(a[0], a[1], a[2]);
+    let src: Vec<_> = src.iter().map(p).collect();
+    let dst: Vec<_> = dst.iter().map(p).collect();
+    let threshold = inlier_fraction * (object_size * current.scale);
+    pose_update(&src, &dst, current, threshold, seed)
+}
+
+/// One step of the method's visual alignment (paper Stage 4): the similarity taking rendered
+/// points `src` onto real ones `dst` (robust Umeyama with `threshold` as the RANSAC inlier
+/// distance and `seed` seeding it), composed onto the current pose. `None` when fewer than six
+/// pairs are given or no fit is found. `solve.umeyama`, the coarse
+/// `align.render_match_optimize` and the external `plugin.solve.umeyama` all call this.
+pub fn pose_update(
+    src: &[Point3<f64>],
+    dst: &[Point3<f64>],
+    current: &Sim3,
+    threshold: f64,
+    seed: u64,
+) -> Option<Sim3> {
+    if src.len() < 6 {
+        return None;
+    }
+    let params = RobustParams {
+        inlier_threshold: threshold,
+        seed,
+        ..RobustParams::default()
+    };
+    robust_umeyama(src, dst, &params)
+        .ok()
+        .map(|fit| fit.transform.compose(current))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

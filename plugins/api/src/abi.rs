@@ -175,6 +175,11 @@ pub struct NodeManifest {
     /// The config section (`backends.<name>`) that selects this node's model backend, if any.
     #[serde(default)]
     pub backend: Option<String>,
+    /// The version of the typed port layouts (`ras_types::LAYOUT_VERSION`) this node reads and
+    /// writes, if it uses them (`None`: only `Value`s and scalar/JSON ports). The host refuses a
+    /// plugin node whose version is not its own, at load, before anything runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout_version: Option<u32>,
 }
 
 impl NodeManifest {
@@ -189,6 +194,7 @@ impl NodeManifest {
             resource: ResourceClass::Cpu,
             cacheable: true,
             backend: None,
+            layout_version: None,
         }
     }
 
@@ -250,6 +256,13 @@ impl NodeManifest {
 
     pub fn backend(mut self, section: &str) -> Self {
         self.backend = Some(section.to_string());
+        self
+    }
+
+    /// Declares that the node reads or writes the typed port layouts of version `version`
+    /// (pass `ras_types::LAYOUT_VERSION`).
+    pub fn layout_version(mut self, version: u32) -> Self {
+        self.layout_version = Some(version);
         self
     }
 }

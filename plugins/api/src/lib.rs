@@ -14,4 +14,6 @@ mod types;
 mod value;
 
 pub use types::{PortType, PortTypeParseError};
-pub use value::{bytes_to_f32s, f32s_to_bytes, DecodeError, Value, WIRE_MAGIC, WIRE_VERSION};
+pub use value::{
+    bytes_to_f32s, f32s_to_bytes, DecodeError, PortError, Value, WIRE_MAGIC, WIRE_VERSION,
+};

@@ -63,6 +63,32 @@ impl std::fmt::Display for DecodeError {
 
 impl std::error::Error for DecodeError {}
 
+/// Why a [`Value`] on a port could not be read as the Rust type of its port type (wrong type,
+/// malformed payload). Typed port data (`ras-types`) reports this; the engine turns it into an
+/// input error of the node, naming the port.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PortError {
+    pub port: String,
+    pub message: String,
+}
+
+impl PortError {
+    pub fn new(port: &str, message: impl Into<String>) -> PortError {
+        PortError {
+            port: port.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for PortError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "input port `{}`: {}", self.port, self.message)
+    }
+}
+
+impl std::error::Error for PortError {}
+
 impl Value {
     /// A value whose content is small structured data.
     pub fn json(ty: PortType, meta: serde_json::Value) -> Value {

@@ -20,7 +20,6 @@ use ras_engine::{
     ResourceClass,
 };
 use ras_geometry::icp::{icp, IcpMethod, IcpParams};
-use ras_geometry::robust::{robust_umeyama, RobustParams};
 use ras_render::{RenderOptions, Renderer};
 use ras_scene::{Mesh, Sim3};
 
@@ -284,24 +283,6 @@ pub fn lift_matches(
     }
 }
 
-/// One Umeyama step: the similarity taking rendered points onto real ones (robust to outlier
-/// matches), composed onto the current pose. `None` when too few matches survive.
-pub fn solve_update(
-    src: &[nalgebra::Point3<f64>],
-    dst: &[nalgebra::Point3<f64>],
-    current: &Sim3,
-    threshold: f64,
-    seed: u64,
-) -> Option<Sim3> {
-    if src.len() < 6 {
-        return None;
-    }
-    let params = RobustParams {
-        inlier_threshold: threshold,
-        seed,
-        ..RobustParams::default()
-    };
-    robust_umeyama(src, dst, &params)
-        .ok()
-        .map(|fit| fit.transform.compose(current))
-}
+/// One Umeyama step (moved to `ras_geometry::robust::pose_update`, which external plugins call
+/// too).
+pub use ras_geometry::robust::pose_update as solve_update;

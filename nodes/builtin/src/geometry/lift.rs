@@ -59,7 +59,7 @@ impl Node for Lift {
                 &v.camera,
                 &v.depth,
                 &out.depth,
-                &matches.view(i),
+                &crate::align::data::view_matches(&matches, i),
                 &mut src,
                 &mut dst,
             );

@@ -10,7 +10,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, ResourceClass,
 };
 
-use crate::align::data::{AlignViews, Pose, Renders, ViewMatches};
+use crate::align::data::{AlignViews, Pose, Renders};
 use crate::data::{input, PortData};
 
 pub struct Correspondences(NodeManifest, Arc<BackendRegistry>);
@@ -93,6 +93,9 @@ impl Node for Correspondences {
                 ),
             ));
         }
-        Ok(NodeOutputs::new().with("matches", ViewMatches::from_backend(&matches).to_value()))
+        Ok(NodeOutputs::new().with(
+            "matches",
+            crate::align::data::matches_from_backend(&matches).to_value(),
+        ))
     }
 }

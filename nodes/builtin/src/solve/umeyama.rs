@@ -3,14 +3,18 @@
 //!
 //! With too few pairs there is nothing to solve: `stop` is 1 and `pose` is the current pose,
 //! which ends an iteration scope whose `stop:` reads it.
+//!
+//! `plugins/umeyama` serves the same node as an external plugin (`plugin.solve.umeyama`), calling
+//! the same `ras_geometry::robust::pose_update_from_pairs` on the same `ras-types` port data
+//! ( `tests/plugins.rs` checks that a full run gives bit-identical output with either).
 
 use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
 };
 
 use crate::align::data::{AlignViews, Parts, PointPairs, Pose};
-use crate::align::render_match_optimize::solve_update;
 use crate::data::input;
+use ras_geometry::robust::pose_update_from_pairs;
 
 pub struct Umeyama(NodeManifest);
 
@@ -49,11 +53,15 @@ impl Node for Umeyama {
             .get_opt("iteration")
             .and_then(|v| v.as_scalar())
             .unwrap_or(0.0) as u64;
-        let p = |a: &[f64; 3]| nalgebra::Point3::new(a[0], a[1], a[2]);
-        let src: Vec<_> = pairs.src.iter().map(p).collect();
-        let dst: Vec<_> = pairs.dst.iter().map(p).collect();
-        let threshold = ctx.params.f64("inlier_fraction")? * (views.mesh_diagonal * current.scale);
-        let (pose, stop) = match solve_update(&src, &dst, &current, threshold, iteration) {
+        let inlier_fraction = ctx.params.f64("inlier_fraction")?;
+        let (pose, stop) = match pose_update_from_pairs(
+            &pairs.src,
+            &pairs.dst,
+            &current,
+            inlier_fraction,
+            views.mesh_diagonal,
+            iteration,
+        ) {
             Some(next) => (next, 0.0),
             None => (current, 1.0),
         };
