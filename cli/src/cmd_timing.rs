@@ -33,6 +33,8 @@ fn stage(node_type: &str) -> &'static str {
         "iterate" => return SCOPE,
         _ => {}
     }
+    // A plugin's stand-in for a built-in (`plugin.solve.umeyama`) counts under the built-in's stage.
+    let node_type = node_type.strip_prefix("plugin.").unwrap_or(node_type);
     match node_type.split('.').next().unwrap_or("") {
         "io" => "input",
         "geometry" | "frames" | "discovery" => "1 discovery",
