@@ -69,8 +69,7 @@ fn each_ablation_loses_on_its_metric_beyond_the_paired_ci_over_seeds() {
         .arg("--cache-dir")
         .arg(t.path().join("cache"))
         .arg("-o")
-        .arg(&out)
-        .arg("-q");
+        .arg(&out);
     ok(cmd.output().unwrap());
     let table = std::fs::read_to_string(out.join("table-paired.md")).unwrap();
     let pj: Json =
