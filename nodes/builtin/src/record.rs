@@ -49,23 +49,23 @@ pub enum Artefact<'a> {
     Geometry(&'a Geometry),
     /// `frames.space_aware_sample`: the keyframes (indices into the video).
     Keyframes(&'a [usize]),
-    /// `discovery.progressive`: one VLM query, on frame `frame` (`None`: all keyframes at once).
+    /// `discovery.*`: one VLM query, on frame `frame` (`None`: all keyframes at once).
     DiscoveryQuery {
         frame: Option<usize>,
         prompt: String,
         answer: &'a [String],
     },
-    /// `discovery.progressive`: the final category registry.
+    /// `discovery.*`: the final category registry.
     Categories(&'a Categories),
     /// `segment.track`: every track with its masks.
     Tracks(&'a [Track]),
-    /// `dedup.spatial`: every fragment, lifted, with the instance it was merged into.
+    /// `dedup.spatial`, `dedup.none`: every fragment, lifted, with the instance it became.
     Fragments {
         fragments: &'a [Fragment<'a>],
         /// The rule's parameters, to say why (`tau_scale`, `overlap`; `None` = ablation, off).
         rule: Option<(f64, f64)>,
     },
-    /// `view.select`: the chosen view with every candidate's score.
+    /// `view.select`, `view.max_pixels`: the chosen view with every candidate's score.
     View(&'a View),
     /// `asset.generate`: the generated mesh and its initial pose T0, with the view's image.
     Asset { asset: &'a Asset, image: &'a Image },
@@ -73,7 +73,10 @@ pub enum Artefact<'a> {
     Iterate { pose: &'a Sim3 },
     /// `align.object`: the kept pose, T0 and every iterate's mean mask IoU (T0 first).
     Aligned(&'a Object),
-    /// `refine.apply_rules`: the refined scene (room frame, walls, relations, final poses).
+    /// `scene.assemble`: the scene in the room frame before refinement (room frame, walls,
+    /// relations, aligned poses).
+    Assembled(&'a Scene),
+    /// `refine.apply_rules`, `refine.scene_graph`: the refined scene (final poses).
     Scene(&'a Scene),
 }
 

@@ -83,6 +83,24 @@ impl Node for NoDedup {
             .collect();
         let ids: Vec<usize> = (0..fragments.len()).collect();
         let instances = assemble(&kept, &fragments, &ids, max_points);
+        if crate::record::recording(ctx) {
+            // Every kept track is its own instance (`assemble` numbers them from 1).
+            let shown: Vec<crate::record::Fragment> = kept
+                .iter()
+                .zip(&fragments)
+                .zip(&ids)
+                .map(|((t, f), &i)| crate::record::Fragment {
+                    track: t.id,
+                    label: &t.label,
+                    points: &f.points,
+                    instance: Some(i + 1),
+                })
+                .collect();
+            crate::record::emit(ctx, || crate::record::Artefact::Fragments {
+                fragments: &shown,
+                rule: None,
+            });
+        }
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }

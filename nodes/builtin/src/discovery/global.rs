@@ -51,6 +51,11 @@ impl Node for Global {
             merge_synonyms: false,
             ..Default::default()
         };
+        crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+            frame: None,
+            prompt: ras_backends::vlm_prompts::discovery_video(images.len()),
+            answer: &answer,
+        });
         let raw = answer.len();
         for a in answer {
             reg.add(&a, keys.0.first().copied().unwrap_or(0));
@@ -60,6 +65,7 @@ impl Node for Global {
             queries: 1,
             raw_answers: raw,
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

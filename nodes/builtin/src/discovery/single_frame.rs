@@ -50,6 +50,11 @@ impl Node for SingleFrame {
             ctx.check_cancelled()?;
             ctx.progress(n as u64, keys.0.len() as u64);
             let answer = vlm.discover(&frames.images[f], &[]).map_err(err)?;
+            crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+                frame: Some(f),
+                prompt: ras_backends::vlm_prompts::discovery(&[]),
+                answer: &answer,
+            });
             raw += answer.len();
             for a in answer {
                 reg.add(&a, f);
@@ -60,6 +65,7 @@ impl Node for SingleFrame {
             queries: keys.0.len(),
             raw_answers: raw,
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

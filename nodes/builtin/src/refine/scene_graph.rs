@@ -36,6 +36,7 @@ impl Node for SceneGraphOnly {
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let scene = refine_scene(input(inputs, "scene")?, ctx.params.bool("separate")?, false);
+        crate::record::emit(ctx, || crate::record::Artefact::Scene(&scene));
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
 }

@@ -36,7 +36,7 @@ impl Node for Assemble {
         &self.0
     }
 
-    fn run(&self, _ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let mut objects: Vec<Object> = input_list(inputs, "objects")?;
         let mut relations: Relations = input(inputs, "relations")?;
         let room: Room = input(inputs, "room")?;
@@ -73,6 +73,7 @@ impl Node for Assemble {
             camera_frames: g.frames.clone(),
             refinement: "none".into(),
         };
+        crate::record::emit(ctx, || crate::record::Artefact::Assembled(&scene));
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
 }

@@ -40,8 +40,9 @@ impl Node for MaxPixels {
         &self.0
     }
 
-    fn run(&self, _ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
+    fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let view = super::select::select(inputs, ViewCriterion::PixelArea)?;
+        crate::record::emit(ctx, || crate::record::Artefact::View(&view));
         Ok(NodeOutputs::new().with("view", view.to_value()))
     }
 }
