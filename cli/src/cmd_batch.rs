@@ -357,6 +357,7 @@ pub fn run_item(
         jobs: cpu_threads,
         quiet: true,
         strict: false,
+        record: None,
         plugins: Default::default(),
     });
     rec.seconds = t0.elapsed().as_secs_f64();

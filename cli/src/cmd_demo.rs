@@ -15,7 +15,10 @@ ground truth and add the errors real models make (they are simulations, document
 OUT receives scene.glb, objects/*.glb, scene.json, previews/*.png (renders of the prediction),
 run.json and report.json (the C3DR metrics against the scene's ground truth, schema
 ras.eval/1). The scene itself is written beside OUT, to OUT-scene (for example out/demo-scene),
-because an output folder never holds its own input: OUT is replaced whole by each run.";
+because an output folder never holds its own input: OUT is replaced whole by each run.
+
+With --record OUT/run.rrd it also writes a rerun recording of every stage (open it with
+`rerun OUT/run.rrd`; docs/recording.md lists what is where).";
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -33,6 +36,9 @@ pub struct DemoArgs {
     pub root: Option<PathBuf>,
     #[arg(long, short = 'q')]
     pub quiet: bool,
+    /// Write a rerun recording of every stage to FILE (as `ras run --record`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub record: Option<PathBuf>,
 }
 
 /// `out/demo` -> `out/demo-scene`: the generated input lives next to the output, not in it.
@@ -44,7 +50,7 @@ pub fn scene_beside(out: &Path) -> PathBuf {
     out.with_file_name(format!("{name}-scene"))
 }
 
-fn find_root(start: &Path) -> Option<PathBuf> {
+pub(crate) fn find_root(start: &Path) -> Option<PathBuf> {
     start
         .ancestors()
         .find(|p| p.join("graphs/replicate.yaml").exists())
@@ -96,14 +102,16 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
         }
     };
     t.synth = t0.elapsed().as_secs_f64();
-    let code = cmd_run::run(cmd_run::RunArgs::on_input(
+    let mut args = cmd_run::RunArgs::on_input(
         root.join("graphs/replicate.yaml"),
         &scene,
         a.out.clone(),
         root.join("configs/synthetic.yaml"),
         a.cache_dir.clone(),
         a.quiet,
-    ))?;
+    );
+    args.record = a.record.clone();
+    let code = cmd_run::run(args)?;
     t.pipeline = t0.elapsed().as_secs_f64() - t.synth;
     if code != ExitCode::SUCCESS {
         return Ok((code, t));
@@ -125,6 +133,18 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
             a.out.display(),
             scene.display()
         );
+        eprintln!("previews: {}", a.out.join("previews").display());
+        match &a.record {
+            Some(r) => eprintln!(
+                "recording: {} (open it with `rerun {}`)",
+                r.display(),
+                r.display()
+            ),
+            None => eprintln!(
+                "recording: none (add --record {}/run.rrd for a rerun recording of every stage)",
+                a.out.display()
+            ),
+        }
     }
     Ok((code, t))
 }

@@ -146,6 +146,10 @@ pub enum BenchCmd {
     ///
     /// Example: ras bench models --config configs/real-models.yaml --runs 5
     Models(crate::cmd_timing::ModelsArgs),
+    /// What `--record` costs: cold runs of the small scene without and with the recorder, side
+    /// by side, and the cost of the recording hooks in a run without one; writes
+    /// bench-record.json.
+    Record(crate::cmd_bench_record::BenchRecordArgs),
 }
 
 const BENCH_RUN_ABOUT: &str = "\
@@ -204,6 +208,7 @@ fn bench_demo(a: BenchDemoArgs) -> Result<ExitCode> {
             cache_dir: Some(cache),
             root: a.root.clone(),
             quiet: true,
+            record: None,
         })?;
         anyhow::ensure!(code == ExitCode::SUCCESS, "demo run {i} failed");
         Ok(t)
@@ -290,6 +295,7 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         BenchCmd::Batch(b) => return cmd_batch::bench_batch(b),
         BenchCmd::Stages(s) => return crate::cmd_timing::stages(s),
         BenchCmd::Models(m) => return crate::cmd_timing::models(m),
+        BenchCmd::Record(r) => return crate::cmd_bench_record::run(r),
     };
     std::fs::create_dir_all(&a.out)?;
     let mut scenes = Vec::new();

@@ -38,6 +38,10 @@ produce in OUT.partial. OUT may not be, contain or lie inside an input, and an e
 must be an earlier ras output or empty. A node that falls back (a VLM query that failed) is
 reported as degraded: the run succeeds, but that result is not cached, so a rerun retries it.
 
+--record FILE.rrd writes a rerun recording of every stage (open it with `rerun FILE.rrd`;
+docs/recording.md lists the entity paths). A recording run runs every node (no cache reads) so
+that each records what it did; it still stores its results.
+
 Exit codes: 0 ok (also degraded), 1 error before running (bad graph, config or input),
 2 usage error (bad command line), 3 some node failed, 130 interrupted (Ctrl-C or SIGTERM).";
 
@@ -72,6 +76,11 @@ pub struct RunArgs {
     /// declares fails the run instead of warning (sets `strict` on every io.load_frames node).
     #[arg(long)]
     pub strict: bool,
+    /// Write a rerun recording of every stage to FILE (open it with `rerun FILE`). Every node
+    /// runs (no cache reads) so that each records what it did; results are still cached.
+    /// A FILE inside --out is part of the output (swapped in with it).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub record: Option<PathBuf>,
     #[command(flatten)]
     pub plugins: PluginArgs,
 }
@@ -97,12 +106,16 @@ impl RunArgs {
             jobs: None,
             quiet,
             strict: false,
+            record: None,
             plugins: Default::default(),
         }
     }
 }
 
 pub fn run(a: RunArgs) -> Result<ExitCode> {
+    if let Some(r) = &a.record {
+        crate::record::check(r, &a.out)?;
+    }
     let mut cfg = common::config(a.config.as_deref())?;
     if let Some(j) = a.jobs {
         cfg.resources.cpu = j.max(1);
@@ -160,12 +173,19 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     };
     let out_dir = staged.staging().to_path_buf();
     let scratch = out_dir.join(".scratch");
-    let exec = Executor::new(RunOptions {
+    let recording = match &a.record {
+        Some(path) => Some(crate::record::start(path, &a.out, &out_dir)?),
+        None => None,
+    };
+    let mut exec = Executor::new(RunOptions {
         config: cfg,
         cache,
         progress: !a.quiet && std::io::stderr().is_terminal(),
         scratch: scratch.clone(),
     })?;
+    if let Some(r) = &recording {
+        exec = exec.with_recorder(r.recorder());
+    }
     let cancel = exec.cancel_flag();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -184,6 +204,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .report
         .write(&out_dir.join("run.json"))
         .context("writing run.json")?;
+    // Before the output is swapped in: a recording inside --out is in the staging folder.
+    // A failed run's recording is kept too (in OUT.partial): it shows where it went wrong.
+    drop(exec);
+    if let Some(r) = recording {
+        r.finish(a.quiet)?;
+    }
     // Only a run that produced its outputs replaces the previous ones: an interrupted or
     // failed run leaves the last complete output in place (its records are in the cache).
     match result.report.status {

@@ -4,6 +4,7 @@ mod backend_setup;
 mod batch_manifest;
 mod batch_slurm;
 mod cmd_batch;
+mod cmd_bench_record;
 mod cmd_cache;
 mod cmd_config;
 mod cmd_demo;
@@ -17,6 +18,7 @@ mod cmd_timing;
 mod common;
 mod exit;
 mod output;
+mod record;
 
 use std::path::PathBuf;
 
