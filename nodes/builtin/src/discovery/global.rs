@@ -39,8 +39,14 @@ impl Node for Global {
         let answer = vlm
             .discover_video(&images)
             .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
+        crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+            frame: None,
+            prompt: ras_backends::vlm_prompts::discovery_video(images.len()),
+            answer: &answer,
+        });
         let first = keys.0.first().copied().unwrap_or(0);
         let cats = super::exact_union(vec![(answer, first)], 1);
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }

@@ -43,9 +43,15 @@ impl Node for SingleFrame {
             let answer = vlm
                 .discover(&frames.images[f], &[])
                 .map_err(|e| NodeError::backend("vlm", None, e.to_string()))?;
+            crate::record::emit(ctx, || crate::record::Artefact::DiscoveryQuery {
+                frame: Some(f),
+                prompt: ras_backends::vlm_prompts::discovery(&[]),
+                answer: &answer,
+            });
             answers.push((answer, f));
         }
         let cats = super::exact_union(answers, keys.0.len());
+        crate::record::emit(ctx, || crate::record::Artefact::Categories(&cats));
         Ok(NodeOutputs::new().with("categories", cats.to_value()))
     }
 }
