@@ -50,7 +50,7 @@ impl ApplyRules {
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
-                .param("reach", ParamKind::Float { min: Some(0.05), max: Some(1.0) }, Some(serde_json::json!(0.75)), "support rays start this fraction of the object's height (at least 10 cm) above its bottom; surfaces higher up are not under it")
+                .param("reach", ParamKind::Float { min: Some(0.05), max: Some(1.0) }, Some(serde_json::json!(0.75)), "support rays start this fraction of the object's height above its bottom; surfaces higher up are not under it")
                 .param("rounds", ParamKind::Int { min: Some(0), max: Some(20) }, Some(serde_json::json!(4)), "rounds of separation, each followed by a contact pass for what moved")
                 .param("max_separation", ParamKind::Float { min: Some(0.0), max: None }, Some(serde_json::json!(0.5)), "largest horizontal move separation gives an object, as a fraction of its smaller horizontal extent (at least 3 cm)")
                 .param("tolerance", ParamKind::Float { min: Some(0.0), max: Some(0.05) }, Some(serde_json::json!(0.002)), "interpenetration below this is contact (metres)")
@@ -208,9 +208,6 @@ impl Default for Settings {
 
 /// Separation may always move an object this far (metres), whatever its size.
 pub const MIN_SEPARATION_CAP: f64 = 0.03;
-
-/// Support rays start at least this far above the object's bottom (metres).
-pub const MIN_REACH: f64 = 0.1;
 
 /// An object is pushed out of a wall by up to this much (metres) even when its cap is smaller.
 pub const WALL_CAP: f64 = 0.1;
@@ -415,9 +412,9 @@ fn rest(
 ) -> Option<Option<[f64; 2]>> {
     let me = Posed::new(&objects[i].mesh, &objects[i].pose);
     let h = me.height().max(0.01);
-    // Thin objects (a book lying flat) are often sunk deeper than their own height: rays that
-    // started inside the supporter would find its underside.
-    let reach = (settings.reach * h).max(MIN_REACH);
+    // No absolute minimum: a reach above a sibling's top stacks side-by-side siblings that
+    // interpenetrate (measured; see the unit test with two sunk cups).
+    let reach = (settings.reach * h).max(0.01);
     let near = h.max(0.15);
     let others = || -> Vec<(usize, Posed)> {
         (0..objects.len())

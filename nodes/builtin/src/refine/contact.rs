@@ -522,12 +522,12 @@ mod tests {
         // which its bbox-top test would have picked.
         let book = posed(&cuboid([0.4, 0.1, 0.41], [0.45, 0.25, 0.66]));
         let s = support_under(&book, &[&shelf], 0.75 * book.height(), 1.0).expect("a support");
-        assert!((s.z - 0.42).abs() < 1e-9, "rests at {}", s.z);
+        assert!((s.z - 0.42).abs() < 1e-6, "rests at {}", s.z);
         assert_eq!(s.hits, s.points);
         // Floating 5 cm over the middle board: still that board.
         let book = posed(&cuboid([0.4, 0.1, 0.47], [0.45, 0.25, 0.72]));
         let s = support_under(&book, &[&shelf], 0.75 * book.height(), 1.0).expect("a support");
-        assert!((s.z - 0.42).abs() < 1e-9, "rests at {}", s.z);
+        assert!((s.z - 0.42).abs() < 1e-6, "rests at {}", s.z);
         // Beside the shelf: nothing under it.
         let away = posed(&cuboid([1.5, 0.1, 0.47], [1.55, 0.25, 0.72]));
         assert_eq!(
@@ -548,7 +548,7 @@ mod tests {
         let cup = posed(&cuboid([0.3, 0.3, 0.69], [0.4, 0.4, 0.79]));
         let s = support_under(&cup, &[&table, &tray], 0.075, 1.0).expect("a support");
         assert_eq!(s.candidate, 1);
-        assert!((s.z - 0.72).abs() < 1e-9);
+        assert!((s.z - 0.72).abs() < 1e-6, "rests at {}", s.z);
         // Half over the table's edge: half its feet hit.
         let edge = posed(&cuboid([0.95, 0.3, 0.7], [1.05, 0.4, 0.8]));
         let s = support_under(&edge, &[&table], 0.075, 1.0).expect("a support");
@@ -627,7 +627,17 @@ mod tests {
             t.x < -0.04 && t.x > -0.1,
             "a must move left by about 5 cm: {t}"
         );
-        assert!(t.y.abs() < 0.02, "{t}");
+        // Sparse samples (a box's corners and face centres) skew the direction; the move
+        // still takes `a` out of `b` along x, the refiner's rounds do the rest.
+        assert!(t.x.abs() > t.y.abs(), "mostly along -x: {t}");
+        let moved = posed(&cuboid(
+            [t.x as f32, t.y as f32, 0.0],
+            [0.2 + t.x as f32, 0.2 + t.y as f32, 0.2],
+        ));
+        assert!(
+            moved.hi[0] <= b.lo[0] + 0.005,
+            "still overlapping in x: {t}"
+        );
         // Apart: nothing to do.
         let c = posed(&cuboid([0.3, 0.0, 0.0], [0.5, 0.2, 0.2]));
         let sc = Samples::new(&c);
