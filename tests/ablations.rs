@@ -1,5 +1,9 @@
-//! The paper's ablations on a small C3DR-Synth scene (fixed seeds, simulated backends): the full
-//! graph beats each ablation on the metric the paper says that ablation hurts.
+//! What this shows, and only this: on one small scene of the `easy` simulation (seed 2, the kind
+//! of scene the simulator was developed with), the pipeline reproduces each of the paper's
+//! ablation claims, and the full graph's `sim/` export stands still in MuJoCo. It is a
+//! regression check of the wiring, not evidence that the method earns the claims: one seed
+//! tuned together with the simulator can encode them. That evidence is
+//! `tests/ablations_seeds.rs` (several seeds, `realistic`, paired intervals).
 
 mod common;
 
@@ -19,7 +23,7 @@ fn f(r: &Json, path: &[&str]) -> f64 {
 }
 
 #[test]
-fn full_method_beats_each_ablation_where_the_paper_says_it_should() {
+fn one_easy_scene_reproduces_the_papers_ablation_claims() {
     let t = tempfile::tempdir().unwrap();
     let scene = t.path().join("scene");
     ok(ras()
