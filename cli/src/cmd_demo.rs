@@ -140,9 +140,13 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
                 r.display(),
                 r.display()
             ),
-            None => eprintln!(
+            None if cfg!(feature = "record") => eprintln!(
                 "recording: none (add --record {}/run.rrd for a rerun recording of every stage)",
                 a.out.display()
+            ),
+            // Pointing at a flag that would be refused helps nobody.
+            None => eprintln!(
+                "recording: none (this build has no rerun writer yet; see docs/recording.md)"
             ),
         }
     }
