@@ -7,7 +7,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
 
-use super::spatial::{group, lift, track_items};
+use super::spatial::{emit_fragments, group, lift, track_items};
 use crate::data::{input, list_value, Geometry, Tracks};
 
 pub struct NoDedup(NodeManifest);
@@ -84,26 +84,7 @@ impl Node for NoDedup {
         let ids: Vec<usize> = (0..fragments.len()).collect();
         // Every track its own instance: the same grouping as `dedup.spatial`'s, with no merge.
         let instances = group(track_items(&kept, &fragments), &ids, max_points);
-        if crate::record::recording(ctx) {
-            let into: std::collections::HashMap<usize, usize> = instances
-                .iter()
-                .flat_map(|i| i.track_ids.iter().map(move |&t| (t, i.id)))
-                .collect();
-            let shown: Vec<crate::record::Fragment> = kept
-                .iter()
-                .zip(&fragments)
-                .map(|(t, f)| crate::record::Fragment {
-                    track: t.id,
-                    label: &t.label,
-                    points: &f.points,
-                    instance: into.get(&t.id).copied(),
-                })
-                .collect();
-            crate::record::emit(ctx, || crate::record::Artefact::Fragments {
-                fragments: &shown,
-                rule: None,
-            });
-        }
+        emit_fragments(ctx, &kept, &fragments, &instances, None);
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }

@@ -239,6 +239,38 @@ pub fn renumber(mut instances: Vec<Instance>) -> Vec<Instance> {
     instances
 }
 
+/// Records each fragment (`fragments[k]` lifts `kept[k]`) with the instance of `instances` it
+/// went into, and the merge rule `(tau_scale, overlap)` if one ran; nothing without a recorder.
+pub(super) fn emit_fragments(
+    ctx: &NodeContext<'_>,
+    kept: &[&crate::data::Track],
+    fragments: &[Fragment],
+    instances: &[Instance],
+    rule: Option<(f64, f64)>,
+) {
+    if !crate::record::recording(ctx) {
+        return;
+    }
+    let into: std::collections::HashMap<usize, usize> = instances
+        .iter()
+        .flat_map(|i| i.track_ids.iter().map(move |&t| (t, i.id)))
+        .collect();
+    let shown: Vec<crate::record::Fragment> = kept
+        .iter()
+        .zip(fragments)
+        .map(|(t, f)| crate::record::Fragment {
+            track: t.id,
+            label: &t.label,
+            points: &f.points,
+            instance: into.get(&t.id).copied(),
+        })
+        .collect();
+    crate::record::emit(ctx, || crate::record::Artefact::Fragments {
+        fragments: &shown,
+        rule,
+    });
+}
+
 /// Each track as a one-track instance carrying its lifted points (`fragments[k]` lifts
 /// `kept[k]`): the items [`group`] and [`merge_fragments`] join.
 pub(super) fn track_items(kept: &[&crate::data::Track], fragments: &[Fragment]) -> Vec<Instance> {
@@ -343,29 +375,15 @@ impl Node for Spatial {
                 .filter(|i| i.observations.len() >= min_obs)
                 .collect(),
         );
-        if crate::record::recording(ctx) {
-            // Each fragment with the instance it went into; none where the merged instance
-            // was dropped as noise (seen in fewer than `min_observations` frames).
-            let into: std::collections::HashMap<usize, usize> = instances
-                .iter()
-                .flat_map(|i| i.track_ids.iter().map(move |&t| (t, i.id)))
-                .collect();
-            let shown: Vec<crate::record::Fragment> = kept
-                .iter()
-                .zip(&fragments)
-                .map(|(t, f)| crate::record::Fragment {
-                    track: t.id,
-                    label: &t.label,
-                    points: &f.points,
-                    instance: into.get(&t.id).copied(),
-                })
-                .collect();
-            let rule = Some((params.tau_scale, params.overlap));
-            crate::record::emit(ctx, || crate::record::Artefact::Fragments {
-                fragments: &shown,
-                rule,
-            });
-        }
+        // Each fragment with the instance it went into; none where the merged instance was
+        // dropped as noise (seen in fewer than `min_observations` frames).
+        emit_fragments(
+            ctx,
+            &kept,
+            &fragments,
+            &instances,
+            Some((params.tau_scale, params.overlap)),
+        );
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
     }
 }
