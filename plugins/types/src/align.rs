@@ -101,6 +101,30 @@ fn floats(b: Vec<u8>, port: &str) -> Result<Vec<f32>, PortError> {
         .ok_or_else(|| PortError::new(port, "a depth blob is not a whole number of f32s"))
 }
 
+/// Moves one view's (colour, depth, mask) arrays into the bulk list, in the order
+/// [`put_view_bulk`] reads them back: [`AlignViews`] and [`Renders`] share one per-view layout.
+fn take_view_bulk(bulk: &mut Vec<Vec<u8>>, rgb: &mut Image, depth: &mut FloatMap, mask: &mut Mask) {
+    bulk.push(std::mem::take(&mut rgb.data));
+    bulk.push(ras_plugin_api::f32s_to_bytes(&std::mem::take(
+        &mut depth.data,
+    )));
+    bulk.push(std::mem::take(&mut mask.data));
+}
+
+/// Refills one view's arrays from the bulk list; an array left out by [`Parts`] stays empty.
+fn put_view_bulk(
+    bulk: &mut impl Iterator<Item = Vec<u8>>,
+    port: &str,
+    rgb: &mut Image,
+    depth: &mut FloatMap,
+    mask: &mut Mask,
+) -> Result<(), PortError> {
+    rgb.data = bulk.next().unwrap_or_default();
+    depth.data = floats(bulk.next().unwrap_or_default(), port)?;
+    mask.data = bulk.next().unwrap_or_default();
+    Ok(())
+}
+
 /// One alignment view: a frame with geometry and a real mask of the object.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AlignViewData {
@@ -140,11 +164,7 @@ impl PortData for AlignViews {
         let mut skeleton = self.clone();
         let mut bulk = vec![std::mem::take(&mut skeleton.object_mask.data)];
         for v in &mut skeleton.views {
-            bulk.push(std::mem::take(&mut v.image.data));
-            bulk.push(ras_plugin_api::f32s_to_bytes(&std::mem::take(
-                &mut v.depth.data,
-            )));
-            bulk.push(std::mem::take(&mut v.mask.data));
+            take_view_bulk(&mut bulk, &mut v.image, &mut v.depth, &mut v.mask);
         }
         encode_split(Self::TYPE, self.summary(), &skeleton, bulk)
     }
@@ -167,9 +187,13 @@ impl AlignViews {
         let mut bulk = bulk.into_iter();
         out.object_mask.data = bulk.next().unwrap_or_default();
         for view in &mut out.views {
-            view.image.data = bulk.next().unwrap_or_default();
-            view.depth.data = floats(bulk.next().unwrap_or_default(), port)?;
-            view.mask.data = bulk.next().unwrap_or_default();
+            put_view_bulk(
+                &mut bulk,
+                port,
+                &mut view.image,
+                &mut view.depth,
+                &mut view.mask,
+            )?;
         }
         Ok(out)
     }
@@ -201,11 +225,7 @@ impl PortData for Renders {
         let mut skeleton = self.clone();
         let mut bulk = Vec::new();
         for v in &mut skeleton.views {
-            bulk.push(std::mem::take(&mut v.rgb.data));
-            bulk.push(ras_plugin_api::f32s_to_bytes(&std::mem::take(
-                &mut v.depth.data,
-            )));
-            bulk.push(std::mem::take(&mut v.mask.data));
+            take_view_bulk(&mut bulk, &mut v.rgb, &mut v.depth, &mut v.mask);
         }
         encode_split(Self::TYPE, self.summary(), &skeleton, bulk)
     }
@@ -227,9 +247,13 @@ impl Renders {
         )?;
         let mut bulk = bulk.into_iter();
         for view in &mut out.views {
-            view.rgb.data = bulk.next().unwrap_or_default();
-            view.depth.data = floats(bulk.next().unwrap_or_default(), port)?;
-            view.mask.data = bulk.next().unwrap_or_default();
+            put_view_bulk(
+                &mut bulk,
+                port,
+                &mut view.rgb,
+                &mut view.depth,
+                &mut view.mask,
+            )?;
         }
         Ok(out)
     }
