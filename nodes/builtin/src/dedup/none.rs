@@ -7,7 +7,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
 
-use super::spatial::{emit_fragments, group, lift, track_items};
+use super::spatial::{emit_fragments, fragments_of, group, track_items};
 use crate::data::{input, list_value, Geometry, Tracks};
 
 pub struct NoDedup(NodeManifest);
@@ -74,13 +74,7 @@ impl Node for NoDedup {
             .iter()
             .filter(|t| t.observations.len() >= min_obs)
             .collect();
-        let fragments: Vec<_> = kept
-            .iter()
-            .map(|t| ras_geometry::dedup::Fragment {
-                category: t.label.clone(),
-                points: lift(t, &g, max_points),
-            })
-            .collect();
+        let fragments = fragments_of(&kept, &g, max_points);
         let ids: Vec<usize> = (0..fragments.len()).collect();
         // Every track its own instance: the same grouping as `dedup.spatial`'s, with no merge.
         let instances = group(track_items(&kept, &fragments), &ids, max_points);

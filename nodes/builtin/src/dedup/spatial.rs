@@ -91,6 +91,21 @@ impl Default for Spatial {
     }
 }
 
+/// Each track lifted into a labelled 3D fragment, in track order: what both dedup node types
+/// group, so that `dedup.none` differs from `dedup.spatial` only in not merging.
+pub(super) fn fragments_of(
+    kept: &[&crate::data::Track],
+    g: &Geometry,
+    max_points: usize,
+) -> Vec<Fragment> {
+    kept.iter()
+        .map(|t| Fragment {
+            category: t.label.clone(),
+            points: lift(t, g, max_points),
+        })
+        .collect()
+}
+
 /// World points of a track's observations (frames without geometry contribute nothing).
 pub(super) fn lift(
     track: &crate::data::Track,
@@ -353,13 +368,7 @@ impl Node for Spatial {
         // in 3D into an instance seen in many frames. Noise is what stays thin after merging.
         let kept: Vec<&crate::data::Track> = tracks.0.iter().collect();
         let max_points = ctx.params.usize("max_points")?;
-        let fragments: Vec<Fragment> = kept
-            .iter()
-            .map(|t| Fragment {
-                category: t.label.clone(),
-                points: lift(t, &g, max_points),
-            })
-            .collect();
+        let fragments = fragments_of(&kept, &g, max_points);
         let items = track_items(&kept, &fragments);
         let params = MergeParams {
             tau_scale: ctx.params.f64("tau_scale")?,
