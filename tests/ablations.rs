@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{ok, ras, root};
+use common::{ok, ras, run_graph, synth_small};
 
 use std::collections::BTreeMap;
 
@@ -26,23 +26,7 @@ fn f(r: &Json, path: &[&str]) -> f64 {
 fn one_easy_scene_reproduces_the_papers_ablation_claims() {
     let t = tempfile::tempdir().unwrap();
     let scene = t.path().join("scene");
-    ok(ras()
-        .args([
-            "synth",
-            "--seed",
-            "2",
-            "--frames",
-            "90",
-            "--width",
-            "320",
-            "--height",
-            "240",
-            "--no-video",
-            "--out",
-        ])
-        .arg(&scene)
-        .output()
-        .unwrap());
+    synth_small(&scene, 2, 90);
     let cache = t.path().join("cache");
     let mut reports: BTreeMap<String, Json> = BTreeMap::new();
     let graphs = [
@@ -58,25 +42,12 @@ fn one_easy_scene_reproduces_the_papers_ablation_claims() {
     ];
     for g in graphs {
         let file = if g == "replicate" {
-            root().join("graphs/replicate.yaml")
+            "graphs/replicate.yaml".to_string()
         } else {
-            root().join(format!("graphs/ablations/{g}.yaml"))
+            format!("graphs/ablations/{g}.yaml")
         };
         let out = t.path().join(g);
-        ok(ras()
-            .arg("run")
-            .arg(&file)
-            .arg("-i")
-            .arg(format!("video={}", scene.display()))
-            .arg("--config")
-            .arg(root().join("configs/synthetic.yaml"))
-            .arg("--cache-dir")
-            .arg(&cache)
-            .arg("-o")
-            .arg(&out)
-            .arg("-q")
-            .output()
-            .unwrap());
+        run_graph(&file, &scene, &cache, &out, &[]);
         let report = out.join("report.json");
         ok(ras()
             .args(["eval", "--fast", "--pred"])

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{ok, ras, root};
+use common::{root, synth_small};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -26,23 +26,7 @@ fn fixture() -> &'static Fixture {
     F.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let scene = dir.path().join("scene");
-        ok(ras()
-            .args([
-                "synth",
-                "--seed",
-                "1",
-                "--frames",
-                "60",
-                "--width",
-                "320",
-                "--height",
-                "240",
-                "--no-video",
-                "--out",
-            ])
-            .arg(&scene)
-            .output()
-            .unwrap());
+        synth_small(&scene, 1, 60);
         let cache = dir.path().join("cache");
         let full = dir.path().join("full");
         run_graph("graphs/replicate.yaml", &scene, &cache, &full);
@@ -56,21 +40,7 @@ fn fixture() -> &'static Fixture {
 }
 
 fn run_graph(graph: &str, scene: &Path, cache: &Path, out: &Path) -> Json {
-    ok(ras()
-        .arg("run")
-        .arg(root().join(graph))
-        .arg("--input")
-        .arg(format!("video={}", scene.display()))
-        .arg("--config")
-        .arg(root().join("configs/synthetic.yaml"))
-        .arg("--cache-dir")
-        .arg(cache)
-        .arg("-o")
-        .arg(out)
-        .arg("-q")
-        .output()
-        .unwrap());
-    serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap()
+    common::run_graph(graph, scene, cache, out, &[])
 }
 
 fn scene_json(dir: &Path) -> Json {

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{ok, ras, root};
+use common::{ok, ras, root, synth_small};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -62,42 +62,12 @@ fn libs() -> &'static Libs {
     })
 }
 
-fn synth(scene: &Path, seed: u32) {
-    ok(ras()
-        .args(["synth", "--seed", &seed.to_string()])
-        .args([
-            "--frames",
-            "60",
-            "--width",
-            "320",
-            "--height",
-            "240",
-            "--no-video",
-        ])
-        .arg("--out")
-        .arg(scene)
-        .output()
-        .unwrap());
-}
-
 fn run_graph(graph: &str, plugin: Option<&Path>, scene: &Path, cache: &Path, out: &Path) -> Json {
-    let mut c = ras();
-    c.arg("run").arg(root().join(graph));
-    if let Some(p) = plugin {
-        c.arg("--plugin").arg(p);
-    }
-    ok(c.arg("--input")
-        .arg(format!("video={}", scene.display()))
-        .arg("--config")
-        .arg(root().join("configs/synthetic.yaml"))
-        .arg("--cache-dir")
-        .arg(cache)
-        .arg("-o")
-        .arg(out)
-        .arg("-q")
-        .output()
-        .unwrap());
-    serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap()
+    let extra: Vec<&std::ffi::OsStr> = match plugin {
+        Some(p) => vec!["--plugin".as_ref(), p.as_os_str()],
+        None => Vec::new(),
+    };
+    common::run_graph(graph, scene, cache, out, &extra)
 }
 
 /// Every output file under `dir` but the run's own report, by relative path, with its bytes.
@@ -133,7 +103,7 @@ fn the_umeyama_plugin_gives_bit_identical_output_to_the_builtin() {
     let libs = libs();
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    synth(&scene, 1);
+    synth_small(&scene, 1, 60);
     // One cache: the plugin run reuses every node upstream of the alignment scope, whose key
     // names the plugin's node type and library, so Stage 4 recomputes with the plugin.
     let cache = dir.path().join("cache");

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{ok, ras, root};
+use common::{ok, ras, root, run_graph, synth_small};
 
 use std::path::Path;
 use std::process::Command;
@@ -24,38 +24,15 @@ fn json(p: &Path) -> Json {
 fn the_full_graph_writes_a_sim_folder_that_loads_and_settles_in_the_real_simulators() {
     let t = tempfile::tempdir().unwrap();
     let scene = t.path().join("scene");
-    ok(ras()
-        .args([
-            "synth",
-            "--seed",
-            "1",
-            "--frames",
-            "60",
-            "--width",
-            "320",
-            "--height",
-            "240",
-            "--no-video",
-            "--out",
-        ])
-        .arg(&scene)
-        .output()
-        .unwrap());
+    synth_small(&scene, 1, 60);
     let out = t.path().join("out");
-    ok(ras()
-        .arg("run")
-        .arg(root().join("graphs/replicate.yaml"))
-        .arg("--input")
-        .arg(format!("video={}", scene.display()))
-        .arg("--config")
-        .arg(root().join("configs/synthetic.yaml"))
-        .arg("--cache-dir")
-        .arg(t.path().join("cache"))
-        .arg("-o")
-        .arg(&out)
-        .arg("-q")
-        .output()
-        .unwrap());
+    run_graph(
+        "graphs/replicate.yaml",
+        &scene,
+        &t.path().join("cache"),
+        &out,
+        &[],
+    );
     let sim = out.join("sim");
     for f in [
         "scene.xml",
@@ -169,21 +146,13 @@ fn the_full_graph_writes_a_sim_folder_that_loads_and_settles_in_the_real_simulat
     // exporters rerun: their provenance names the graph), and every exported object's material
     // chosen by the VLM.
     let out2 = t.path().join("out-materials");
-    ok(ras()
-        .arg("run")
-        .arg(root().join("graphs/variants/vlm-materials.yaml"))
-        .arg("--input")
-        .arg(format!("video={}", scene.display()))
-        .arg("--config")
-        .arg(root().join("configs/synthetic.yaml"))
-        .arg("--cache-dir")
-        .arg(t.path().join("cache"))
-        .arg("-o")
-        .arg(&out2)
-        .arg("-q")
-        .output()
-        .unwrap());
-    let run = json(&out2.join("run.json"));
+    let run = run_graph(
+        "graphs/variants/vlm-materials.yaml",
+        &scene,
+        &t.path().join("cache"),
+        &out2,
+        &[],
+    );
     assert_eq!(run["status"], "ok", "{run}");
     for n in run["nodes"].as_array().unwrap() {
         let want = if ["materials", "export", "sim"].contains(&n["id"].as_str().unwrap()) {

@@ -28,6 +28,45 @@ pub fn ok(out: Output) -> Output {
     out
 }
 
+/// `ras synth` of one scene of the small preset, with `frames` frames of 320x240 and no video
+/// file: fewer, smaller frames than the preset's own, to keep a test quick.
+pub fn synth_small(scene: &Path, seed: u32, frames: u32) {
+    ok(ras()
+        .args(["synth", "--seed", &seed.to_string()])
+        .args(["--frames", &frames.to_string()])
+        .args(["--width", "320", "--height", "240", "--no-video", "--out"])
+        .arg(scene)
+        .output()
+        .unwrap());
+}
+
+/// `ras run GRAPH` (relative to the repository root) on a synthesised scene, quiet, under
+/// `configs/synthetic.yaml`, with `extra` arguments appended; returns the run's `run.json`.
+pub fn run_graph(
+    graph: &str,
+    scene: &Path,
+    cache: &Path,
+    out: &Path,
+    extra: &[&std::ffi::OsStr],
+) -> serde_json::Value {
+    ok(ras()
+        .arg("run")
+        .arg(root().join(graph))
+        .args(extra)
+        .arg("--input")
+        .arg(format!("video={}", scene.display()))
+        .arg("--config")
+        .arg(root().join("configs/synthetic.yaml"))
+        .arg("--cache-dir")
+        .arg(cache)
+        .arg("-o")
+        .arg(out)
+        .arg("-q")
+        .output()
+        .unwrap());
+    serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap()
+}
+
 /// Writes the project's tiny ONNX fixtures (scripts/make_onnx_fixtures.py) into `dir`.
 pub fn onnx_fixtures(dir: &Path) {
     let gen = Command::new("python3")
