@@ -31,10 +31,11 @@ use crate::node::{NodeContext, NodeInputs, NodeOutputs};
 use crate::params::Params;
 use crate::registry::Registered;
 use crate::report::{NodeRecord, NodeStatus, RunReport, RunStatus};
-use crate::CACHE_SCHEMA_VERSION;
 
 mod iterate;
+mod key;
 use iterate::{run_iterate, IterSpec};
+pub use key::{cache_key, StaticParts};
 
 /// A value together with its content hash, computed once, on first use, and reused by every
 /// consumer's key. Lazily: inside an iteration body nothing is cached, so the renders and
@@ -549,18 +550,15 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     } else {
         None
     };
-    let mut key = KeyBuilder::new();
-    key.field("schema", &CACHE_SCHEMA_VERSION.to_le_bytes());
-    let backend = static_key(&inner, &task.type_name, &task.reg, &task.params, &mut key);
+    let (parts, backend) = static_parts(&inner, &task.type_name, &task.reg, &task.params);
     // The inputs' hashes only matter to a key that is looked up: an uncached node (inside an
     // iteration body) hashes nothing.
-    if cache.is_some() {
-        for (port, r) in &values {
-            key.field("input", port.as_bytes())
-                .field("hash", &r.hash().0);
-        }
-    }
-    let key = key.finish();
+    let input_hashes: BTreeMap<String, Digest> = if cache.is_some() {
+        values.iter().map(|(p, r)| (p.clone(), r.hash())).collect()
+    } else {
+        BTreeMap::new()
+    };
+    let key = cache_key(&parts, &input_hashes);
     let span = tracing::info_span!("node", node = %task.path, object = task.object.as_deref().unwrap_or("-"), ty = %task.type_name);
     // With a recorder set, no entry is read: a hit runs no node, which would record nothing.
     if let (Some(c), None) = (&cache, &inner.recorder) {
@@ -723,17 +721,16 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     Ok(Arc::new(resolved))
 }
 
-/// What of a task determines its outputs besides its inputs: the cache key's static part. The
-/// backend section enters without its path-valued fields; the files they name (model weights,
-/// a simulator's ground truth) enter by content, for every node that uses the section,
-/// whatever the node itself declares. Returns the node's backend section.
-fn static_key(
+/// Gathers the cache key's static part of a task ([`key::StaticParts`]): the backend section
+/// enters without its path-valued fields; the files they name (model weights, a simulator's
+/// scene) enter by content, for every node that uses the section, whatever the node itself
+/// declares. Returns the node's backend section too.
+fn static_parts(
     inner: &Inner,
     type_name: &str,
     reg: &Registered,
     params: &Params,
-    key: &mut KeyBuilder,
-) -> Option<serde_json::Value> {
+) -> (StaticParts, Option<serde_json::Value>) {
     let manifest = reg.manifest();
     let backend = manifest
         .backend
@@ -744,27 +741,24 @@ fn static_key(
         (Some(section), Some(cfg)) => inner.config.backend_key(section, cfg),
         _ => (backend.clone().unwrap_or_default(), Vec::new()),
     };
-    key.field("type", type_name.as_bytes())
-        .field("version", manifest.version.as_bytes())
-        .field("build", reg.build_id.as_bytes())
-        .field("params", params.canonical_json().as_bytes())
-        .field(
-            "backend",
-            serde_json::to_string(&backend_key)
-                .unwrap_or_default()
-                .as_bytes(),
-        );
-    for (field, path) in &backend_files {
-        key.field("backend_file", field.as_bytes())
-            .field("digest", inner.model_digest(path).to_hex().as_bytes());
-    }
-    for f in reg
-        .node
-        .model_files(backend.as_ref(), &inner.config.base_dir)
-    {
-        key.field("model", inner.model_digest(&f).to_hex().as_bytes());
-    }
-    backend
+    let parts = StaticParts {
+        type_name: type_name.to_string(),
+        version: manifest.version.clone(),
+        build_id: reg.build_id.clone(),
+        params_json: params.canonical_json(),
+        backend_json: serde_json::to_string(&backend_key).unwrap_or_default(),
+        backend_files: backend_files
+            .iter()
+            .map(|(field, path)| (field.clone(), inner.model_digest(path)))
+            .collect(),
+        models: reg
+            .node
+            .model_files(backend.as_ref(), &inner.config.base_dir)
+            .iter()
+            .map(|f| inner.model_digest(f))
+            .collect(),
+    };
+    (parts, backend)
 }
 
 /// A complete, verified cache hit, or `None` (a corrupt or missing object is a miss).

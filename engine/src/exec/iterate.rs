@@ -17,8 +17,8 @@ use ras_plugin_api::Value;
 
 use super::Env;
 use super::{
-    instantiate, load_entry, source_of, static_key, EnvFlags, Failure, Inner, NodeResult, Resolved,
-    Source,
+    instantiate, load_entry, source_of, static_parts, EnvFlags, Failure, Inner, NodeResult,
+    Resolved, Source,
 };
 use crate::cache::{ActionEntry, Cache};
 use crate::graph::{Keep, PlanKind, PlanNode, Ref, Scope};
@@ -308,7 +308,7 @@ fn scope_key(inner: &Inner, node: &PlanNode, key: &mut KeyBuilder) {
             params,
             cache,
         } => {
-            static_key(inner, type_name, reg, params, key);
+            static_parts(inner, type_name, reg, params).0.write(key);
             key.field("cache", &[*cache as u8]);
         }
         PlanKind::Map {
