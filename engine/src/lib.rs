@@ -18,6 +18,7 @@
 pub mod cache;
 pub mod cache_lock;
 pub mod config;
+pub mod debug;
 pub mod exec;
 pub mod graph;
 pub mod hash;

@@ -32,7 +32,6 @@ pub mod align;
 pub mod asset;
 pub mod backends;
 pub mod data;
-pub mod debug;
 pub mod dedup;
 pub mod discovery;
 pub mod export;
@@ -55,7 +54,7 @@ pub const BUILD_ID: &str = env!("RAS_NODES_BUILD_ID");
 pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     // Plugin nodes that read or write typed port data must speak these layouts.
     reg.set_layout_version(ras_types::LAYOUT_VERSION);
-    debug::register(reg);
+    ras_engine::debug::register(reg, BUILD_ID);
     let id = BUILD_ID;
     let b = || backends.clone();
     reg.builtin(io::load_frames::LoadFrames::new(), id);

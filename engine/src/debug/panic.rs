@@ -1,4 +1,4 @@
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType};
+use crate::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType};
 
 /// Always panics: proves the scheduler turns a panic into a node failure.
 pub struct Panic(NodeManifest);

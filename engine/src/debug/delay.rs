@@ -1,6 +1,6 @@
 use std::time::{Duration, Instant};
 
-use ras_engine::{
+use crate::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
 };
 

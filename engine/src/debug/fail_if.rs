@@ -1,4 +1,4 @@
-use ras_engine::{
+use crate::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType, Value,
 };
 

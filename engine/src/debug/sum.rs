@@ -1,6 +1,4 @@
-use ras_engine::{
-    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, Value,
-};
+use crate::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType, Value};
 
 use super::scalar;
 

@@ -45,7 +45,7 @@ impl Node for BarrierNode {
 }
 
 fn registry() -> Registry {
-    let mut r = ras_nodes::builtin_registry();
+    let mut r = ras_engine::debug::registry();
     let manifest = NodeManifest::new("test.barrier", "1", "two must run at once")
         .output("out", PortType::Scalar, "value")
         .param(
