@@ -35,6 +35,7 @@ pub mod data;
 pub mod dedup;
 pub mod discovery;
 pub mod export;
+pub mod frames;
 pub mod geometry;
 pub mod io;
 pub mod matching;
@@ -59,7 +60,7 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     let b = || backends.clone();
     reg.builtin(io::load_frames::LoadFrames::new(), id);
     reg.builtin(geometry::estimate::Estimate::new(b()), id);
-    reg.builtin(geometry::space_aware_sample::SpaceAwareSample::new(), id);
+    reg.builtin(frames::space_aware_sample::SpaceAwareSample::new(), id);
     reg.builtin(discovery::progressive::Progressive::new(b()), id);
     reg.builtin(discovery::single_frame::SingleFrame::new(b()), id);
     reg.builtin(discovery::global::Global::new(b()), id);

@@ -33,6 +33,7 @@ use ras_backends::registry::FieldError;
 use ras_backends::{BackendError, BackendRegistry};
 use ras_scene::Sim3;
 use ras_synth::loader::{load_scene, LoadedScene};
+use ras_synth::room::STRUCTURE_ID_BASE;
 
 pub mod asset;
 pub mod geometry;
@@ -230,7 +231,7 @@ pub fn small_rotation(rng: &mut ChaCha8Rng, sigma_deg: f64) -> UnitQuaternion<f6
     UnitQuaternion::from_scaled_axis(axis.normalize() * (gaussian(rng) * sigma_deg).to_radians())
 }
 
-/// Ground-truth instance ids of frame `i` (0 = nothing, >= 1000 room structure).
+/// Ground-truth instance ids of frame `i` (0 = nothing, >= [`STRUCTURE_ID_BASE`] room structure).
 pub fn instances(dir: &Path, i: usize) -> Result<Vec<u32>, BackendError> {
     ras_synth::loader::read_instances(dir, i).map_err(|e| fail(NAME, e.to_string()))
 }
@@ -246,7 +247,7 @@ pub fn object_under(
     let ids = instances(&scene.dir, frame)?;
     let mut counts: HashMap<u32, usize> = HashMap::new();
     for (id, m) in ids.iter().zip(&mask.data) {
-        if *m != 0 && *id > 0 && *id < 1000 {
+        if *m != 0 && *id > 0 && *id < STRUCTURE_ID_BASE {
             *counts.entry(*id).or_default() += 1;
         }
     }

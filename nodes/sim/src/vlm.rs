@@ -21,6 +21,7 @@ use ras_backends::{BackendError, BackendRegistry, Built, RelationAnswer, Vlm};
 use ras_scene::RelationKind;
 use ras_scene::{Image, Mask};
 use ras_synth::loader::LoadedScene;
+use ras_synth::room::STRUCTURE_ID_BASE;
 use serde::{Deserialize, Serialize};
 
 use crate::vlm_server::{SimAnswerer, SimFaults, SimRequest, SimVlmServer};
@@ -343,7 +344,7 @@ impl SimVlm {
     fn visible(&self, f: usize) -> Result<Vec<usize>, BackendError> {
         let ids = instances(&self.scene.dir, f).map_err(|e| fail(e.to_string()))?;
         let mut counts: HashMap<u32, usize> = HashMap::new();
-        for id in ids.iter().filter(|&&i| i > 0 && i < 1000) {
+        for id in ids.iter().filter(|&&i| i > 0 && i < STRUCTURE_ID_BASE) {
             *counts.entry(*id).or_default() += 1;
         }
         let min = (self.cfg.min_visible_fraction * ids.len() as f64) as usize;

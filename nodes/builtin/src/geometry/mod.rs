@@ -1,4 +1,3 @@
-//! Geometry estimation (VGGT and its stand-ins) and frame sampling on top of it.
+//! Geometry estimation (VGGT and its stand-ins) and lifting masks into it.
 pub mod estimate;
 pub mod lift;
-pub mod space_aware_sample;

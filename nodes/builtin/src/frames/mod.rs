@@ -1,0 +1,2 @@
+//! Frame selection (`frames.*`): which frames of the video the later stages look at.
+pub mod space_aware_sample;
