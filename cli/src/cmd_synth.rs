@@ -64,13 +64,12 @@ fn field_of_view(s: &str) -> Result<f64, String> {
     }
 }
 
-pub fn options(a: &SynthArgs, progress: bool) -> SynthOptions {
+pub fn options(a: &SynthArgs) -> SynthOptions {
     let mut o = SynthOptions {
         frames: a.frames,
         width: a.width,
         height: a.height,
         video: !a.no_video,
-        progress,
         ..SynthOptions::default()
     };
     if let Some(h) = a.hfov {
@@ -80,7 +79,24 @@ pub fn options(a: &SynthArgs, progress: bool) -> SynthOptions {
 }
 
 pub fn run(a: SynthArgs) -> Result<ExitCode> {
-    let s = ras_synth::run::run_synth(a.seed, a.preset, &a.out, &options(&a, true))?;
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("rendering {bar:40} {pos}/{len} frames ({eta})")
+    {
+        bar.set_style(style);
+    }
+    let s = ras_synth::run::run_synth_reporting(
+        a.seed,
+        a.preset,
+        &a.out,
+        &options(&a),
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    );
+    bar.finish_and_clear();
+    let s = s?;
     println!(
         "wrote {} ({} frames, {} objects{}) in {:.1} s",
         s.out.display(),

@@ -162,7 +162,6 @@ fn main() {
             let t = Instant::now();
             let so = SynthOptions {
                 video: false,
-                progress: false,
                 ..SynthOptions::default()
             };
             ras_synth::run_synth(seed, preset, &dir, &so).expect("synthesise the scene");

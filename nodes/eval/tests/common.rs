@@ -22,7 +22,6 @@ pub fn synth_scene_seeded(dir: &Path, seed: u64, preset: Preset) {
         width: 96,
         height: 72,
         video: false,
-        progress: false,
         ..SynthOptions::default()
     };
     run_synth(seed, preset, dir, &opts).expect("synth scene");

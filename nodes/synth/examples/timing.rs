@@ -10,7 +10,6 @@ fn main() {
         .get(2)
         .map_or(ras_synth::Preset::Small, |s| s.parse().expect("preset"));
     let opts = ras_synth::SynthOptions {
-        progress: false,
         video: false,
         ..Default::default()
     };

@@ -9,7 +9,8 @@
 //!
 //! Running it:
 //! - from code: [`run_synth`]`(seed, preset, out, &SynthOptions::default())` (creates a
-//!   renderer, generates, writes, shows a progress bar);
+//!   renderer, generates, writes; [`run::run_synth_reporting`] also reports rendered frames
+//!   to a callback, which the `ras` binary draws as a progress bar);
 //! - from a checkout: `cargo run -p ras-synth --example synth -- 0 small /tmp/scene0`;
 //!   `--example timing -- 0 small` breaks the time down. Rendering needs a GPU or a CPU
 //!   Vulkan driver (`apt-get install mesa-vulkan-drivers libvulkan1`).

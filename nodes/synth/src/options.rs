@@ -98,8 +98,6 @@ pub struct SynthOptions {
     pub fps: u32,
     /// Encode `video.mp4` when `ffmpeg` is on PATH.
     pub video: bool,
-    /// Show a progress bar while rendering.
-    pub progress: bool,
 }
 
 impl Default for SynthOptions {
@@ -112,7 +110,6 @@ impl Default for SynthOptions {
             vertex_spacing: 0.025,
             fps: 30,
             video: true,
-            progress: true,
         }
     }
 }

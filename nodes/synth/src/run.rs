@@ -4,15 +4,25 @@ use crate::error::SynthError;
 use crate::options::{Preset, SynthOptions};
 use crate::scene::generate;
 use crate::writer::{write_scene_with_progress, SynthSummary};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 
-/// Creates a renderer, generates scene `(seed, preset)` and writes it to `out`.
+/// Creates a renderer, generates scene `(seed, preset)` and writes it to `out`, silently.
 pub fn run_synth(
     seed: u64,
     preset: Preset,
     out: &Path,
     opts: &SynthOptions,
+) -> Result<SynthSummary, SynthError> {
+    run_synth_reporting(seed, preset, out, opts, &mut |_, _| {})
+}
+
+/// [`run_synth`], calling `progress(frames done, frames in all)` as frames are rendered.
+pub fn run_synth_reporting(
+    seed: u64,
+    preset: Preset,
+    out: &Path,
+    opts: &SynthOptions,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SynthSummary, SynthError> {
     let renderer = ras_render::Renderer::new()?;
     tracing::info!(adapter = %renderer.adapter_info(), "renderer ready");
@@ -24,16 +34,5 @@ pub fn run_synth(
         frames = scene.cameras.len(),
         "scene generated"
     );
-    let bar = if opts.progress {
-        let b = ProgressBar::new(scene.cameras.len() as u64);
-        if let Ok(style) =
-            ProgressStyle::with_template("rendering {bar:40} {pos}/{len} frames ({eta})")
-        {
-            b.set_style(style);
-        }
-        b
-    } else {
-        ProgressBar::hidden()
-    };
-    write_scene_with_progress(&scene, &renderer, out, &bar)
+    write_scene_with_progress(&scene, &renderer, out, progress)
 }

@@ -296,15 +296,16 @@ pub fn write_scene(
     renderer: &Renderer,
     out: &Path,
 ) -> Result<SynthSummary, SynthError> {
-    write_scene_with_progress(scene, renderer, out, &indicatif::ProgressBar::hidden())
+    write_scene_with_progress(scene, renderer, out, &mut |_, _| {})
 }
 
-/// [`write_scene`] reporting rendered frames to `progress`.
+/// [`write_scene`] calling `progress(done, total)` after each batch of rendered frames: the
+/// library reports, the binary draws (a bar, a log line), so no terminal code lives here.
 pub fn write_scene_with_progress(
     scene: &SynthScene,
     renderer: &Renderer,
     out: &Path,
-    progress: &indicatif::ProgressBar,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SynthSummary, SynthError> {
     let start = Instant::now();
     let name = out
@@ -370,7 +371,7 @@ fn write_into(
     scene: &SynthScene,
     renderer: &Renderer,
     dir: &Path,
-    progress: &indicatif::ProgressBar,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<bool, SynthError> {
     let mut handles: Vec<(MeshHandle, Sim3, u32)> = Vec::new();
     for s in &scene.structure {
@@ -380,7 +381,9 @@ fn write_into(
         handles.push((renderer.upload(&o.mesh)?, o.pose, o.id));
     }
     let opts = RenderOptions::default();
-    progress.set_length(scene.cameras.len() as u64);
+    let total = scene.cameras.len();
+    let mut done = 0;
+    progress(done, total);
     for (b, cams) in scene.cameras.chunks(BATCH).enumerate() {
         let outs = renderer.render_handles(&handles, cams, &opts)?;
         // PNG encoding dominates on CPU renderers: spread a batch over the available cores.
@@ -404,9 +407,9 @@ fn write_into(
             jobs.into_iter()
                 .try_for_each(|j| j.join().expect("PNG writer thread panicked"))
         })?;
-        progress.inc(cams.len() as u64);
+        done += cams.len();
+        progress(done, total);
     }
-    progress.finish_and_clear();
     write_json(
         &dir.join("cameras.json"),
         &cameras_file(&scene.cameras, scene.options.fps),

@@ -20,7 +20,6 @@ fn tiny() -> SynthOptions {
         frames: Some(6),
         width: 160,
         height: 120,
-        progress: false,
         ..Default::default()
     }
 }
@@ -162,7 +161,6 @@ fn small_preset_objects_leave_the_view_and_come_back() {
     let opts = SynthOptions {
         width: 160,
         height: 120,
-        progress: false,
         video: false,
         ..Default::default()
     };
@@ -282,7 +280,6 @@ fn few_frames_show_only_room_structure() {
         width: 80,
         height: 60,
         vertex_spacing: 0.05,
-        progress: false,
         ..Default::default()
     };
     for seed in 0..4u64 {
