@@ -180,7 +180,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let mut exec = Executor::new(RunOptions {
         config: cfg,
         cache,
-        progress: !a.quiet && std::io::stderr().is_terminal(),
+        progress: (!a.quiet && std::io::stderr().is_terminal()).then(|| {
+            Arc::new(crate::progress::NodeBar::new()) as Arc<dyn ras_engine::exec::RunProgress>
+        }),
         scratch: scratch.clone(),
     })?;
     if let Some(r) = &recording {

@@ -18,6 +18,7 @@ mod cmd_timing;
 mod common;
 mod exit;
 mod output;
+mod progress;
 mod record;
 
 use std::path::PathBuf;

@@ -86,7 +86,7 @@ fn bench_per_node(c: &mut Criterion) {
         Executor::new(RunOptions {
             config: Config::default(),
             cache,
-            progress: false,
+            progress: None,
             scratch: scratch.clone(),
         })
         .unwrap()
@@ -147,7 +147,7 @@ fn bench_iterate(c: &mut Criterion) {
     let exec = Executor::new(RunOptions {
         config: Config::default(),
         cache: None,
-        progress: false,
+        progress: None,
         scratch: std::env::temp_dir().join("ras-bench-scratch"),
     })
     .unwrap();

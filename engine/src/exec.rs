@@ -18,7 +18,6 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use futures::future::{BoxFuture, FutureExt, Shared};
-use indicatif::{ProgressBar, ProgressStyle};
 use ras_plugin_api::abi::ResourceClass;
 use ras_plugin_api::{PortType, Value};
 use tokio::sync::Semaphore;
@@ -161,12 +160,26 @@ impl Source {
     }
 }
 
+/// How a run reports its progress. Every method has an empty default.
+pub trait RunProgress: Send + Sync {
+    /// `n` more tasks became known (a `map:` scope adds its tasks as it expands).
+    fn tasks_added(&self, _n: u64) {}
+    /// A task starts computing (a cache hit does not start).
+    fn task_started(&self, _node: &str, _object: Option<&str>) {}
+    /// A task ended: computed, cached, degraded, failed or skipped.
+    fn task_finished(&self) {}
+    /// The run ended.
+    fn finished(&self) {}
+}
+
 /// Options of one run.
 pub struct RunOptions {
     pub config: Config,
     /// `None` disables the cache (`--no-cache`): everything computes, nothing is stored.
     pub cache: Option<Arc<Cache>>,
-    pub progress: bool,
+    /// Where the run reports its progress (`None`: nowhere). The engine only reports; the
+    /// binary draws (a progress bar), so that no library writes to the terminal.
+    pub progress: Option<Arc<dyn RunProgress>>,
     /// Parent of per-node scratch folders.
     pub scratch: PathBuf,
 }
@@ -187,7 +200,7 @@ struct Inner {
     cancel: Arc<AtomicBool>,
     records: Mutex<Vec<NodeRecord>>,
     model_digests: Mutex<HashMap<PathBuf, Digest>>,
-    bar: ProgressBar,
+    progress: Option<Arc<dyn RunProgress>>,
     recorder: Option<Arc<crate::node::Recorder>>,
 }
 
@@ -205,18 +218,6 @@ impl Executor {
             .thread_name(|i| format!("ras-cpu-{i}"))
             .build()
             .map_err(std::io::Error::other)?;
-        let bar = if opts.progress {
-            ProgressBar::new(0)
-        } else {
-            ProgressBar::hidden()
-        };
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {wide_msg}",
-            )
-            .expect("static template")
-            .progress_chars("=> "),
-        );
         Ok(Executor {
             inner: Arc::new(Inner {
                 cpu: Arc::new(Semaphore::new(r.cpu.max(1))),
@@ -229,7 +230,7 @@ impl Executor {
                 cancel: Arc::new(AtomicBool::new(false)),
                 records: Mutex::new(Vec::new()),
                 model_digests: Mutex::new(HashMap::new()),
-                bar,
+                progress: opts.progress,
                 recorder: None,
             }),
         })
@@ -301,7 +302,9 @@ impl Executor {
                 outputs.insert(o.name.clone(), r.value);
             }
         }
-        self.inner.bar.finish_and_clear();
+        if let Some(p) = &self.inner.progress {
+            p.finished();
+        }
         let interrupted = self.inner.cancel.load(Ordering::Relaxed);
         let records = self.records();
         let failed = results.iter().any(|r| r.is_err())
@@ -397,7 +400,9 @@ fn instantiate(
                 cache,
                 type_name,
             } => {
-                inner.bar.inc_length(1);
+                if let Some(p) = &inner.progress {
+                    p.tasks_added(1);
+                }
                 let task = TaskSpec {
                     path: node.path.clone(),
                     type_name: type_name.clone(),
@@ -489,7 +494,9 @@ struct TaskSpec {
 
 impl Inner {
     fn record(&self, rec: NodeRecord) {
-        self.bar.inc(1);
+        if let Some(p) = &self.progress {
+            p.task_finished();
+        }
         self.records.lock().expect("records lock").push(rec);
     }
 
@@ -585,14 +592,9 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         .acquire_owned()
         .await
         .expect("semaphores are never closed");
-    inner.bar.set_message(format!(
-        "{}{}",
-        task.path,
-        task.object
-            .as_ref()
-            .map(|o| format!(" [{o}]"))
-            .unwrap_or_default()
-    ));
+    if let Some(p) = &inner.progress {
+        p.task_started(&task.path, task.object.as_deref());
+    }
     let compute_start = Instant::now();
     let inputs = NodeInputs {
         values: values

@@ -197,7 +197,7 @@ fn run(src: &str, cache: Option<&Path>) -> (RunResult, Arc<Counters>) {
     let exec = Executor::new(RunOptions {
         config,
         cache: cache.map(|d| Arc::new(Cache::open(d).unwrap())),
-        progress: false,
+        progress: None,
         scratch: std::env::temp_dir().join("ras-iterate-test"),
     })
     .unwrap();

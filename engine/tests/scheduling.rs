@@ -110,7 +110,7 @@ impl Harness {
         let exec = Executor::new(RunOptions {
             config: self.config.clone(),
             cache: Some(Arc::new(self.cache())),
-            progress: false,
+            progress: None,
             scratch: self._dir.path().join("scratch"),
         })
         .unwrap();
