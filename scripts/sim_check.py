@@ -54,6 +54,8 @@ def summary(objects, limits):
         "max_displacement": max(disp) if disp else 0.0,
         "mean_displacement": sum(disp) / len(disp) if disp else 0.0,
         "max_tilt_degrees": max(tilt) if tilt else 0.0,
+        # Share of bodies that moved more than 1 cm (the rapier settle test's "moved").
+        "moved_share": sum(1 for d in disp if d > 0.01) / len(disp) if disp else 0.0,
         "over_limits": over,
         "limits": {"displacement": limits[0], "tilt_degrees": limits[1]},
     }

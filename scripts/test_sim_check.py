@@ -54,6 +54,7 @@ class RotationMaths(unittest.TestCase):
         s = sim_check.summary(objs, (0.02, 5.0))
         self.assertEqual(s["over_limits"], ["b", "c"])
         self.assertAlmostEqual(s["max_displacement"], 0.05)
+        self.assertAlmostEqual(s["moved_share"], 1 / 3)
 
 
 @unittest.skipUnless(HAVE_MUJOCO, "mujoco is not installed (scripts/setup installs it)")

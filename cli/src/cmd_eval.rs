@@ -26,7 +26,7 @@ unobservable; the four 90-degree yaw hypotheses of the room frame are all tried,
 names the winner); unaligned figures are reported too. The sampling floor (ground truth against
 an independent sampling of itself) is reported beside the geometry. The renders PSNR/SSIM
 compared are saved under eval/ beside the report (view*_pred.png, view*_gt.png, preview*.png).
-The report's schema (ras.eval/2) is documented in nodes/eval/src/report.rs.";
+The report's schema (ras.eval/3) is documented in nodes/eval/src/report.rs.";
 
 #[derive(Args)]
 pub struct EvalArgs {

@@ -386,6 +386,7 @@ pub fn evaluate_loaded(
                     .iter()
                     .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
                     .collect(),
+                triangles: m.indices.clone(),
             }
         })
         .collect();

@@ -2,9 +2,10 @@
 //! ground truth's, exported the same way (`ras-simready`), simulated for `settle_seconds` in
 //! MuJoCo through `scripts/sim_check.py` (embedded here, run with `python3` or `RAS_PYTHON`).
 //!
-//! Unlike the rapier test in [`crate::settle`] (one box per object), this collides the
-//! exported convex hulls with the exported masses and friction, in the simulator users will
-//! load. It runs only when the prediction has `sim/scene.xml`; where Python or the `mujoco`
+//! Like the rapier test in [`crate::settle`] it collides the predicted geometry (there: the
+//! convex hulls of each mesh's connected components, unit density); this one collides the
+//! exported convex decomposition with the exported masses and friction, in the simulator users
+//! will load. It runs only when the prediction has `sim/scene.xml`; where Python or the `mujoco`
 //! package is missing the report says so (`available: false`) instead of failing the
 //! evaluation. Ground-truth objects hung on or built into walls are static, like the
 //! prediction's `attached_to` / `embedded_in` objects.
@@ -24,6 +25,9 @@ pub struct MujocoScene {
     pub max_displacement: f64,
     pub mean_displacement: f64,
     pub max_tilt_degrees: f64,
+    /// Share of dynamic bodies that moved more than 1 cm (0..1; `None` from a script that
+    /// does not report it).
+    pub moved_share: Option<f64>,
     /// Objects over the limits (2 cm, 5°).
     pub over_limits: Vec<String>,
     /// Compile-time plus run-time MuJoCo warnings.
@@ -91,6 +95,7 @@ fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<MujocoScene, S
         max_displacement: m["max_displacement"].as_f64().unwrap_or(f64::NAN),
         mean_displacement: m["mean_displacement"].as_f64().unwrap_or(f64::NAN),
         max_tilt_degrees: m["max_tilt_degrees"].as_f64().unwrap_or(f64::NAN),
+        moved_share: m["moved_share"].as_f64(),
         over_limits: m["over_limits"]
             .as_array()
             .map(|a| {

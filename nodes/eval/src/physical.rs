@@ -14,8 +14,16 @@
 //! footprint and below its mid-height, where that other object starts lower than it does, so a book on a shelf's middle board is measured
 //! against that board, not the shelf's top. An overlapping object whose whole bbox lies below
 //! the mid-height also offers its bbox top, so a small object on a sparsely sampled table top
-//! (no sample inside its footprint) is still measured against the table. Tilt is the angle between each object's
-//! canonical up (pose · +y, the asset convention) and gravity's +z.
+//! (no sample inside its footprint) is still measured against the table.
+//!
+//! **Tilt is measured on the geometry, in the settle test** ([`crate::settle`]): how far each
+//! object tips when released (`settle.tip_degrees`, the angle between its up direction before
+//! and after), with colliders built from the posed mesh itself ([`convex_parts`]). The angle
+//! between the asset's canonical up (pose · +y) and gravity is still reported, named for what it
+//! is (`canonical_tilt_degrees`): a generated asset's canonical frame can be a few degrees off its
+//! geometry, so an object standing flat on its base may have a canonical tilt, and one with no
+//! canonical tilt may stand on an edge. It is a statement about the asset's frame, not about
+//! whether the object stands.
 //!
 //! Interpenetration depth of object `a` into `b` is estimated from surface samples: a sample
 //! `p` of `a` that lies inside `b`'s world bbox is *inside* `b` when `(p − q) · n_q < 0` for
@@ -98,8 +106,11 @@ pub struct PhysObject {
     pub max: [f64; 3],
     /// Room-frame surface samples of this object.
     pub samples: Samples,
-    /// Room-frame posed vertices (for floor / wall tests: exact extremes).
+    /// Room-frame posed vertices (for floor / wall tests: exact extremes; the settle test's
+    /// colliders).
     pub vertices: Vec<Point3<f64>>,
+    /// The mesh's triangles, indices into `vertices` (the settle test's convex parts).
+    pub triangles: Vec<[u32; 3]>,
 }
 
 /// Mean and maximum of a set of values (0 for none).
@@ -143,6 +154,7 @@ pub struct Penetration {
     pub bbox_depth: f64,
 }
 
+/// Angle between an object's canonical up (pose · +y) and +z: the asset frame's tilt.
 #[derive(Clone, Debug, Serialize)]
 pub struct Tilt {
     pub object: u64,
@@ -150,14 +162,35 @@ pub struct Tilt {
     pub degrees: f64,
 }
 
+/// One dynamic body after the settle test.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SettledObject {
+    pub object: u64,
+    pub label: String,
+    /// Centre-of-mass displacement (metres).
+    pub displacement: f64,
+    /// How far it tipped: angle between its up direction before and after (degrees; a spin
+    /// about the vertical is no tip).
+    pub tip_degrees: f64,
+    /// Convex parts its collider was made of.
+    pub parts: usize,
+}
+
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct SettleReport {
     pub available: bool,
     pub seconds: f64,
-    /// Displacement of each dynamic body's centre after `seconds` (metres).
+    /// What each object's collider is (see [`crate::settle`]).
+    pub collider: String,
+    /// Centre-of-mass displacement of each dynamic body after `seconds` (metres).
     pub displacement: Stat,
-    /// Rotation of each dynamic body (degrees).
+    /// Whole rotation of each dynamic body (degrees; spin about the vertical included).
     pub rotation_degrees: Stat,
+    /// Tip of each dynamic body (degrees; see [`SettledObject::tip_degrees`]): the tilt
+    /// column of the tables.
+    pub tip_degrees: Stat,
+    /// Every dynamic body, in id order.
+    pub objects: Vec<SettledObject>,
     pub dynamic_bodies: usize,
     /// Share of dynamic bodies whose centre moved more than [`MOVING_THRESHOLD`] (0..1).
     pub moved_share: f64,
@@ -183,9 +216,10 @@ pub struct PhysicalReport {
     pub floor_penetration: Stat,
     /// Depth behind the nearest violated wall of every object not embedded in a wall.
     pub wall_penetration: Stat,
-    /// Angle between canonical up (pose · +y) and +z, every object.
-    pub tilt_degrees: Stat,
-    pub tilts: Vec<Tilt>,
+    /// Angle between canonical up (pose · +y) and +z, every object: the asset frame's tilt,
+    /// not the geometry's (see module docs; the geometry's is `settle.tip_degrees`).
+    pub canonical_tilt_degrees: Stat,
+    pub canonical_tilts: Vec<Tilt>,
     pub settle: SettleReport,
     pub contact_tolerance: f64,
 }
@@ -379,9 +413,135 @@ pub fn evaluate_physical(
         penetrating_pairs: pairs,
         floor_penetration: Stat::of(&floor),
         wall_penetration: Stat::of(&wall),
-        tilt_degrees: Stat::of(&tilts.iter().map(|t| t.degrees).collect::<Vec<_>>()),
-        tilts,
+        canonical_tilt_degrees: Stat::of(&tilts.iter().map(|t| t.degrees).collect::<Vec<_>>()),
+        canonical_tilts: tilts,
         settle: SettleReport::default(),
         contact_tolerance: tol,
     }
+}
+
+/// Most convex parts one object's settle collider is made of; beyond, the smallest parts
+/// share one hull.
+pub const MAX_PARTS: usize = 256;
+
+/// The convex parts of a posed mesh for the settle test: its connected components, after
+/// welding vertices closer than 0.1 mm (flat-shaded meshes repeat each corner per face), each
+/// as the extreme points of its vertices along [`SUPPORT_DIRECTIONS`] directions, merged within
+/// 1 mm; a convex hull of each is the collider (an inner approximation of the component's hull
+/// within about 1% of its radius on round parts, exact on boxes). Why extreme points: thousands
+/// of nearly coplanar or nearly coincident vertices make quickhull return hulls that miss
+/// points or have wrong mass properties. Why components and not one hull:
+/// a table's hull would fill the space under its top and a shelf's the space between its
+/// boards, ejecting the chair pushed under it and the books on them, where the mesh itself
+/// holds them. Components with fewer than 4 vertices are dropped (no volume). Beyond
+/// [`MAX_PARTS`], the smallest components (by vertex count) are merged into one part.
+pub fn convex_parts(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Vec<Vec<Point3<f64>>> {
+    use std::collections::HashMap;
+    if triangles.is_empty() {
+        return if vertices.len() >= 4 {
+            vec![vertices.to_vec()]
+        } else {
+            Vec::new()
+        };
+    }
+    const WELD: f64 = 1e-4;
+    let mut weld: HashMap<[i64; 3], usize> = HashMap::new();
+    let key = |p: &Point3<f64>| {
+        [
+            (p.x / WELD).round() as i64,
+            (p.y / WELD).round() as i64,
+            (p.z / WELD).round() as i64,
+        ]
+    };
+    let rep: Vec<usize> = vertices
+        .iter()
+        .enumerate()
+        .map(|(i, p)| *weld.entry(key(p)).or_insert(i))
+        .collect();
+    let mut uf = ras_geometry::union_find::UnionFind::new(vertices.len());
+    for t in triangles {
+        let [a, b, c] = t.map(|k| rep.get(k as usize).copied().unwrap_or(0));
+        uf.union(a, b);
+        uf.union(b, c);
+    }
+    let mut groups: HashMap<usize, Vec<usize>> = HashMap::new();
+    let mut used = vec![false; vertices.len()];
+    for t in triangles {
+        for &k in t {
+            let k = k as usize;
+            if k < vertices.len() && !used[rep[k]] {
+                used[rep[k]] = true;
+                groups
+                    .entry(uf.find(rep[k]).unwrap_or(rep[k]))
+                    .or_default()
+                    .push(rep[k]);
+            }
+        }
+    }
+    let dirs = support_directions();
+    let mut parts: Vec<Vec<Point3<f64>>> = groups
+        .into_values()
+        .filter(|g| g.len() >= 4)
+        .map(|g| support_points(&g.iter().map(|&k| vertices[k]).collect::<Vec<_>>(), &dirs))
+        .filter(|g| g.len() >= 4)
+        .collect();
+    // Deterministic order: largest first, then by first vertex.
+    parts.sort_by(|a, b| {
+        b.len().cmp(&a.len()).then_with(|| {
+            let (p, q) = (a[0], b[0]);
+            p.x.total_cmp(&q.x)
+                .then(p.y.total_cmp(&q.y))
+                .then(p.z.total_cmp(&q.z))
+        })
+    });
+    if parts.len() > MAX_PARTS {
+        let rest: Vec<Point3<f64>> = parts.drain(MAX_PARTS - 1..).flatten().collect();
+        parts.push(rest);
+    }
+    parts
+}
+
+/// Directions along which [`convex_parts`] keeps each component's extreme point.
+pub const SUPPORT_DIRECTIONS: usize = 162;
+
+/// [`SUPPORT_DIRECTIONS`] directions spread over the sphere (Fibonacci lattice) plus the six
+/// axes (boxes keep their faces' corners).
+fn support_directions() -> Vec<Vector3<f64>> {
+    let n = SUPPORT_DIRECTIONS - 6;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut d: Vec<Vector3<f64>> = (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let t = golden * i as f64;
+            Vector3::new(r * t.cos(), r * t.sin(), z)
+        })
+        .collect();
+    for k in 0..3 {
+        for s in [1.0, -1.0] {
+            let mut v = Vector3::zeros();
+            v[k] = s;
+            d.push(v);
+        }
+    }
+    d
+}
+
+/// The extreme point of `points` along each direction, points within 1 mm of an earlier one
+/// dropped.
+fn support_points(points: &[Point3<f64>], dirs: &[Vector3<f64>]) -> Vec<Point3<f64>> {
+    const MERGE: f64 = 1e-3;
+    let mut out: Vec<Point3<f64>> = Vec::new();
+    for d in dirs {
+        let best = points
+            .iter()
+            .max_by(|a, b| a.coords.dot(d).total_cmp(&b.coords.dot(d)))
+            .copied();
+        if let Some(p) = best {
+            if out.iter().all(|q| (q - p).norm() > MERGE) {
+                out.push(p);
+            }
+        }
+    }
+    out
 }

@@ -3,7 +3,7 @@
 //! Schema (every length in metres of the ground-truth world unless stated; `null` where a
 //! value cannot be computed):
 //! ```json
-//! { "schema": "ras.eval/2",
+//! { "schema": "ras.eval/3",
 //!   "prediction": "/path/pred", "ground_truth": "/path/scene",
 //!   "options": { EvalOptions, with "ssim_convention" and "psnr_convention" stated },
 //!   "textual": {
@@ -27,10 +27,15 @@
 //!               "lpips": null, "musiq": null, "unavailable": "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)" },
 //!   "physical": { "floating_gap": S, "sinking_depth": S, "support_gaps": [..], "interpenetration": S,
 //!                 "interpenetration_per_object": S, "penetrating_pairs": [..], "floor_penetration": S,
-//!                 "wall_penetration": S, "tilt_degrees": S, "tilts": [..],
-//!                 "settle": { "available": true, "seconds": 2, "displacement": S, "rotation_degrees": S,
+//!                 "wall_penetration": S,
+//!                 "canonical_tilt_degrees": S, "canonical_tilts": [..],   // the asset frame's up vs +z, not the geometry's
+//!                 "settle": { "available": true, "seconds": 2,
+//!                             "collider": "convex hull of each connected component of the posed mesh ...",
+//!                             "displacement": S, "rotation_degrees": S,
+//!                             "tip_degrees": S,     // how far each body's up direction turned: the tables' Tip column
+//!                             "objects": [ { "object": 3, "label": "chair", "displacement": .., "tip_degrees": .., "parts": 5 } ],
 //!                             "dynamic_bodies": 7, "moved_share": 0.0, "moving_threshold": 0.01, "note": null },
-//!                 "contact_tolerance": 0.01 },   // S = { "count", "mean", "max" }; see physical.rs
+//!                 "contact_tolerance": 0.01 },   // S = { "count", "mean", "max" }; see physical.rs, settle.rs
 //!   "alignment": { "method": "yaw180:coarse+umeyama+icp", "transform": { "scale", "rotation_xyzw", "translation", "matrix" },
 //!                  "yaw_degrees": 180, "hypotheses": [ { "yaw_degrees": 0, "centre_matches": 5, "step": "icp", "chamfer": 0.41 }, .. ],
 //!                  "centre_matches": 6, "umeyama_accepted": true, "icp_accepted": true, "icp_iterations": 12,
@@ -39,7 +44,7 @@
 //!                "per_node_type": { "asset.generate": { "runs": 8, "seconds": 3.1, "compute_seconds": 3.1 } } } | null,
 //!   "mujoco": { "available": true, "seconds": 2.0, "note": null,
 //!               "prediction": { "dynamic_bodies": 7, "max_displacement": .., "mean_displacement": ..,
-//!                               "max_tilt_degrees": .., "over_limits": [..], "warnings": 0 },
+//!                               "max_tilt_degrees": .., "moved_share": 0.14, "over_limits": [..], "warnings": 0 },
 //!               "ground_truth": { same } | null },
 //!   "eval_seconds": 1.9, "eval_stage_seconds": [ { "stage": "scene sampling", "seconds": 0.1 }, .. ] }
 //! ```
@@ -60,9 +65,12 @@ use crate::textual::{DiscoveryScores, InstanceScores};
 use crate::visual::VisualReport;
 use ras_geometry::metrics::GeometryMetrics;
 
+/// Version 3: the settle test collides the posed meshes (convex hulls of their connected
+/// components) instead of canonical-bbox boxes and reports each body's tip; the canonical-axis
+/// tilt is renamed `canonical_tilt_degrees`; MuJoCo's moved share.
 /// Version 2: gap and tilt on every object, independent sample streams, yaw search, measured
 /// sampling floor, per-object interpenetration, settle moved share, stage timings.
-pub const SCHEMA: &str = "ras.eval/2";
+pub const SCHEMA: &str = "ras.eval/3";
 
 /// Wall-clock seconds of one evaluation stage.
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -1,16 +1,17 @@
 //! Paper-style tables of several reports: one row per graph (method / ablation), columns as in
 //! the paper's Table 1 (Rec, F1, PSNR, SSIM, LPIPS, MUSIQ, CD, F, NC) plus the discovery
-//! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap and tilt over all
-//! objects, deepest interpenetration, largest settle-test displacement and the share of objects
-//! moving more than 1 cm; the refinement stage's purpose, which the paper shows only in
-//! figures) and run time. Rec, F1, F and NC are percentages like the
+//! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap over all
+//! objects, the largest tip in the settle test, deepest interpenetration, largest settle-test
+//! displacement and the share of objects moving more than 1 cm, in rapier with colliders from
+//! the posed meshes and in MuJoCo on the `sim/` export; the refinement stage's purpose, which
+//! the paper shows only in figures) and run time. Rec, F1, F and NC are percentages like the
 //! paper; CD is in metres (aligned scene Chamfer); missing values print as `-` (Markdown) or an
 //! empty cell (CSV).
 
 use crate::report::EvalReport;
 
 /// Columns after the graph name.
-const N: usize = 18;
+const N: usize = 20;
 
 const HEADER: [&str; N + 1] = [
     "Graph",
@@ -26,17 +27,20 @@ const HEADER: [&str; N + 1] = [
     "SRR",
     "DGR",
     "Gap (mm)",
-    "Tilt (°)",
+    // Largest tip (rotation of the up direction) in the rapier settle test (settle.rs).
+    "Tip (°)",
     "Pen (mm)",
     "Settle (mm)",
     "Moved (%)",
     // Largest displacement of the `sim/` export in MuJoCo (mujoco.rs), beside rapier's.
     "MuJoCo settle (mm)",
+    "MuJoCo moved (%)",
+    "MuJoCo tip (°)",
     "Time (s)",
 ];
 
 /// Decimal places per column (Rec..Time).
-const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1, 1, 1];
+const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1, 1, 1, 2, 1];
 
 /// The numbers of one report's row, in table units (percentages as 0–100).
 fn values(r: &EvalReport) -> [Option<f64>; N] {
@@ -55,7 +59,10 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
         Some(r.textual.discovery.srr),
         Some(r.textual.discovery.dgr),
         Some(1000.0 * r.physical.floating_gap.max),
-        Some(r.physical.tilt_degrees.max),
+        r.physical
+            .settle
+            .available
+            .then_some(r.physical.settle.tip_degrees.max),
         Some(1000.0 * r.physical.interpenetration_per_object.max),
         r.physical
             .settle
@@ -69,6 +76,12 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
             .prediction
             .as_ref()
             .map(|m| 1000.0 * m.max_displacement),
+        r.mujoco
+            .prediction
+            .as_ref()
+            .and_then(|m| m.moved_share)
+            .map(|v| 100.0 * v),
+        r.mujoco.prediction.as_ref().map(|m| m.max_tilt_degrees),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
 }
@@ -234,9 +247,10 @@ pub fn markdown_table_ci(groups: &[(String, Vec<EvalReport>)]) -> String {
 }
 
 /// Which way each column improves (Rec..Time): `Some(true)` higher is better, `Some(false)`
-/// lower is better, `None` no direction (MuJoCo beside rapier is a cross-check, not a goal).
-/// From the paper's arrows (Tables 1, 2: Rec, F1, PSNR, SSIM, MUSIQ, F, NC, DGR up; LPIPS, CD,
-/// SRR, Time down) and, for the physical columns, the refinement stage's purpose.
+/// lower is better, `None` no direction. From the paper's arrows (Tables 1, 2: Rec, F1, PSNR,
+/// SSIM, MUSIQ, F, NC, DGR up; LPIPS, CD, SRR, Time down) and, for the physical columns (rapier's
+/// and MuJoCo's alike: a sim-ready scene must settle in the simulator users load), the
+/// refinement stage's purpose.
 const HIGHER_IS_BETTER: [Option<bool>; N] = [
     Some(true),
     Some(true),
@@ -254,7 +268,9 @@ const HIGHER_IS_BETTER: [Option<bool>; N] = [
     Some(false),
     Some(false),
     Some(false),
-    None,
+    Some(false),
+    Some(false),
+    Some(false),
     Some(false),
 ];
 

@@ -17,7 +17,7 @@ fn ground_truth_through_a_similarity_scores_perfectly() {
     };
     let r = evaluate(&pred, &gt, &opts).unwrap();
     let json = serde_json::to_value(&r).unwrap();
-    assert_eq!(json["schema"], "ras.eval/2");
+    assert_eq!(json["schema"], "ras.eval/3");
 
     // Alignment recovers room -> world = world_to_room⁻¹ (scale 1 / 1.25).
     let a = &r.alignment;
@@ -43,7 +43,7 @@ fn ground_truth_through_a_similarity_scores_perfectly() {
     let p = &r.physical;
     assert!(p.floating_gap.max < 0.005, "{:?}", p.support_gaps);
     assert!(p.floor_penetration.max < 0.005);
-    assert!(p.tilt_degrees.max < 0.1);
+    assert!(p.canonical_tilt_degrees.max < 0.1);
 
     if r.visual.available {
         assert!(r.visual.psnr.unwrap() > 30.0, "{:?}", r.visual);

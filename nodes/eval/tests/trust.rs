@@ -24,7 +24,8 @@ fn headline(r: &EvalReport) -> Vec<(&'static str, f64)> {
         ("nc", g.normal_consistency),
         ("gap max", p.floating_gap.max),
         ("sinking max", p.sinking_depth.max),
-        ("tilt max", p.tilt_degrees.max),
+        ("canonical tilt max", p.canonical_tilt_degrees.max),
+        ("tip max", p.settle.tip_degrees.max),
         ("penetration max", p.interpenetration_per_object.max),
         ("penetration mean", p.interpenetration_per_object.mean),
         ("settle max", p.settle.displacement.max),
@@ -181,14 +182,21 @@ fn ground_truth_as_prediction_scores_at_the_sampling_floor() {
         "gaps measured on every resting object: {:?}",
         p.support_gaps
     );
-    assert!(p.tilt_degrees.max < 0.1);
-    assert_eq!(p.tilts.len(), r.textual.instances.predicted);
+    assert!(p.canonical_tilt_degrees.max < 0.1);
+    assert_eq!(p.canonical_tilts.len(), r.textual.instances.predicted);
     if p.settle.available {
+        // Colliders from the posed meshes: the ground truth stands still and upright.
         assert!(p.settle.displacement.max < 0.005, "{:?}", p.settle);
         assert_eq!(p.settle.moved_share, 0.0);
+        assert!(p.settle.tip_degrees.max < 1.0, "{:?}", p.settle);
+        assert!(
+            p.settle.objects.iter().any(|o| o.parts > 1),
+            "furniture made of parts collides as its parts: {:?}",
+            p.settle.objects
+        );
     }
     let json = serde_json::to_value(&r).unwrap();
-    assert_eq!(json["schema"], "ras.eval/2");
+    assert_eq!(json["schema"], "ras.eval/3");
     assert!(json["options"]["ssim_convention"]
         .as_str()
         .unwrap()
