@@ -2,14 +2,27 @@
 //!
 //! Rules act in the asset's canonical axes (y up, +z front):
 //! - `supported_by`: rotate so the canonical up axis is gravity's up, keeping the forward axis's
-//!   heading, then move vertically until the bottom touches the supporter's top (the floor, z = 0,
-//!   or the supporter object's highest point under this object's footprint).
+//!   heading, then move vertically until the bottom touches the surface actually under it
+//!   (see [`super::contact`]): vertical rays from the object's bottom, starting `reach` of its
+//!   height above it, onto the named supporter's mesh; where that supporter has no surface
+//!   under the footprint, the highest surface of any other object under it within the object's
+//!   height (or 15 cm), else the floor when that close, else the supporter's highest point.
+//!   Floor objects rest at z = 0. An object on a supporter that is no object, with nothing
+//!   under it, stays where alignment put it.
 //! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
 //!   the wall; `embedded_in` wall: the same, centred on the wall plane.
 //!
-//! After the rules, items resting on the same object whose boxes interpenetrate are pushed
-//! apart along the axis of least overlap (floor furniture is left to alignment: its boxes are
-//! poor proxies for concave shapes).
+//! Then, for a few rounds, objects that interpenetrate (surface samples of the meshes, as the
+//! evaluation measures it, so concave furniture is not mistaken for its box) are pushed apart
+//! horizontally by the estimated minimal separating translation, shared so the smaller and less
+//! confident (alignment IoU) object moves more, wall items not at all, each carrying what rests
+//! on it; an object and its own supporter are left to contact. Moves are capped relative to the
+//! object's size, so a gross error (a duplicate) is not "fixed" by throwing objects across the
+//! room. Everything that moved gets a new contact pass.
+//!
+//! Only vertical contact moves and bounded horizontal separations change positions: both are
+//! small against the object's own alignment error wherever the relation is right, so the
+//! reprojection is not made worse beyond that error (the no-refine ablation measures it).
 //!
 //! The node refines a scene that `scene.assemble` put together in the room frame, so the
 //! no-refinement ablation is this node removed (the export reads the assembled scene), and the
@@ -23,6 +36,9 @@ use ras_engine::{
 };
 use ras_scene::{Mesh, Sim3};
 
+use super::contact::{
+    convex_hull_2d, horizontal_separation, level_base, shift_over, support_under, Posed, Samples,
+};
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
 pub struct ApplyRules(NodeManifest);
@@ -30,10 +46,15 @@ pub struct ApplyRules(NodeManifest);
 impl ApplyRules {
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "2", "Applies relation rules (gravity alignment, contact, wall snapping) and resolves interpenetration (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "3", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
-                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart"),
+                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
+                .param("reach", ParamKind::Float { min: Some(0.05), max: Some(1.0) }, Some(serde_json::json!(0.75)), "support rays start this fraction of the object's height above its bottom; surfaces higher up are not under it")
+                .param("rounds", ParamKind::Int { min: Some(0), max: Some(20) }, Some(serde_json::json!(4)), "rounds of separation, each followed by a contact pass for what moved")
+                .param("max_separation", ParamKind::Float { min: Some(0.0), max: None }, Some(serde_json::json!(0.5)), "largest horizontal move separation gives an object, as a fraction of its smaller horizontal extent (at least 3 cm)")
+                .param("tolerance", ParamKind::Float { min: Some(0.0), max: Some(0.05) }, Some(serde_json::json!(0.002)), "interpenetration below this is contact (metres)")
+                .param("level_tilt_degrees", ParamKind::Float { min: Some(0.0), max: Some(30.0) }, Some(serde_json::json!(10.0)), "after gravity alignment an object is turned onto the convex-hull face it would settle on, when that face is within this angle of straight down (the asset's canonical axes are a few degrees off; 0: off)"),
         )
     }
 }
@@ -149,22 +170,96 @@ pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
     }
 }
 
-pub fn refine(
-    objects: &mut [Object],
-    relations: &Relations,
-    walls: &[Plane],
-    separate: bool,
-    align_axes: bool,
-) {
+/// Settings of the rule refiner (the node's params).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// Separate interpenetrating objects.
+    pub separate: bool,
+    /// Gravity-align canonical up (`false`: scene-graph-only placement keeps rotations).
+    pub align_axes: bool,
+    /// Rays for the support surface start this fraction of the object's height above its
+    /// bottom: surfaces higher up are over the object, not under it.
+    pub reach: f64,
+    /// Rounds of separation (each followed by a new contact pass for what moved).
+    pub rounds: usize,
+    /// Largest horizontal move separation may give an object, as a fraction of its smaller
+    /// horizontal extent (at least [`MIN_SEPARATION_CAP`]).
+    pub max_separation: f64,
+    /// Interpenetration below this is contact (metres).
+    pub tolerance: f64,
+    /// An upright object is turned onto its base (the convex hull face it would settle on)
+    /// when that face is within this angle of straight down (radians; 0 turns this off).
+    pub level_tilt: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            separate: true,
+            align_axes: true,
+            reach: 0.75,
+            rounds: 4,
+            max_separation: 0.5,
+            tolerance: 0.002,
+            level_tilt: 10f64.to_radians(),
+        }
+    }
+}
+
+/// Separation may always move an object this far (metres), whatever its size.
+pub const MIN_SEPARATION_CAP: f64 = 0.03;
+
+/// An object is pushed out of a wall by up to this much (metres) even when its cap is smaller.
+pub const WALL_CAP: f64 = 0.1;
+
+/// What holds an object, from its relation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Held {
+    /// Rests on the floor.
+    Floor,
+    /// Rests on a reconstructed object (its index).
+    On(usize),
+    /// Rests on something the VLM named that no object is.
+    Unresolved,
+    /// On or in a wall: does not move in separation.
+    Wall,
+    /// No relation.
+    Free,
+}
+
+pub fn refine(objects: &mut [Object], relations: &Relations, walls: &[Plane], settings: &Settings) {
     let rel: HashMap<usize, &crate::data::Relation> =
         relations.0.iter().map(|r| (r.object, r)).collect();
     let index: HashMap<usize, usize> = objects.iter().enumerate().map(|(i, o)| (o.id, i)).collect();
+    let held: Vec<Held> = objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| match rel.get(&o.id) {
+            Some(r) if r.relation == RelationKind::SupportedBy => {
+                match r.target_object.and_then(|t| index.get(&t)) {
+                    Some(&s) if s != i => Held::On(s),
+                    Some(_) => Held::Free,
+                    None if matches!(r.target.as_str(), "floor" | "") => Held::Floor,
+                    None => Held::Unresolved,
+                }
+            }
+            Some(r)
+                if matches!(
+                    r.relation,
+                    RelationKind::AttachedTo | RelationKind::EmbeddedIn
+                ) && !walls.is_empty() =>
+            {
+                Held::Wall
+            }
+            _ => Held::Free,
+        })
+        .collect();
     // Supporters first: depth in the support graph (cycles cut at 8 levels).
-    let depth = |mut id: usize| {
+    let depth = |mut i: usize| {
         let mut d = 0;
-        while let Some(t) = rel.get(&id).and_then(|r| r.target_object) {
+        while let Held::On(s) = held[i] {
             d += 1;
-            id = t;
+            i = s;
             if d > 8 {
                 break;
             }
@@ -172,16 +267,20 @@ pub fn refine(
         d
     };
     let mut order: Vec<usize> = (0..objects.len()).collect();
-    order.sort_by_key(|&i| (depth(objects[i].id), objects[i].id));
+    order.sort_by_key(|&i| (depth(i), objects[i].id));
+    let no_relation = crate::data::Relation {
+        object: usize::MAX,
+        relation: RelationKind::None,
+        target_object: None,
+        target: String::new(),
+    };
     for &i in &order {
-        let Some(r) = rel.get(&objects[i].id) else {
-            continue;
-        };
+        let r = rel.get(&objects[i].id).copied().unwrap_or(&no_relation);
         let o = objects[i].clone();
         let front = o.pose.rotation * Vector3::z();
         match r.relation {
-            RelationKind::SupportedBy => {
-                let rot = if align_axes {
+            RelationKind::SupportedBy | RelationKind::None => {
+                let rot = if settings.align_axes {
                     upright(Vector3::z(), front)
                         .or_else(|| upright(Vector3::z(), o.pose.rotation * Vector3::y()))
                 } else {
@@ -189,17 +288,18 @@ pub fn refine(
                 };
                 let Some(rot) = rot else { continue };
                 let mut pose = set_rotation(&o.mesh, &o.pose, rot);
-                let (lo, hi) = posed_bounds(&o.mesh, &pose);
-                let top = match r.target_object.and_then(|t| index.get(&t)) {
-                    Some(&s) if s != i => Some(top_under(&objects[s], &lo, &hi)),
-                    // A supporter that is not a reconstructed object: no contact to make.
-                    None if !matches!(r.target.as_str(), "floor" | "") => None,
-                    _ => Some(0.0),
-                };
-                if let Some(top) = top {
-                    pose.translation.z += top - lo[2];
+                if settings.align_axes && settings.level_tilt > 0.0 {
+                    let posed = Posed::new(&o.mesh, &pose);
+                    let c = pose.apply(&o.mesh.bbox_center());
+                    if let Some(q) = level_base(&posed.vertices, &c, settings.level_tilt) {
+                        pose = set_rotation(&o.mesh, &pose, q * rot);
+                    }
                 }
                 objects[i].pose = pose;
+                // An object without a relation rests on what is under it, if anything is.
+                if !contact(objects, &held, i, settings) && held[i] == Held::Free {
+                    objects[i].pose = o.pose;
+                }
             }
             RelationKind::AttachedTo | RelationKind::EmbeddedIn if !walls.is_empty() => {
                 let c = crate::refine::infer_relations::centre(&o.mesh, &o.pose);
@@ -212,7 +312,7 @@ pub fn refine(
                     })
                     .expect("walls is not empty");
                 let n = Vector3::from(wall.normal);
-                let rot = if align_axes {
+                let rot = if settings.align_axes {
                     upright(Vector3::z(), n)
                 } else {
                     Some(o.pose.rotation)
@@ -249,51 +349,245 @@ pub fn refine(
             _ => {}
         }
     }
-    if separate {
-        separate_siblings(objects, &rel);
+    if settings.separate {
+        separate(objects, &held, &order, walls, settings);
     }
 }
 
-/// Pushes apart objects resting on the same supporting object whose boxes overlap.
-fn separate_siblings(objects: &mut [Object], rel: &HashMap<usize, &crate::data::Relation>) {
-    let support = |o: &Object| {
-        rel.get(&o.id)
-            .filter(|r| r.relation == RelationKind::SupportedBy)
-            .map(|r| r.target_object)
+/// Whether `i` rests, directly or through others, on `ancestor`.
+fn rests_on(held: &[Held], mut i: usize, ancestor: usize) -> bool {
+    for _ in 0..9 {
+        match held[i] {
+            Held::On(s) if s == ancestor => return true,
+            Held::On(s) => i = s,
+            _ => return false,
+        }
+    }
+    false
+}
+
+/// Moves object `i` vertically so its bottom rests on the surface under its footprint: the
+/// named supporter's mesh where it is under the object, else the highest surface of any other
+/// object under it (not one resting on this object) within the object's height below it, else
+/// the floor when the object is that close to it; a named supporter with no surface under the
+/// footprint at all keeps the old rule (its highest point there, or its top). An object on an
+/// unresolved supporter with nothing under it stays where alignment put it.
+///
+/// An object resting on another whose centre is not over the footprint points that touch that
+/// surface (hanging over a table's edge: it would tip) is moved horizontally, within its cap,
+/// until it is (`shift_over`), with what rests on it, and rests again.
+fn contact(objects: &mut [Object], held: &[Held], i: usize, settings: &Settings) -> bool {
+    let Some(shift) = rest(objects, held, i, settings) else {
+        return false;
     };
-    for _ in 0..10 {
-        let mut moved = false;
-        for i in 0..objects.len() {
-            for j in i + 1..objects.len() {
-                let (si, sj) = (support(&objects[i]), support(&objects[j]));
-                // Only items resting on another object (cups, books on a desk): for those a box
-                // is a fair stand-in for the solid. Floor furniture is concave (a chair tucked
-                // under a desk overlaps its box without touching it), so boxes would push
-                // correctly aligned furniture apart.
-                if si.is_none() || si != sj || si == Some(None) {
-                    continue;
-                }
-                let (a0, a1) = posed_bounds(&objects[i].mesh, &objects[i].pose);
-                let (b0, b1) = posed_bounds(&objects[j].mesh, &objects[j].pose);
-                let ox = a1[0].min(b1[0]) - a0[0].max(b0[0]);
-                let oy = a1[1].min(b1[1]) - a0[1].max(b0[1]);
-                let oz = a1[2].min(b1[2]) - a0[2].max(b0[2]);
-                if ox <= 0.0 || oy <= 0.0 || oz <= 0.0 {
-                    continue;
-                }
-                let (axis, amount) = if ox < oy { (0, ox) } else { (1, oy) };
-                let dir = if (a0[axis] + a1[axis]) < (b0[axis] + b1[axis]) {
-                    -1.0
-                } else {
-                    1.0
-                };
-                objects[i].pose.translation[axis] += dir * (amount / 2.0 + 1e-4);
-                objects[j].pose.translation[axis] -= dir * (amount / 2.0 + 1e-4);
-                moved = true;
+    let Some(shift) = shift else { return true };
+    let cap = separation_cap(&objects[i], settings);
+    let len = (shift[0] * shift[0] + shift[1] * shift[1]).sqrt();
+    if len < 1e-6 {
+        return true;
+    }
+    let k = (cap / len).min(1.0);
+    let v = Vector3::new(shift[0] * k, shift[1] * k, 0.0);
+    for m in (0..objects.len()).filter(|&m| m == i || rests_on(held, m, i)) {
+        objects[m].pose.translation += v;
+    }
+    rest(objects, held, i, settings);
+    true
+}
+
+/// The horizontal move separation (and balancing) may give an object at most.
+fn separation_cap(o: &Object, settings: &Settings) -> f64 {
+    let (lo, hi) = posed_bounds(&o.mesh, &o.pose);
+    (settings.max_separation * (hi[0] - lo[0]).min(hi[1] - lo[1])).max(MIN_SEPARATION_CAP)
+}
+
+/// The vertical part of [`contact`]: `None` when nothing holds the object (it is not moved),
+/// else the horizontal move that would put the object's centre over what it touches, when it
+/// rests on an object's surface.
+fn rest(
+    objects: &mut [Object],
+    held: &[Held],
+    i: usize,
+    settings: &Settings,
+) -> Option<Option<[f64; 2]>> {
+    let me = Posed::new(&objects[i].mesh, &objects[i].pose);
+    let h = me.height().max(0.01);
+    // No absolute minimum: a reach above a sibling's top stacks side-by-side siblings that
+    // interpenetrate (measured; see the unit test with two sunk cups).
+    let reach = (settings.reach * h).max(0.01);
+    let near = h.max(0.15);
+    let others = || -> Vec<(usize, Posed)> {
+        (0..objects.len())
+            .filter(|&j| j != i && !rests_on(held, j, i))
+            .map(|j| (j, Posed::new(&objects[j].mesh, &objects[j].pose)))
+            .filter(|(_, p)| {
+                p.hi[0] >= me.lo[0]
+                    && p.lo[0] <= me.hi[0]
+                    && p.hi[1] >= me.lo[1]
+                    && p.lo[1] <= me.hi[1]
+            })
+            .collect()
+    };
+    let under_others = || {
+        let cand = others();
+        let refs: Vec<&Posed> = cand.iter().map(|(_, p)| p).collect();
+        support_under(&me, &refs, reach, near)
+    };
+    let (top, touching) = match held[i] {
+        Held::Floor => (Some(0.0), None),
+        Held::On(s) => {
+            // The named supporter at any depth, and what else lies between it and the object
+            // (a tray on the table): the highest surface under the footprint.
+            let sup = Posed::new(&objects[s].mesh, &objects[s].pose);
+            let named = support_under(&me, &[&sup], reach, f64::INFINITY);
+            let best = match (named, under_others()) {
+                (Some(a), Some(b)) => Some(if b.z > a.z { b } else { a }),
+                (a, b) => a.or(b),
+            };
+            match best {
+                Some(b) => (Some(b.z), Some(b.touching)),
+                None if me.lo[2] <= near => (Some(0.0), None),
+                None => (Some(top_under(&objects[s], &me.lo, &me.hi)), None),
             }
         }
-        if !moved {
+        Held::Unresolved | Held::Free => match under_others() {
+            Some(b) => (Some(b.z), Some(b.touching)),
+            None => ((me.lo[2] <= reach).then_some(0.0), None),
+        },
+        Held::Wall => (None, None),
+    };
+    let top = top?;
+    objects[i].pose.translation.z += top - me.lo[2];
+    let Some(touching) = touching else {
+        return Some(None);
+    };
+    let hull = convex_hull_2d(&touching);
+    let c = [0.5 * (me.lo[0] + me.hi[0]), 0.5 * (me.lo[1] + me.hi[1])];
+    let margin = (0.1 * (me.hi[0] - me.lo[0]).min(me.hi[1] - me.lo[1])).min(0.02);
+    Some(Some(shift_over(c, &hull, margin)))
+}
+
+/// Rounds of pairwise separation: every pair that interpenetrates deeper than the tolerance
+/// (mesh samples, not boxes) is pushed apart horizontally by the estimated separating
+/// translation, shared in inverse proportion to each object's weight (box volume times its
+/// alignment IoU, so the smaller, less confident object moves more; wall items do not move),
+/// each object carrying what rests on it along. Pairs of an object and its own supporter are
+/// left to contact. A move is capped so no object drifts further than its cap from where the
+/// rules put it. After each round what moved gets a new contact pass.
+fn separate(
+    objects: &mut [Object],
+    held: &[Held],
+    order: &[usize],
+    walls: &[Plane],
+    settings: &Settings,
+) {
+    let n = objects.len();
+    let start: Vec<Vector3<f64>> = objects.iter().map(|o| o.pose.translation).collect();
+    let weight: Vec<f64> = objects
+        .iter()
+        .map(|o| {
+            let (lo, hi) = posed_bounds(&o.mesh, &o.pose);
+            let vol = (0..3).map(|k| (hi[k] - lo[k]).max(0.01)).product::<f64>();
+            let conf = o.iou_history.iter().copied().fold(f64::NAN, f64::max);
+            vol * if conf.is_finite() {
+                conf.clamp(0.05, 1.0)
+            } else {
+                0.5
+            }
+        })
+        .collect();
+    let cap: Vec<f64> = objects
+        .iter()
+        .map(|o| separation_cap(o, settings))
+        .collect();
+    let movable = |i: usize| held[i] != Held::Wall;
+    for _ in 0..settings.rounds {
+        let mut posed: Vec<Posed> = objects
+            .iter()
+            .map(|o| Posed::new(&o.mesh, &o.pose))
+            .collect();
+        let mut samples: Vec<Samples> = posed.iter().map(Samples::new).collect();
+        let mut moved = vec![false; n];
+        // Out of the walls first (along the wall's normal), what rests on it along.
+        for a in (0..n).filter(|&a| movable(a)) {
+            for w in walls {
+                let nrm = Vector3::from(w.normal);
+                let lowest = posed[a]
+                    .vertices
+                    .iter()
+                    .map(|v| nrm.dot(&v.coords))
+                    .fold(f64::INFINITY, f64::min);
+                let pen = w.offset - lowest;
+                if pen <= settings.tolerance {
+                    continue;
+                }
+                let v = nrm * (pen + settings.tolerance).min(cap[a].max(WALL_CAP));
+                for m in (0..n).filter(|&m| m == a || rests_on(held, m, a)) {
+                    objects[m].pose.translation += v;
+                    posed[m] = Posed::new(&objects[m].mesh, &objects[m].pose);
+                    samples[m] = Samples::new(&posed[m]);
+                    moved[m] = true;
+                }
+            }
+        }
+        for a in 0..n {
+            for b in a + 1..n {
+                if !(movable(a) || movable(b))
+                    || rests_on(held, a, b)
+                    || rests_on(held, b, a)
+                    || !(0..3).all(|k| {
+                        posed[a].hi[k].min(posed[b].hi[k]) - posed[a].lo[k].max(posed[b].lo[k])
+                            > settings.tolerance
+                    })
+                {
+                    continue;
+                }
+                let Some(t) = horizontal_separation(
+                    &samples[a],
+                    (&posed[a].lo, &posed[a].hi),
+                    &samples[b],
+                    (&posed[b].lo, &posed[b].hi),
+                    settings.tolerance,
+                ) else {
+                    continue;
+                };
+                let t = t + t.normalize() * settings.tolerance;
+                let share_a = match (movable(a), movable(b)) {
+                    (true, false) => 1.0,
+                    (false, true) => 0.0,
+                    _ => weight[b] / (weight[a] + weight[b]),
+                };
+                for (k, v) in [(a, t * share_a), (b, -t * (1.0 - share_a))] {
+                    if v.norm() < 1e-9 {
+                        continue;
+                    }
+                    // Capped by how far separation has already moved it.
+                    let so_far = objects[k].pose.translation - start[k];
+                    let next = so_far + v;
+                    let horiz = Vector3::new(next.x, next.y, 0.0);
+                    let v = if horiz.norm() > cap[k] {
+                        horiz * (cap[k] / horiz.norm()) - Vector3::new(so_far.x, so_far.y, 0.0)
+                    } else {
+                        v
+                    };
+                    if v.norm() < 1e-9 {
+                        continue;
+                    }
+                    // The object and everything resting on it.
+                    for m in (0..n).filter(|&m| m == k || rests_on(held, m, k)) {
+                        objects[m].pose.translation += v;
+                        posed[m] = Posed::new(&objects[m].mesh, &objects[m].pose);
+                        samples[m] = Samples::new(&posed[m]);
+                        moved[m] = true;
+                    }
+                }
+            }
+        }
+        if !moved.iter().any(|m| *m) {
             break;
+        }
+        for &i in order.iter().filter(|&&i| moved[i]) {
+            contact(objects, held, i, settings);
         }
     }
 }
@@ -304,7 +598,16 @@ impl Node for ApplyRules {
     }
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let scene = refine_scene(input(inputs, "scene")?, ctx.params.bool("separate")?, true);
+        let settings = Settings {
+            separate: ctx.params.bool("separate")?,
+            align_axes: true,
+            reach: ctx.params.f64("reach")?,
+            rounds: ctx.params.usize("rounds")?,
+            max_separation: ctx.params.f64("max_separation")?,
+            tolerance: ctx.params.f64("tolerance")?,
+            level_tilt: ctx.params.f64("level_tilt_degrees")?.to_radians(),
+        };
+        let scene = refine_scene(input(inputs, "scene")?, &settings);
         crate::record::emit(ctx, || crate::record::Artefact::Scene(&scene));
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
@@ -312,17 +615,11 @@ impl Node for ApplyRules {
 
 /// `scene` with the rules applied to its objects (`align_axes: false` is scene-graph-only
 /// placement), labelled with the refinement it got.
-pub(super) fn refine_scene(mut scene: Scene, separate: bool, align_axes: bool) -> Scene {
+pub(super) fn refine_scene(mut scene: Scene, settings: &Settings) -> Scene {
     let relations = Relations(std::mem::take(&mut scene.relations));
-    refine(
-        &mut scene.objects,
-        &relations,
-        &scene.walls,
-        separate,
-        align_axes,
-    );
+    refine(&mut scene.objects, &relations, &scene.walls, settings);
     scene.relations = relations.0;
-    scene.refinement = if align_axes {
+    scene.refinement = if settings.align_axes {
         "rules".into()
     } else {
         "scene_graph_only".into()
@@ -334,37 +631,12 @@ pub(super) fn refine_scene(mut scene: Scene, separate: bool, align_axes: bool) -
 mod tests {
     use super::*;
     use crate::data::Relation;
+    use crate::refine::contact::test_meshes::{cuboid, merge};
 
     fn cube(size: f32) -> Mesh {
         // Canonical frame: y up, origin at the bottom centre.
         let h = size / 2.0;
-        let mut positions = Vec::new();
-        for &x in &[-h, h] {
-            for &y in &[0.0, size] {
-                for &z in &[-h, h] {
-                    positions.push([x, y, z]);
-                }
-            }
-        }
-        let indices = vec![
-            [0, 1, 2],
-            [1, 3, 2],
-            [4, 6, 5],
-            [5, 6, 7],
-            [0, 4, 1],
-            [1, 4, 5],
-            [2, 3, 6],
-            [3, 7, 6],
-            [0, 2, 4],
-            [2, 6, 4],
-            [1, 5, 3],
-            [3, 5, 7],
-        ];
-        Mesh {
-            positions,
-            indices,
-            ..Mesh::default()
-        }
+        cuboid([-h, 0.0, -h], [h, size, h])
     }
 
     fn object(id: usize, mesh: Mesh, pose: Sim3) -> Object {
@@ -377,6 +649,14 @@ mod tests {
             view_frame: 0,
             iou_history: vec![],
             alignment: "none".into(),
+        }
+    }
+
+    fn settings(separate: bool, align_axes: bool) -> Settings {
+        Settings {
+            separate,
+            align_axes,
+            ..Settings::default()
         }
     }
 
@@ -424,7 +704,7 @@ mod tests {
         );
         // The stray stays at its height, not dropped to the floor.
         let mut moved = objs.clone();
-        refine(&mut moved, &relations, &[], false, true);
+        refine(&mut moved, &relations, &[], &settings(false, true));
         assert_eq!(moved[2].pose.translation.z, objs[2].pose.translation.z);
     }
 
@@ -454,7 +734,7 @@ mod tests {
             rel(2, "supported_by", Some(1), "o1"),
             rel(3, "supported_by", Some(1), "o1"),
         ]);
-        refine(&mut objs, &relations, &[], true, true);
+        refine(&mut objs, &relations, &[], &settings(true, true));
         let table = objs.iter().find(|o| o.id == 1).unwrap();
         let (tlo, thi) = posed_bounds(&table.mesh, &table.pose);
         assert!(tlo[2].abs() < 1e-9, "table floats by {}", tlo[2]);
@@ -506,7 +786,7 @@ mod tests {
             rel(1, "attached_to", None, "wall"),
             rel(2, "embedded_in", None, "wall"),
         ]);
-        refine(&mut objs, &relations, &walls, false, true);
+        refine(&mut objs, &relations, &walls, &settings(false, true));
         let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
         assert!(
             (lo[0] + 2.0).abs() < 1e-9,
@@ -537,11 +817,116 @@ mod tests {
             &mut objs,
             &Relations(vec![rel(1, "supported_by", None, "floor")]),
             &[],
-            false,
-            false,
+            &settings(false, false),
         );
         assert!((objs[0].pose.rotation.angle_to(&tilt)).abs() < 1e-12);
         let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
         assert!(lo[2].abs() < 1e-9);
+    }
+
+    /// A shelf in canonical axes (y up): 1 m wide, 0.3 m deep, boards at 0, 0.4 and 0.8 m.
+    fn shelf() -> Mesh {
+        merge(&[
+            cuboid([-0.5, 0.0, -0.15], [0.5, 0.02, 0.15]),
+            cuboid([-0.5, 0.40, -0.15], [0.5, 0.42, 0.15]),
+            cuboid([-0.5, 0.80, -0.15], [0.5, 0.82, 0.15]),
+        ])
+    }
+
+    #[test]
+    fn a_book_rests_on_the_board_under_it_not_on_the_shelf_top() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A 25 cm book floating 3 cm over the middle board, another sunk 2 cm into it.
+        let book = |h: f32| cuboid([-0.02, 0.0, -0.08], [0.02, h, 0.08]);
+        let mut objs = vec![
+            object(1, shelf(), at(0.0, 0.0)),
+            object(2, book(0.25), at(0.1, 0.45)),
+            object(3, book(0.25), at(-0.2, 0.40)),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "shelf"),
+            rel(3, "supported_by", Some(1), "shelf"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        for o in &objs[1..] {
+            let (lo, _) = posed_bounds(&o.mesh, &o.pose);
+            assert!(
+                (lo[2] - 0.42).abs() < 1e-6,
+                "book {} rests at {}, not on the middle board",
+                o.id,
+                lo[2]
+            );
+        }
+    }
+
+    #[test]
+    fn a_cup_on_a_tray_on_the_named_table_rests_on_the_tray() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        let mut objs = vec![
+            object(1, cube(0.7), at(0.0, 0.0)),
+            object(2, cuboid([-0.2, 0.0, -0.2], [0.2, 0.03, 0.2]), at(0.0, 0.7)),
+            object(3, cube(0.1), at(0.05, 0.69)),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "table"),
+            rel(3, "supported_by", Some(1), "table"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(false, true));
+        let (lo, _) = posed_bounds(&objs[2].mesh, &objs[2].pose);
+        assert!((lo[2] - 0.73).abs() < 1e-6, "the cup rests at {}", lo[2]);
+    }
+
+    #[test]
+    fn a_cup_over_the_table_edge_comes_back_over_the_table() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // Table top x in [-0.5, 0.5]; the cup's centre 2 cm past its edge.
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            object(2, cube(0.1), at(0.52, 1.0)),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "table"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(false, true));
+        let (lo, hi) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        let cx = 0.5 * (lo[0] + hi[0]);
+        assert!(cx <= 0.5 - 0.009 && cx > 0.4, "centre at {cx}");
+        assert!((lo[2] - 1.0).abs() < 1e-9, "rests at {}", lo[2]);
+    }
+
+    #[test]
+    fn interpenetrating_floor_objects_separate_the_smaller_moving_more_within_a_cap() {
+        let at = |x: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, 0.0));
+        // A 0.8 m cabinet and a 0.4 m box sunk 10 cm into its side.
+        let mut objs = vec![object(1, cube(0.8), at(0.0)), object(2, cube(0.4), at(0.5))];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", None, "floor"),
+        ]);
+        let before: Vec<f64> = objs.iter().map(|o| o.pose.translation.x).collect();
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let (a0, a1) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        let (b0, _) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!(b0[0] >= a1[0] - 0.002, "still {} m deep", a1[0] - b0[0]);
+        let moved: Vec<f64> = objs
+            .iter()
+            .zip(&before)
+            .map(|(o, b)| (o.pose.translation.x - b).abs())
+            .collect();
+        assert!(moved[1] > 4.0 * moved[0], "moves {moved:?}");
+        assert!(a0[2].abs() < 1e-9 && b0[2].abs() < 1e-9, "left the floor");
+        // A duplicate on top of it (same place) is not thrown across the room: the cap holds.
+        let mut dup = vec![
+            object(1, cube(0.8), at(0.0)),
+            object(2, cube(0.8), at(0.01)),
+        ];
+        refine(&mut dup, &relations, &[], &settings(true, true));
+        for o in &dup {
+            let x = o.pose.translation.x;
+            assert!(x.abs() <= 0.4 + 0.011, "moved to {x}");
+        }
     }
 }

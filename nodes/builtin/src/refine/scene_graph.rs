@@ -15,10 +15,10 @@ pub struct SceneGraphOnly(NodeManifest);
 impl SceneGraphOnly {
     pub fn new() -> Self {
         SceneGraphOnly(
-            NodeManifest::new("refine.scene_graph", "1", "Places objects by their relations only, keeping their aligned rotations (Stage 5 ablation).")
+            NodeManifest::new("refine.scene_graph", "2", "Places objects by their relations only, keeping their aligned rotations (Stage 5 ablation).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the placed scene")
-                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating siblings apart"),
+                .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (as `refine.apply_rules` does, with its default settings)"),
         )
     }
 }
@@ -35,7 +35,12 @@ impl Node for SceneGraphOnly {
     }
 
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
-        let scene = refine_scene(input(inputs, "scene")?, ctx.params.bool("separate")?, false);
+        let settings = super::apply_rules::Settings {
+            separate: ctx.params.bool("separate")?,
+            align_axes: false,
+            ..Default::default()
+        };
+        let scene = refine_scene(input(inputs, "scene")?, &settings);
         crate::record::emit(ctx, || crate::record::Artefact::Scene(&scene));
         Ok(NodeOutputs::new().with("scene", scene.to_value()))
     }
