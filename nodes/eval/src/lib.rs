@@ -397,7 +397,7 @@ pub fn evaluate_loaded(
     };
     let mut physical = physical::evaluate_physical(&phys_objects, &mounts, &pred.walls, &popts);
     stage.lap("physical");
-    physical.settle = settle::settle(&phys_objects, &mounts, &popts);
+    physical.settle = settle::settle(&phys_objects, &mounts, &pred.walls, &popts);
     stage.lap("settle");
 
     Ok(EvalReport {

@@ -7,9 +7,15 @@
 //! did not run (`available: false` with a note).
 
 use crate::physical::{Mount, PhysObject, PhysicalOptions, SettleReport, MOVING_THRESHOLD};
+use ras_scene::Wall;
 
 #[cfg(not(feature = "physics"))]
-pub fn settle(_objects: &[PhysObject], _mounts: &[Mount], opts: &PhysicalOptions) -> SettleReport {
+pub fn settle(
+    _objects: &[PhysObject],
+    _mounts: &[Mount],
+    _walls: &[Wall],
+    opts: &PhysicalOptions,
+) -> SettleReport {
     SettleReport {
         available: false,
         seconds: opts.settle_seconds,
@@ -29,11 +35,17 @@ pub const COLLIDER: &str = "convex hull of each connected component of the posed
 /// off its geometry, so that box is a different solid, standing on an edge where the mesh
 /// stands on its base). Objects attached to or embedded in walls are fixed (the simulator has
 /// no walls to hold them; which ones is decided as for the gaps, see
-/// [`crate::physical::mounts`]); the floor is a fixed slab with its top at z = 0.
+/// [`crate::physical::mounts`]); the floor (z <= 0) and the prediction's walls (behind each
+/// wall plane) are fixed half-spaces, as the MuJoCo export's floor and wall boxes are.
 /// Gravity 9.81 m/s², 60 Hz steps; each dynamic body's centre-of-mass displacement, whole
 /// rotation and tip (angle between its up direction before and after) are reported.
 #[cfg(feature = "physics")]
-pub fn settle(objects: &[PhysObject], mounts: &[Mount], opts: &PhysicalOptions) -> SettleReport {
+pub fn settle(
+    objects: &[PhysObject],
+    mounts: &[Mount],
+    walls: &[Wall],
+    opts: &PhysicalOptions,
+) -> SettleReport {
     use rapier3d::na::Point3 as P;
     use rapier3d::prelude::*;
     let mut rep = SettleReport {
@@ -57,6 +69,19 @@ pub fn settle(objects: &[PhysObject], mounts: &[Mount], opts: &PhysicalOptions) 
             .friction(0.8)
             .build(),
     );
+    for w in walls {
+        let n = vector![w.normal[0] as f32, w.normal[1] as f32, w.normal[2] as f32];
+        if n.norm() < 0.5 || !w.offset.is_finite() {
+            continue;
+        }
+        let n = UnitVector::new_normalize(n);
+        colliders.insert(
+            ColliderBuilder::halfspace(n)
+                .translation(n.into_inner() * w.offset as f32)
+                .friction(0.8)
+                .build(),
+        );
+    }
     let mut handles = Vec::new();
     // Bodies enter the solver in id order, so the result does not depend on list order.
     let mut order: Vec<usize> = (0..objects.len()).collect();

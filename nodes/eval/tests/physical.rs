@@ -184,11 +184,32 @@ fn settle_test_moves_a_floating_box_by_its_gap() {
         settle_seconds: 1.5,
         ..PhysicalOptions::default()
     };
-    let r = settle(std::slice::from_ref(&resting), &[Mount::Resting], &opts);
+    let r = settle(
+        std::slice::from_ref(&resting),
+        &[Mount::Resting],
+        &[],
+        &opts,
+    );
     assert!(r.available && r.displacement.max < 0.01, "{r:?}");
-    let r = settle(&[resting, floating], &[Mount::Resting; 2], &opts);
+    let r = settle(&[resting, floating], &[Mount::Resting; 2], &[], &opts);
     assert!((r.displacement.max - 0.4).abs() < 0.03, "{r:?}");
     assert!(r.tip_degrees.max < 1.0, "{r:?}");
+    // Walls are solid: a box pushed 5 cm through the wall x >= 3.2 is pushed back out.
+    let wall = Wall {
+        normal: [-1.0, 0.0, 0.0],
+        offset: -3.2,
+    };
+    let mut through = at(3, Vector3::new(3.0, 0.0, 0.0));
+    through.label = "through".into();
+    let r = settle(
+        std::slice::from_ref(&through),
+        &[Mount::Resting],
+        &[],
+        &opts,
+    );
+    assert!(r.displacement.max < 0.01, "no wall, no push: {r:?}");
+    let r = settle(&[through], &[Mount::Resting], &[wall], &opts);
+    assert!(r.displacement.max > 0.04, "{r:?}");
 }
 
 #[test]
@@ -240,7 +261,7 @@ fn settle_collides_the_mesh_not_the_canonical_box() {
         "{:?}",
         p.canonical_tilts
     );
-    let r = settle(&[o], &[Mount::Resting], &opts);
+    let r = settle(&[o], &[Mount::Resting], &[], &opts);
     assert!(r.displacement.max < 0.005, "{r:?}");
     assert!(r.tip_degrees.max < 0.5, "{r:?}");
     assert_eq!(r.objects[0].parts, 1);
@@ -268,6 +289,7 @@ fn settle_tip_catches_an_object_that_falls_over() {
     let r = settle(
         &[o],
         &[Mount::Resting],
+        &[],
         &PhysicalOptions {
             settle_seconds: 2.0,
             ..PhysicalOptions::default()
