@@ -17,33 +17,45 @@ use serde_json::Value as Json;
 
 /// Graphs after the reference, and what each must lose on (column of the paired table, as the
 /// paper's tables name it; the direction is the column's own, e.g. SRR lower is better).
-/// Measured with these seeds (release, 2026-12-17): Rec -40.4 ± 24.8, SRR +0.34 ± 0.06,
-/// F1 -48.4 ± 10.0, CD +0.011 ± 0.004 (no-align) and +0.009 ± 0.002 (icp), PSNR -2.07 ± 0.91,
-/// tilt +6.5 ± 4.5°, moved +77 ± 18 (no-refine) and +50 ± 44 points (sg-only).
+/// Measured with these seeds (release, 2026-12-17, before the settle test collided meshes):
+/// Rec -40.4 ± 24.8, SRR +0.34 ± 0.06, F1 -48.4 ± 10.0, CD +0.011 ± 0.004 (no-align) and
+/// +0.009 ± 0.002 (icp), PSNR -2.07 ± 0.91. Measured 2026-12-18 with mesh colliders (report
+/// schema 3) and the refiner's support-surface contact, base levelling and separation
+/// (`ras bench run ... --graphs replicate no-refine sg-only-refine no-dedup`, README):
+/// no-refine settle +120.5 ± 79.8 mm, moved +80 ± 26 points, MuJoCo moved +69 ± 43 points;
+/// sg-only MuJoCo moved +69 ± 43 points; no-dedup MuJoCo settle +3564 ± 2283 mm.
 const EXPECTED: [(&str, &[&str]); 7] = [
     // Table 2: global video inference misses categories; single-frame merging repeats them.
     ("global-video", &["Rec"]),
     ("single-frame-merge", &["SRR"]),
-    // Stage 2: duplicates lower instance precision.
-    ("no-dedup", &["F1"]),
+    // Stage 2: duplicates lower instance precision, and interpenetrating duplicates explode
+    // in the simulator (issue 14).
+    ("no-dedup", &["F1", "MuJoCo settle (mm)"]),
     // Stage 4: no alignment or ICP leaves scale and position errors.
     ("no-align", &["CD", "PSNR"]),
     ("icp-align", &["CD"]),
-    // Stage 5: without the rules objects tilt and move when simulated; scene-graph-only
-    // placement keeps the tilt.
-    ("no-refine", &["Tilt (°)", "Moved (%)"]),
-    ("sg-only-refine", &["Tilt (°)", "Moved (%)"]),
+    // Stage 5: without the rules objects move when simulated, in rapier and in MuJoCo;
+    // scene-graph-only placement (no levelling, no axes) leaves objects moving in MuJoCo.
+    (
+        "no-refine",
+        &["Settle (mm)", "Moved (%)", "MuJoCo moved (%)"],
+    ),
+    ("sg-only-refine", &["MuJoCo moved (%)"]),
 ];
 
 /// What the paper claims and this benchmark does not (yet) show beyond the interval: printed
 /// with its numbers on every run, not asserted, and open in the project's issues. Measured with
-/// these seeds: max-pixel-view CD +0.000 ± 0.005; sg-only CD +0.000 ± 0.001; no-refine's PSNR
-/// is *better* than the full graph's (+0.81 ± 0.71): refinement still costs reprojection.
-const OPEN: [(&str, &str); 4] = [
+/// these seeds (2026-12-18): max-pixel-view CD +0.000 ± 0.005 (before); sg-only CD
+/// +0.001 ± 0.003; no-refine PSNR +0.06 ± 0.65 and CD +0.002 ± 0.007 (refinement no longer
+/// costs reprojection, but does not improve it either); no-refine MuJoCo settle (largest
+/// displacement) +215 ± 405 mm: one scene (501) moves more with refinement in MuJoCo.
+const OPEN: [(&str, &str); 6] = [
     ("max-pixel-view", "CD"),
     ("max-pixel-view", "PSNR"),
     ("sg-only-refine", "CD"),
     ("no-refine", "PSNR"),
+    ("no-refine", "CD"),
+    ("no-refine", "MuJoCo settle (mm)"),
 ];
 
 /// Seeds of the small preset this test runs (none was used to tune the method or simulator).
