@@ -386,6 +386,7 @@ pub fn evaluate_loaded(
                     .iter()
                     .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
                     .collect(),
+                triangles: m.indices.clone(),
             }
         })
         .collect();
@@ -396,7 +397,7 @@ pub fn evaluate_loaded(
     };
     let mut physical = physical::evaluate_physical(&phys_objects, &mounts, &pred.walls, &popts);
     stage.lap("physical");
-    physical.settle = settle::settle(&phys_objects, &mounts, &popts);
+    physical.settle = settle::settle(&phys_objects, &mounts, &pred.walls, &popts);
     stage.lap("settle");
 
     Ok(EvalReport {
