@@ -4,7 +4,7 @@
 //! exist with as many frames, keyframes, discovery queries, tracks, objects and alignment
 //! iterates as the run had, and the kept iterate is marked where the best mask IoU is.
 //!
-//! The read-back skips, saying so, when `python3 -c "import rerun"` does not give rerun-sdk
+//! The read-back fails, saying why, when `python3 -c "import rerun"` does not give rerun-sdk
 //! 0.36.3 (scripts/setup installs it). Built without the `record` feature, the test checks that
 //! `--record` is refused with a clear message instead.
 
@@ -137,16 +137,16 @@ fn a_recording_of_the_small_scene_has_every_stage() {
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 
+    // Reading back is the point of this test: without the reader it fails (CI runs
+    // scripts/setup, which installs it), it does not pass on the write alone.
     match rerun_sdk() {
         Some(v) if v == RERUN_VERSION => {}
-        other => {
-            eprintln!(
-                "SKIPPED reading the recording back: python3 has rerun-sdk {other:?}, not \
-                 {RERUN_VERSION} (scripts/setup installs it). The recording was written: {} bytes",
-                std::fs::metadata(&rrd).unwrap().len()
-            );
-            return;
-        }
+        other => panic!(
+            "cannot read the recording back: `python3 -c 'import rerun'` gives rerun-sdk \
+             {other:?}, not {RERUN_VERSION}; run scripts/setup (or `pip install \
+             rerun-sdk=={RERUN_VERSION}`). The recording was written: {} bytes",
+            std::fs::metadata(&rrd).unwrap().len()
+        ),
     }
     let summary = std::process::Command::new("python3")
         .arg(root().join("scripts/rrd_summary.py"))

@@ -93,6 +93,8 @@ struct State {
     crops: HashMap<usize, (u32, u32, u32, u32)>,
     /// Iterate poses per object id (to find which one `align.object` kept).
     iterates: HashMap<usize, Vec<(usize, Sim3)>>,
+    /// The last scene received (assembled, then refined): logged by `finish`.
+    last_scene: Option<Scene>,
     artefacts: usize,
     log_errors: usize,
     first_error: Option<String>,
@@ -157,6 +159,22 @@ impl RrdWriter {
             .unwrap_or_else(|e| e.into_inner())
             .take()
             .ok_or(Error::Finished)?;
+        let scene = self.state().last_scene.take();
+        if let Some(scene) = scene {
+            rec.reset_time();
+            let mut log = Log {
+                rec: &rec,
+                errors: Vec::new(),
+            };
+            log_scene(&mut log, &scene);
+            if !log.errors.is_empty() {
+                let mut st = self.state();
+                st.log_errors += log.errors.len();
+                if st.first_error.is_none() {
+                    st.first_error = log.errors.into_iter().next();
+                }
+            }
+        }
         rec.flush_blocking()
             .map_err(|e| Error::Rerun(e.to_string()))?;
         drop(rec);
@@ -542,16 +560,30 @@ impl RrdWriter {
                 }
             }
             Artefact::Assembled(scene) => {
-                log_scene(log, scene, true);
+                log_objects(log, "/stage5/assembled/objects", scene);
+                self.state().last_scene = Some(scene.clone());
             }
             Artefact::Scene(scene) => {
-                log_scene(log, scene, false);
+                self.state().last_scene = Some(scene.clone());
             }
         }
     }
 }
 
-fn log_scene(log: &mut Log<'_>, scene: &Scene, assembled: bool) {
+/// Objects of a scene under `root` (`/stage5/assembled/objects`, `/scene/objects`).
+fn log_objects(log: &mut Log<'_>, root: &str, scene: &Scene) {
+    for o in &scene.objects {
+        let path = format!("{root}/{}", o.id);
+        log.fixed(&path, &similarity(&o.pose));
+        log.fixed(&format!("{path}/mesh"), &mesh3d(&o.mesh));
+    }
+}
+
+/// The final scene: room frame, walls, relations and `/scene`. Logged once, by
+/// [`RrdWriter::finish`], from the last scene of the run (the refined one; the assembled one
+/// when nothing refined it), so every static entity has one row and `/scene/objects` holds
+/// exactly the final objects.
+fn log_scene(log: &mut Log<'_>, scene: &Scene) {
     let room_to_world = scene.world_to_room.inverse();
     log.fixed("/stage5/room", &similarity(&room_to_world));
     log.fixed("/scene", &similarity(&room_to_world));
@@ -686,24 +718,7 @@ fn log_scene(log: &mut Log<'_>, scene: &Scene, assembled: bool) {
             .with_directed_edges(),
     );
     log.fixed("/stage5/relations/list", &markdown(text));
-    let root = if assembled {
-        "/stage5/assembled/objects"
-    } else {
-        "/scene/objects"
-    };
-    for o in &scene.objects {
-        let path = format!("{root}/{}", o.id);
-        log.fixed(&path, &similarity(&o.pose));
-        log.fixed(&format!("{path}/mesh"), &mesh3d(&o.mesh));
-    }
-    if assembled {
-        // An unrefined run (the no-refine ablation) has no later scene: this is its final one.
-        for o in &scene.objects {
-            let path = format!("/scene/objects/{}", o.id);
-            log.fixed(&path, &similarity(&o.pose));
-            log.fixed(&format!("{path}/mesh"), &mesh3d(&o.mesh));
-        }
-    }
+    log_objects(log, "/scene/objects", scene);
 }
 
 fn markdown(text: String) -> a::TextDocument {
