@@ -42,7 +42,7 @@ nodes:
           score:  { type: score.mask_iou, inputs: { renders: render.renders, views: views.views } }
         next: { pose: solve.pose, renders: render.renders, iou: score.iou }
       pose:    { type: align.object, inputs: { asset: asset.asset, view: view.view, pose: align.pose, iou_history: align.iou_history, pose_history: align.pose_history } }
-    outputs: { object: pose.object }
+    outputs: { object: pose.object, view: view.view }
   room:       { type: refine.room_frame, inputs: { geometry: geometry.geometry } }
   relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: labels.instances, frames: frames.frames } }
   # Stage 5: the scene assembled in the room frame, then the relation rules (Scene -> Scene).
@@ -50,4 +50,5 @@ nodes:
   scene:      { type: refine.apply_rules, inputs: { scene: layout.scene } }
   export:     { type: export.scene, inputs: { scene: scene.scene } }
   sim:        { type: export.sim, inputs: { scene: scene.scene, files: export.files } }   # sim/: MJCF, USD, URDF; adds physics to scene.json
-outputs: { files: sim.files, categories: categories.categories, relations: relations.relations }
+  previews:   { type: export.previews, inputs: { scene: scene.scene, views: objects.view, frames: frames.frames } }   # previews/overview.png, previews/objects.png
+outputs: { files: sim.files, previews: previews.files, categories: categories.categories, relations: relations.relations }

@@ -262,3 +262,70 @@ fn rerunning_the_full_graph_computes_nothing() {
         std::fs::read(f.full.join("scene.json")).unwrap()
     );
 }
+
+/// Tiles of a preview grid (2-pixel gaps), row-major, each as RGB pixels.
+fn tiles(img: &ras_scene::Image, cols: u32, rows: u32, w: u32, h: u32) -> Vec<Vec<[u8; 3]>> {
+    let mut out = Vec::new();
+    for r in 0..rows {
+        for c in 0..cols {
+            let (ox, oy) = (2 + c * (w + 2), 2 + r * (h + 2));
+            let mut t = Vec::new();
+            for y in oy..oy + h {
+                for x in ox..ox + w {
+                    let i = ((y * img.width + x) * 3) as usize;
+                    t.push([img.data[i], img.data[i + 1], img.data[i + 2]]);
+                }
+            }
+            out.push(t);
+        }
+    }
+    out
+}
+
+/// Share of a tile's pixels unlike its top-left one (the background of a render).
+fn drawn(t: &[[u8; 3]]) -> f64 {
+    t.iter().filter(|p| **p != t[0]).count() as f64 / t.len() as f64
+}
+
+#[test]
+fn previews_show_the_room_and_every_object() {
+    let f = fixture();
+    let png = |name: &str| {
+        let path = f.full.join("previews").join(name);
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        ras_backends::image_util::decode_png(&bytes).unwrap()
+    };
+    // Overview: 2 × 2 tiles of 240 rows, as wide as the video's 4:3 asks.
+    let overview = png("overview.png");
+    let (w, h) = (320, 240);
+    assert_eq!((overview.width, overview.height), (2 * w + 6, 2 * h + 6));
+    for (k, t) in tiles(&overview, 2, 2, w, h).iter().enumerate() {
+        let d = drawn(t);
+        assert!(d > 0.02, "overview tile {k}: {:.1}% drawn", d * 100.0);
+    }
+    // Contact sheet: one row per object of scene.json (crop | mask | asset), 240-pixel tiles.
+    let n = scene_json(&f.full)["objects"].as_array().unwrap().len() as u32;
+    assert!(n >= 2);
+    let sheet = png("objects.png");
+    assert_eq!(
+        (sheet.width, sheet.height),
+        (3 * 240 + 8, n * 240 + (n + 1) * 2)
+    );
+    for (k, t) in tiles(&sheet, 3, n, 240, 240).iter().enumerate() {
+        let (row, col) = (k / 3, k % 3);
+        let d = drawn(t);
+        assert!(
+            d > 0.05,
+            "object row {row} tile {col}: {:.1}% drawn",
+            d * 100.0
+        );
+        if col == 1 {
+            let white = t.iter().filter(|p| **p == [255; 3]).count();
+            let black = t.iter().filter(|p| **p == [0; 3]).count();
+            assert!(
+                white > 0 && black > 0,
+                "object row {row}: the mask is black and white"
+            );
+        }
+    }
+}

@@ -133,7 +133,12 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
             a.out.display(),
             scene.display()
         );
-        eprintln!("previews: {}", a.out.join("previews").display());
+        eprintln!(
+            "previews: {} (overview.png: bird's-eye + 3 video views; objects.png: per object \
+             chosen view, mask, asset); prediction above ground truth: {}",
+            a.out.join("previews").display(),
+            a.out.join("eval/overview.png").display()
+        );
         match &a.record {
             Some(r) => eprintln!(
                 "recording: {} (open it with `rerun {}`)",

@@ -7,3 +7,4 @@ remove: [scene]
 rewire:
   export.scene: layout.scene
   sim.scene: layout.scene
+  previews.scene: layout.scene

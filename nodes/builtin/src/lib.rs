@@ -91,6 +91,7 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     reg.builtin(refine::apply_rules::ApplyRules::new(), id);
     reg.builtin(refine::scene_graph::SceneGraphOnly::new(), id);
     reg.builtin(export::scene::ExportScene::new(), id);
+    reg.builtin(export::previews::ExportPreviews::new(), id);
     reg.builtin(export::sim::ExportSim::new(), id);
 }
 

@@ -54,6 +54,9 @@ pub struct Renders {
     pub views: Vec<usize>,
     pub prediction: Vec<Image>,
     pub ground_truth: Vec<Image>,
+    /// Bird's-eye views (looking down the ground truth's z over its objects' bounds) of the
+    /// aligned prediction and of the ground truth, same size as the views.
+    pub birds_eye: Option<(Image, Image)>,
 }
 
 /// Side by side, left to right (same height).
@@ -71,9 +74,27 @@ fn hconcat(a: &Image, b: &Image) -> Image {
     out
 }
 
+/// Top to bottom (same width).
+fn vconcat(a: &Image, b: &Image) -> Image {
+    let c = a.channels as usize;
+    let w = a.width.min(b.width) as usize;
+    let mut out = Image::new(w as u32, a.height + b.height, a.channels);
+    for (k, img) in [a, b].into_iter().enumerate() {
+        let y0 = if k == 0 { 0 } else { a.height as usize };
+        let iw = img.width as usize;
+        for y in 0..img.height as usize {
+            out.data[(y0 + y) * w * c..(y0 + y + 1) * w * c]
+                .copy_from_slice(&img.data[y * iw * c..(y * iw + w) * c]);
+        }
+    }
+    out
+}
+
 /// Writes the renders under `dir`: `view<camera>_pred.png` and `view<camera>_gt.png` for every
-/// compared view (lossless, so PSNR/SSIM can be recomputed from them), and
-/// `preview<k>.png` (prediction | ground truth) for three views spread over the sequence.
+/// compared view (lossless, so PSNR/SSIM can be recomputed from them),
+/// `preview<k>.png` (prediction | ground truth) for three views spread over the sequence, and
+/// `overview.png`: the prediction (top row) above the ground truth (bottom row), each row the
+/// bird's-eye view of the room then those three views.
 /// Each file is written under a temporary name and renamed.
 pub fn write_renders(renders: &Renders, dir: &Path) -> Result<Vec<std::path::PathBuf>, EvalError> {
     std::fs::create_dir_all(dir).map_err(EvalError::io(dir))?;
@@ -103,6 +124,20 @@ pub fn write_renders(renders: &Renders, dir: &Path) -> Result<Vec<std::path::Pat
         out.push(save(
             format!("preview{k}.png"),
             &hconcat(&renders.prediction[i], &renders.ground_truth[i]),
+        )?);
+    }
+    if let (Some((bp, bg)), false) = (&renders.birds_eye, picks.is_empty()) {
+        let row = |first: &Image, views: &[Image]| {
+            picks
+                .iter()
+                .fold(first.clone(), |acc, &i| hconcat(&acc, &views[i]))
+        };
+        out.push(save(
+            "overview.png".into(),
+            &vconcat(
+                &row(bp, &renders.prediction),
+                &row(bg, &renders.ground_truth),
+            ),
         )?);
     }
     Ok(out)
@@ -246,20 +281,36 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
     let gt_poses: Vec<Sim3> = inp.gt.iter().map(|(_, p)| *p).collect();
     let result = (|| -> Result<_, String> {
         let _span = tracing::info_span!("visual", views = cams.len()).entered();
-        let (g, a, u) = {
+        let (g, a, u, birds_eye) = {
             let _render = tracing::info_span!("render").entered();
             let gt = upload(&renderer, inp.gt.iter().map(|(m, _)| *m))?;
             let g = render_rgb(&renderer, &gt, &gt_poses, &cams, &opts)?;
+            // The overview's bird's-eye camera, over the ground truth's objects.
+            let bird = match (ras_render::preview::posed_bounds(inp.gt), g.first()) {
+                (Some((lo, hi)), Some(v)) => {
+                    Some(ras_render::preview::birds_eye(lo, hi, v.width, v.height))
+                }
+                _ => None,
+            };
+            let gb = match &bird {
+                Some(cam) => render_rgb(&renderer, &gt, &gt_poses, &[*cam], &opts)?.pop(),
+                None => None,
+            };
             drop(gt);
-            // The prediction's meshes are uploaded once for both of its renders.
+            // The prediction's meshes are uploaded once for all of its renders.
             let pred = upload(&renderer, inp.pred.iter().map(|(m, _)| *m))?;
             let a = render_rgb(&renderer, &pred, &aligned, &cams, &opts)?;
+            let pb = match &bird {
+                Some(cam) => render_rgb(&renderer, &pred, &aligned, &[*cam], &opts)?.pop(),
+                None => None,
+            };
+            let birds_eye = pb.zip(gb);
             let u = if inp.unaligned {
                 Some(render_rgb(&renderer, &pred, &unaligned, &cams, &opts)?)
             } else {
                 None
             };
-            (g, a, u)
+            (g, a, u, birds_eye)
         };
         let _metrics = tracing::info_span!("psnr_ssim").entered();
         let (pa, sa) = image_metrics(&a, &g).map_err(|e| e.to_string())?;
@@ -270,10 +321,10 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             }
             None => (None, None),
         };
-        Ok((g[0].width, g[0].height, pa, sa, pu, su, a, g))
+        Ok((g[0].width, g[0].height, pa, sa, pu, su, a, g, birds_eye))
     })();
     match result {
-        Ok((w, h, pa, sa, pu, su, a, g)) => {
+        Ok((w, h, pa, sa, pu, su, a, g, birds_eye)) => {
             if inp.lpips_onnx.is_some() || inp.musiq_onnx.is_some() {
                 let lpips = learned_metric(
                     "LPIPS",
@@ -309,6 +360,7 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
                 views: rep.views.clone(),
                 prediction: a,
                 ground_truth: g,
+                birds_eye,
             });
         }
         Err(e) => rep.unavailable = Some(format!("render failed ({e}); {LPIPS_MUSIQ_NOTE}")),
@@ -324,6 +376,34 @@ mod tests {
         let mut i = Image::new(32, 32, 3);
         i.data.iter_mut().for_each(|x| *x = v);
         i
+    }
+
+    #[test]
+    fn the_overview_puts_the_prediction_above_the_ground_truth() {
+        let views: Vec<usize> = (0..6).collect();
+        let renders = Renders {
+            views: views.clone(),
+            prediction: views.iter().map(|&v| constant(10 + v as u8)).collect(),
+            ground_truth: views.iter().map(|&v| constant(100 + v as u8)).collect(),
+            birds_eye: Some((constant(1), constant(2))),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        write_renders(&renders, dir.path()).unwrap();
+        let bytes = std::fs::read(dir.path().join("overview.png")).unwrap();
+        let img = ras_backends::image_util::decode_png(&bytes).unwrap();
+        // Bird's-eye + the three preview views (0, 2, 4), 32 × 32 each, two rows.
+        assert_eq!((img.width, img.height), (4 * 32, 2 * 32));
+        let px = |x: u32, y: u32| img.data[((y * img.width + x) * 3) as usize];
+        assert_eq!(
+            [px(0, 0), px(40, 0), px(72, 0), px(104, 0)],
+            [1, 10, 12, 14],
+            "prediction row"
+        );
+        assert_eq!(
+            [px(0, 40), px(40, 40), px(72, 40), px(104, 40)],
+            [2, 100, 102, 104],
+            "ground-truth row"
+        );
     }
 
     #[test]

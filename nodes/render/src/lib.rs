@@ -54,6 +54,7 @@
 pub mod demo;
 mod frame;
 mod mesh;
+pub mod preview;
 
 use std::collections::HashMap;
 use std::num::NonZeroU32;
