@@ -22,9 +22,9 @@ pub fn posed_bounds(objects: &[(&Mesh, Sim3)]) -> Option<([f64; 3], [f64; 3])> {
                 if corner & 4 == 0 { a[2] } else { b[2] } as f64,
             );
             let p = pose.apply(&q);
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
+            for (k, v) in p.iter().enumerate() {
+                lo[k] = lo[k].min(*v);
+                hi[k] = hi[k].max(*v);
             }
         }
     }

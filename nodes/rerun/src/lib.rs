@@ -310,7 +310,7 @@ impl RrdWriter {
                 }
                 let mut st = self.state();
                 for (slot, &f) in g.frames.iter().enumerate() {
-                    st.cameras.insert(f, g.cameras[slot].clone());
+                    st.cameras.insert(f, g.cameras[slot]);
                 }
             }
             Artefact::Keyframes(keys) => {
