@@ -151,7 +151,7 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
             ),
             // Pointing at a flag that would be refused helps nobody.
             None => eprintln!(
-                "recording: none (this build has no rerun writer yet; see docs/recording.md)"
+                "recording: none (this build has no rerun writer: it was built without the default feature `record`)"
             ),
         }
     }

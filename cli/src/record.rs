@@ -24,7 +24,7 @@ pub fn check(path: &Path, out: &Path) -> Result<()> {
     if !cfg!(feature = "record") {
         bail!(
             "--record {}: this ras was built without the rerun recording writer (cargo feature \
-             `record`; docs/recording.md says what it records and how it is wired in)",
+             `record`, on by default: build without `--no-default-features` to have it)",
             path.display()
         );
     }
