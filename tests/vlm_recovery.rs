@@ -138,7 +138,7 @@ fn a_vlm_outage_degrades_the_run_and_the_next_run_recovers_only_what_it_lost() {
     let r2 = run_json(&out2);
     assert_eq!(r2["status"], "ok", "{}", String::from_utf8_lossy(&o.stderr));
     let s2 = statuses(&r2);
-    let downstream = ["relations", "layout", "scene", "export", "sim"];
+    let downstream = ["relations", "layout", "scene", "export", "previews", "sim"];
     for (id, status) in &s2 {
         if downstream.contains(&id.as_str()) {
             assert_ne!(status, "degraded", "{id} still degraded: {s2:?}");
