@@ -39,24 +39,8 @@ fn cuboid(lo: [f32; 3], hi: [f32; 3]) -> Mesh {
 
 fn object(id: u64, lo: [f32; 3], hi: [f32; 3]) -> PhysObject {
     let m = cuboid(lo, hi);
-    let samples = sample_meshes(std::slice::from_ref(&m), 20_000, id).unwrap();
-    let (a, b) = m.bounds().unwrap();
-    PhysObject {
-        id,
-        label: format!("box{id}"),
-        pose: Sim3::identity(),
-        canonical_min: a.map(f64::from),
-        canonical_max: b.map(f64::from),
-        min: a.map(f64::from),
-        max: b.map(f64::from),
-        samples,
-        vertices: m
-            .positions
-            .iter()
-            .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-            .collect(),
-        triangles: m.indices.clone(),
-    }
+    let bounds = m.bounds().unwrap();
+    posed(id, &m, Sim3::identity(), bounds)
 }
 
 /// `mesh` (room frame) as an object with the given canonical pose and canonical bbox.
