@@ -25,18 +25,23 @@
 //! canonical tilt may stand on an edge. It is a statement about the asset's frame, not about
 //! whether the object stands.
 //!
-//! Interpenetration depth of object `a` into `b` is estimated from surface samples: a sample
-//! `p` of `a` that lies inside `b`'s world bbox is *inside* `b` when `(p − q) · n_q < 0` for
-//! the nearest sample `q` of `b` with outward face normal `n_q`; its depth is `|p − q|`. The
-//! pair depth is the maximum over both directions. Unlike a bbox-overlap test this is not
-//! fooled by concave objects (a book on a shelf lies inside the shelf's bbox but outside its
-//! boards); it assumes consistently outward (counter-clockwise) winding, and sampling adds up
-//! to about one sample spacing of noise, so depths below [`PhysicalOptions::contact_tolerance`]
-//! count as contact, not penetration. The axis-aligned bbox overlap depth is reported beside it
-//! as the cheap, winding-independent bound.
+//! Interpenetration depth of object `a` into `b`: the deepest surface sample of `a` that lies
+//! inside `b`'s world bbox and behind `b`'s surface, measured as its exact distance to `b`'s
+//! triangles ([`ras_geometry::surface_distance`]; the nearest triangle's outward face normal
+//! says which side). The pair depth is the maximum over both directions. Unlike a
+//! bbox-overlap test this is not fooled by concave objects (a book on a shelf lies inside the
+//! shelf's bbox but outside its boards); it assumes consistently outward (counter-clockwise)
+//! winding. The depth is capped by the distance out of `b`'s bbox, which for a closed mesh is
+//! never the smaller one; it matters for open meshes (a generated asset missing its unseen
+//! bottom), where a point under the missing face would otherwise be as deep as the distance to
+//! the object's top. It used to be the distance to `b`'s nearest surface *sample*, which cannot fall
+//! below the sample spacing: on a hard scene evaluated with 3k samples per object, books lying
+//! on a table top within 1 mm of it (trimesh's signed distance) were reported 7.5 cm deep.
+//! Depths below [`PhysicalOptions::contact_tolerance`] count as contact. The axis-aligned bbox
+//! overlap depth is reported beside it as the cheap, winding-independent figure.
 
 use nalgebra::{Point3, Vector3};
-use ras_geometry::spatial_index::KdTree;
+use ras_geometry::surface_distance::SurfaceTree;
 use ras_scene::Sim3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -148,7 +153,8 @@ pub struct SupportGap {
 pub struct Penetration {
     pub a: u64,
     pub b: u64,
-    /// Sample-based depth (see module docs).
+    /// Deepest sample of either inside the other, by its distance to the other's triangles
+    /// (see module docs).
     pub depth: f64,
     /// Axis-aligned bbox overlap depth (smallest axis overlap).
     pub bbox_depth: f64,
@@ -241,22 +247,28 @@ pub fn bbox_overlap_depth(a: &PhysObject, b: &PhysObject) -> f64 {
 }
 
 /// Deepest sample of `a` inside `b` (see module docs), 0 when none.
-pub fn depth_inside(a: &PhysObject, b: &PhysObject, b_tree: &KdTree) -> f64 {
+pub fn depth_inside(a: &PhysObject, b: &PhysObject, b_surface: &SurfaceTree) -> f64 {
     let inside_box = |p: &Point3<f32>| {
         (0..3).all(|k| f64::from(p[k]) >= b.min[k] && f64::from(p[k]) <= b.max[k])
     };
-    let mut deepest = 0.0f64;
-    for p in a.samples.points.iter().filter(|p| inside_box(p)) {
-        let Some(nn) = b_tree.nearest(p) else {
-            continue;
-        };
-        let q = b.samples.points[nn.index];
-        let n: Vector3<f32> = b.samples.normals[nn.index];
-        if (p - q).dot(&n) < 0.0 {
-            deepest = deepest.max(f64::from(nn.distance()));
-        }
-    }
-    deepest
+    // The way out of a closed solid is never longer than the way out of its bbox, so the
+    // bbox bound changes nothing there; on an open mesh (a generated asset with no bottom) it
+    // stops a point under the missing face from counting the whole object's height.
+    let bbox_exit = |p: &Point3<f64>| {
+        (0..3)
+            .map(|k| (p[k] - b.min[k]).min(b.max[k] - p[k]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    a.samples
+        .points
+        .iter()
+        .filter(|p| inside_box(p))
+        .map(|p| Point3::new(p.x as f64, p.y as f64, p.z as f64))
+        .filter_map(|p| {
+            let n = b_surface.nearest(&p);
+            n.inside.then(|| n.distance.min(bbox_exit(&p)))
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Minimum `|n_z|` of a sample that counts as part of a supporting (near-horizontal) surface.
@@ -354,10 +366,13 @@ pub fn evaluate_physical(
         needed[i] = true;
         needed[j] = true;
     }
-    let trees: Vec<Option<KdTree>> = objects
+    let trees: Vec<Option<SurfaceTree>> = objects
         .par_iter()
         .zip(&needed)
-        .map(|(o, &n)| n.then(|| KdTree::new(&o.samples.points).ok()).flatten())
+        .map(|(o, &n)| {
+            n.then(|| SurfaceTree::new(&o.vertices, &o.triangles))
+                .flatten()
+        })
         .collect();
     let pairs: Vec<Penetration> = candidates
         .par_iter()

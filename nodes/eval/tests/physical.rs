@@ -121,17 +121,42 @@ fn crafted_floating_and_penetrating_objects() {
     assert!((r.wall_penetration.max - 0.3).abs() < 1e-6);
     // Identity poses leave canonical up (+y) horizontal: 90° from gravity.
     assert!((r.canonical_tilt_degrees.max - 90.0).abs() < 1e-6);
-    // One penetrating pair (1, 3): depth 0.2 m, up to one sample spacing (~1 cm) of noise.
+    // One penetrating pair (1, 3): depth 0.2 m (box 3's face at x = 0.8 is 0.2 m behind the
+    // table's face at x = 1; the distance is to the triangles, so no sampling noise).
     assert_eq!(r.penetrating_pairs.len(), 1, "{:?}", r.penetrating_pairs);
     let p = &r.penetrating_pairs[0];
     assert_eq!((p.a, p.b), (1, 3));
-    assert!((p.depth - 0.2).abs() < 0.02, "{p:?}");
+    assert!((p.depth - 0.2).abs() < 1e-3, "{p:?}");
     assert!((bbox_overlap_depth(&objs[0], &objs[2]) - 0.2).abs() < 1e-6);
     // Resting contact (box 2 on the table would be 0 gap) is not penetration.
     let touching = vec![objs[0].clone(), object(5, [0.2, 0.2, 1.0], [0.6, 0.6, 1.2])];
     let r = evaluate_physical(&touching, &resting(2), &[], &PhysicalOptions::default());
     assert!(r.penetrating_pairs.is_empty(), "{:?}", r.penetrating_pairs);
     assert!(r.floating_gap.max.abs() < 1e-6);
+}
+
+#[test]
+fn contact_on_a_sparsely_sampled_top_is_not_deep_interpenetration() {
+    // A 3 m x 3 m table top and a book lying 2 mm into it, sampled as the fast evaluation
+    // samples (3000 per object: about 5 cm apart on the top). The depth is to the table's
+    // triangles, so the book is 2 mm in, not "one sample spacing" in.
+    let sparse = |id: u64, lo: [f32; 3], hi: [f32; 3]| {
+        let mut o = object(id, lo, hi);
+        o.samples = sample_meshes(&[cuboid(lo, hi)], 3_000, id).unwrap();
+        o
+    };
+    let objs = vec![
+        sparse(1, [0.0, 0.0, 0.0], [3.0, 3.0, 0.8]),
+        sparse(2, [1.0, 1.2, 0.798], [1.2, 1.5, 0.83]),
+    ];
+    let opts = PhysicalOptions {
+        contact_tolerance: 0.001,
+        ..PhysicalOptions::default()
+    };
+    let r = evaluate_physical(&objs, &resting(2), &[], &opts);
+    assert_eq!(r.penetrating_pairs.len(), 1, "{:?}", r.penetrating_pairs);
+    let depth = r.penetrating_pairs[0].depth;
+    assert!((depth - 0.002).abs() < 5e-4, "depth {depth}");
 }
 
 #[test]

@@ -10,6 +10,7 @@
 //! | [`umeyama`] | `umeyama(src, dst, with_scale) -> Sim3` closed-form similarity/rigid fit with reflection correction; weighted variant | Stage 4 alignment |
 //! | [`robust`] | `robust_umeyama(src, dst, &RobustParams) -> RobustFit { transform, inliers, rmse, .. }`: RANSAC (3-point samples, seeded, adaptive stop) + inlier refit + Cauchy IRLS | Stage 4 alignment |
 //! | [`spatial_index`] | `KdTree` over `Point3<f32>`: `nearest`, `nearest_excluding`, `nearest_within`, `any_within`, `within_radius`, `k_nearest` | everything below |
+//! | [`surface_distance`] | `SurfaceTree` (a BVH over a mesh's triangles): exact nearest surface point and side | interpenetration depth |
 //! | [`union_find`] | `UnionFind` with stable dense `labels()` | Stage 2 |
 //! | [`dedup`] | `deduplicate(&[Fragment], &DedupParams) -> DedupResult { instance_ids, overlaps, radii, taus, .. }` spatial-guided deduplication (r_i, tau_i, ov(i→j), union-find) | Stage 2 |
 //! | [`view_select`] | `lifted_surface_area`, `pixel_area`, `select_view(&[ViewCandidate], ViewCriterion)` | Stage 3 |
@@ -31,6 +32,7 @@ pub mod plane;
 pub mod robust;
 pub mod sampling;
 pub mod spatial_index;
+pub mod surface_distance;
 pub mod umeyama;
 pub mod union_find;
 pub mod view_select;

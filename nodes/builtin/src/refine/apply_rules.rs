@@ -46,7 +46,7 @@ pub struct ApplyRules(NodeManifest);
 impl ApplyRules {
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "3", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "5", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -167,6 +167,87 @@ pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
                 r.target
             );
         }
+    }
+}
+
+/// An object this close to a wall plane (metres) may hang on it.
+pub const WALL_MOUNT_REACH: f64 = 0.08;
+
+/// A wall item is at most this thick along the wall's normal (metres). Generated assets guess
+/// the unseen back, so a painting comes out up to about 20 cm deep (measured on hard
+/// synthetic scenes: 19 cm).
+pub const MAX_WALL_ITEM_THICKNESS: f64 = 0.25;
+
+/// Gives objects the VLM named no relation for (`none`, or no edge at all) a wall mount when
+/// their geometry says they hang on a wall: thin along the nearest wall's normal (under
+/// [`MAX_WALL_ITEM_THICKNESS`], and under a third of their larger face side), their back within [`WALL_MOUNT_REACH`] of it, and their
+/// bottom well off the floor (20 cm). `embedded_in` when the wall plane runs through their
+/// middle third (a window, a door), else `attached_to`. Why: a painting the VLM said nothing
+/// about has nothing under it, so the rules leave it in mid-air and the simulator, which sees
+/// a free body, drops it (measured on a hard synthetic scene: a painting and a windowpane
+/// with relation `none` fell 1–2.5 m in MuJoCo). Objects with a relation keep it: the VLM saw
+/// the image, the geometry only the reconstruction.
+pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &[Plane]) {
+    for o in objects {
+        let known = relations
+            .0
+            .iter()
+            .any(|r| r.object == o.id && r.relation != RelationKind::None);
+        if known || walls.is_empty() {
+            continue;
+        }
+        let posed = Posed::new(&o.mesh, &o.pose);
+        let (lo, hi) = (posed.lo, posed.hi);
+        if lo[2] < 0.2 {
+            continue;
+        }
+        let height = hi[2] - lo[2];
+        let extent = |d: Vector3<f64>| {
+            posed
+                .vertices
+                .iter()
+                .map(|v| d.dot(&v.coords))
+                .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)))
+        };
+        let nearest = walls
+            .iter()
+            .map(|w| {
+                let n = Vector3::from(w.normal);
+                let (mn, mx) = extent(n);
+                (n, mn - w.offset, mx - w.offset)
+            })
+            .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+        let Some((n, back, front)) = nearest else {
+            continue;
+        };
+        let thickness = front - back;
+        let (a, b) = extent(Vector3::new(-n.y, n.x, 0.0));
+        let face = height.max(b - a);
+        if thickness > MAX_WALL_ITEM_THICKNESS || thickness > face / 3.0 || back > WALL_MOUNT_REACH
+        {
+            continue;
+        }
+        // Where the wall plane (distance 0) falls across the object's thickness, 0 = its back.
+        let through = -back / thickness.max(1e-6);
+        let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
+            RelationKind::EmbeddedIn
+        } else if back >= -WALL_MOUNT_REACH {
+            RelationKind::AttachedTo
+        } else {
+            continue;
+        };
+        tracing::info!(
+            object = o.id,
+            label = %o.label,
+            "no relation from the VLM; {relation} the wall by geometry (back {back:.3} m from it, {thickness:.3} m thick)"
+        );
+        relations.0.retain(|r| r.object != o.id);
+        relations.0.push(crate::data::Relation {
+            object: o.id,
+            relation,
+            target_object: None,
+            target: "wall".into(),
+        });
     }
 }
 
@@ -395,6 +476,19 @@ fn contact(objects: &mut [Object], held: &[Held], i: usize, settings: &Settings)
     true
 }
 
+/// Whether `b` stands beside `a` rather than under it: an object of the same concept whose
+/// bottom is about where `a`'s is (within half the lower of their heights). Such a pair is
+/// two of a kind side by side on one surface, or one object reconstructed twice; resting one
+/// on the other's top would stack them (measured on a hard synthetic scene: three copies of
+/// one table lamp stacked into a 3.3 m tower, each on the one before, which the settle test
+/// then threw 2.2 m). Separation, not stacking, is the rule for them. A pile (a book on a book)
+/// starts a whole book higher, so it still stacks.
+fn beside(a_label: &str, a: &Posed, b_label: &str, b: &Posed) -> bool {
+    let h = a.height().min(b.height());
+    (b.lo[2] - a.lo[2]).abs() < 0.5 * h
+        && crate::discovery::registry::same_concept(a_label, b_label)
+}
+
 /// The horizontal move separation (and balancing) may give an object at most.
 fn separation_cap(o: &Object, settings: &Settings) -> f64 {
     let (lo, hi) = posed_bounds(&o.mesh, &o.pose);
@@ -420,11 +514,12 @@ fn rest(
         (0..objects.len())
             .filter(|&j| j != i && !rests_on(held, j, i))
             .map(|j| (j, Posed::new(&objects[j].mesh, &objects[j].pose)))
-            .filter(|(_, p)| {
+            .filter(|(j, p)| {
                 p.hi[0] >= me.lo[0]
                     && p.lo[0] <= me.hi[0]
                     && p.hi[1] >= me.lo[1]
                     && p.lo[1] <= me.hi[1]
+                    && !beside(&objects[i].label, &me, &objects[*j].label, p)
             })
             .collect()
     };
@@ -616,7 +711,8 @@ impl Node for ApplyRules {
 /// `scene` with the rules applied to its objects (`align_axes: false` is scene-graph-only
 /// placement), labelled with the refinement it got.
 pub(super) fn refine_scene(mut scene: Scene, settings: &Settings) -> Scene {
-    let relations = Relations(std::mem::take(&mut scene.relations));
+    let mut relations = Relations(std::mem::take(&mut scene.relations));
+    infer_wall_mounts(&scene.objects, &mut relations, &scene.walls);
     refine(&mut scene.objects, &relations, &scene.walls, settings);
     scene.relations = relations.0;
     scene.refinement = if settings.align_axes {
@@ -876,6 +972,109 @@ mod tests {
         refine(&mut objs, &relations, &[], &settings(false, true));
         let (lo, _) = posed_bounds(&objs[2].mesh, &objs[2].pose);
         assert!((lo[2] - 0.73).abs() < 1e-6, "the cup rests at {}", lo[2]);
+    }
+
+    #[test]
+    fn objects_without_a_relation_hang_on_the_wall_they_are_flat_against() {
+        // Wall x = -2 (inward normal +x). A 4 cm thick painting 3 cm off the wall at 1.2 m; a
+        // window straddling the wall; a box of the same size as the painting but 40 cm deep;
+        // a thin board standing on the floor against the wall; and a painting the VLM called
+        // supported_by the table, which keeps that relation.
+        let walls = [Plane {
+            normal: [1.0, 0.0, 0.0],
+            offset: -2.0,
+        }];
+        // Canonical y up, z front: the thickness is along z, which y_up_to_z_up leaves along
+        // -y; turn it so the thin side is along +x, the wall's normal.
+        let facing_x =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2)
+                * y_up_to_z_up();
+        let flat = |t: f32| cuboid([-0.3, 0.0, 0.0], [0.3, 0.5, t]);
+        let at = |x: f64, z: f64| Sim3::new(1.0, facing_x, Vector3::new(x, 0.0, z));
+        let mut objs = vec![
+            object(1, flat(0.04), at(-1.97, 1.2)),
+            object(2, flat(0.12), at(-2.06, 1.0)),
+            object(3, flat(0.4), at(-1.97, 1.0)),
+            object(4, flat(0.04), at(-1.97, 0.0)),
+            object(5, flat(0.04), at(-1.97, 1.2)),
+        ];
+        let (lo, hi) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        assert!((hi[0] - lo[0] - 0.04).abs() < 1e-9 && (lo[0] + 1.97).abs() < 1e-9);
+        let mut relations = Relations(vec![
+            rel(1, "none", None, ""),
+            rel(5, "supported_by", None, "table"),
+        ]);
+        infer_wall_mounts(&objs, &mut relations, &walls);
+        let kind = |id: usize| {
+            relations
+                .0
+                .iter()
+                .find(|r| r.object == id)
+                .map(|r| r.relation)
+        };
+        assert_eq!(kind(1), Some(RelationKind::AttachedTo));
+        assert_eq!(kind(2), Some(RelationKind::EmbeddedIn));
+        assert_eq!(kind(3), None, "a deep box is not a wall item");
+        assert_eq!(kind(4), None, "what stands on the floor rests on it");
+        assert_eq!(kind(5), Some(RelationKind::SupportedBy));
+        // The rules then hang it flush.
+        refine(&mut objs, &relations, &walls, &settings(false, true));
+        let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
+        assert!(
+            (lo[0] + 2.0).abs() < 1e-9,
+            "the painting's back is at {}",
+            lo[0]
+        );
+    }
+
+    #[test]
+    fn two_of_a_kind_side_by_side_are_not_stacked_but_a_pile_is() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A base and a shade: a lamp has surfaces inside its bbox that a ray from above meets.
+        let lamp = || {
+            merge(&[
+                cuboid([-0.1, 0.0, -0.1], [0.1, 0.05, 0.1]),
+                cuboid([-0.1, 0.3, -0.1], [0.1, 0.5, 0.1]),
+            ])
+        };
+        let book = || cuboid([-0.1, 0.0, -0.15], [0.1, 0.03, 0.15]);
+        let named = |mut o: Object, label: &str| {
+            o.label = label.into();
+            o
+        };
+        // One lamp reconstructed twice, the copies 5 cm apart and 2 cm apart in height, on a
+        // table whose top is at 1 m; and two books, one lying 1 cm into the other.
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            named(object(2, lamp(), at(-0.2, 1.01)), "table lamp"),
+            named(object(3, lamp(), at(-0.15, 0.99)), "lamp"),
+            named(object(4, book(), at(0.3, 1.0)), "book"),
+            named(object(5, book(), at(0.3, 1.02)), "book"),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "table"),
+            rel(3, "supported_by", Some(1), "table"),
+            rel(4, "supported_by", Some(1), "table"),
+            rel(5, "supported_by", None, "pile"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(false, true));
+        let bottom = |id: usize| {
+            let o = objs.iter().find(|o| o.id == id).unwrap();
+            posed_bounds(&o.mesh, &o.pose).0[2]
+        };
+        for id in [2, 3, 4] {
+            assert!(
+                (bottom(id) - 1.0).abs() < 1e-6,
+                "{id} rests at {}",
+                bottom(id)
+            );
+        }
+        assert!(
+            (bottom(5) - 1.03).abs() < 1e-6,
+            "the upper book rests at {}",
+            bottom(5)
+        );
     }
 
     #[test]
