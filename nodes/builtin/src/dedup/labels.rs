@@ -274,6 +274,24 @@ impl Node for CanonicalLabels {
             )
             .map_err(|e| NodeError::failed(format!("deduplication after renaming: {e}")))?
         };
+        for i in merged
+            .iter()
+            .filter(|_| tracing::enabled!(tracing::Level::DEBUG))
+        {
+            let n = i.points.len().max(1) as f32;
+            let c = i.points.iter().fold([0.0f32; 3], |a, p| {
+                [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]
+            });
+            tracing::debug!(
+                "instance {} `{}`: tracks {:?}, {} frames, {} points, centre {:?}",
+                i.id,
+                i.label,
+                i.track_ids,
+                i.observations.len(),
+                i.points.len(),
+                c
+            );
+        }
         let out = NodeOutputs::new().with("instances", list_value(&merged));
         Ok(if unasked.is_empty() {
             out

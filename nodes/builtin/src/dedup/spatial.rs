@@ -5,7 +5,8 @@
 //! either direction > 0.5, same category only, union-find). The no-deduplication ablation is
 //! `dedup.none`, wired in instead of this node.
 //!
-//! Three changes to the paper's rule, each from a failure measured on a hard scene under the
+//! Before lifting, [`split_at_jumps`] cuts each track where it jumps in 3D (the 2D tracker
+//! continued onto a look-alike neighbour). Three changes to the paper's rule, each from a failure measured on a hard scene under the
 //! realistic simulation (seed 181): fragments of one chair or cabinet seen in two or three
 //! frames overlapped 4-46% and stayed apart, and every cup, book and bottle was lost because
 //! their tracks were one frame long and dropped before merging. So: a pair is compared at the
@@ -29,7 +30,7 @@ impl Spatial {
         Spatial(
             NodeManifest::new(
                 "dedup.spatial",
-                "1",
+                "2",
                 "Lifts tracks to 3D and merges fragments of one object (Stage 2).",
             )
             .input("tracks", PortType::Tracks, "2D tracks")
@@ -126,6 +127,108 @@ pub(super) fn lift(
             if let Some(p) = g.lift(s, x, y) {
                 out.push(Point3::new(p.x as f32, p.y as f32, p.z as f32));
             }
+        }
+    }
+    out
+}
+
+/// Points lifted per observation to place it in 3D for [`split_at_jumps`].
+const JUMP_SAMPLES: usize = 400;
+
+/// An observation placed in 3D: lifted centroid and RMS spread.
+type Blob = Option<([f64; 3], f64)>;
+
+/// Centroid and RMS spread (about the centroid) of one observation's lifted mask, evenly
+/// subsampled to about [`JUMP_SAMPLES`] pixels; `None` without geometry or valid depth.
+fn observation_blob(o: &crate::data::Observation, g: &Geometry) -> Blob {
+    let s = g.slot(o.frame)?;
+    let step = (o.mask.area() / JUMP_SAMPLES).max(1);
+    let pts: Vec<nalgebra::Point3<f64>> = o
+        .mask
+        .pixels()
+        .step_by(step)
+        .filter_map(|(x, y)| g.lift(s, x, y))
+        .collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let c = pts
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
+        / n;
+    let rms = (pts
+        .iter()
+        .map(|p| (p.coords - c).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    Some(([c.x, c.y, c.z], rms))
+}
+
+/// Splits each track where it jumps in 3D: where an observation's lifted centroid lies
+/// farther from the previous observation's than the two spreads together
+/// (`|c_a - c_b| > rms_a + rms_b`), the tracker's 2D link joined two objects. Why: the
+/// tracker links a mask to the last one of its label by image IoU within `max_gap` frames,
+/// so while the camera pans along two alike objects (two maps on one wall, boxes side by
+/// side on a shelf) a track missed in a frame or two continues on the neighbour that moved
+/// into its place. Such a track is a fragment of two objects; it merges with both and
+/// carries each one's separate-mask evidence into the other, so the image links then refuse
+/// the right merges (measured on a hard development scene under the realistic simulation:
+/// tracks of two maps 1.6 m apart with centroids between them, and three map instances for
+/// two maps). One object seen in consecutive frames moves its centroid by much less than
+/// its spread, depth noise only widening the spread. The first piece keeps the track's id,
+/// later pieces get fresh ids above every existing one. Observations without depth stay
+/// with the piece they follow.
+pub fn split_at_jumps(tracks: Vec<crate::data::Track>, g: &Geometry) -> Vec<crate::data::Track> {
+    use rayon::prelude::*;
+    let mut next = tracks.iter().map(|t| t.id + 1).max().unwrap_or(0);
+    let blobs: Vec<Vec<Blob>> = tracks
+        .par_iter()
+        .map(|t| {
+            if t.observations.len() < 2 {
+                return Vec::new();
+            }
+            t.observations
+                .iter()
+                .map(|o| observation_blob(o, g))
+                .collect()
+        })
+        .collect();
+    let mut out = Vec::with_capacity(tracks.len());
+    for (t, blobs) in tracks.into_iter().zip(blobs) {
+        if blobs.is_empty() {
+            out.push(t);
+            continue;
+        }
+        let mut pieces: Vec<Vec<crate::data::Observation>> = vec![Vec::new()];
+        let mut last: Blob = None;
+        for (o, b) in t.observations.into_iter().zip(blobs) {
+            if let (Some((ca, ra)), Some((cb, rb))) = (last, b) {
+                let d =
+                    ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2) + (ca[2] - cb[2]).powi(2))
+                        .sqrt();
+                if d > ra + rb {
+                    pieces.push(Vec::new());
+                }
+            }
+            if b.is_some() {
+                last = b;
+            }
+            pieces.last_mut().expect("never empty").push(o);
+        }
+        for (k, obs) in pieces.into_iter().enumerate() {
+            let id = if k == 0 {
+                t.id
+            } else {
+                next += 1;
+                next - 1
+            };
+            out.push(crate::data::Track {
+                id,
+                label: t.label.clone(),
+                observations: obs,
+            });
         }
     }
     out
@@ -242,8 +345,60 @@ pub fn merge_fragments(
     let obs: Vec<&[crate::data::Observation]> =
         items.iter().map(|i| i.observations.as_slice()).collect();
     let links = image_links(&obs, &cats);
-    let ids = deduplicate_linked(&fragments, &dedup, &links)?.instance_ids;
+    let result = deduplicate_linked(&fragments, &dedup, &links)?;
+    log_near_misses(&items, &fragments, &result);
+    let ids = result.instance_ids;
     Ok(group(items, &ids, params.max_points))
+}
+
+/// At debug level: every same-category pair that overlapped somewhat and stayed apart, with
+/// its overlaps, thresholds, sizes and centres (what one reads to see why a duplicate lived).
+fn log_near_misses(
+    items: &[Instance],
+    fragments: &[Fragment],
+    result: &ras_geometry::dedup::DedupResult,
+) {
+    if !tracing::enabled!(tracing::Level::DEBUG) {
+        return;
+    }
+    let centre = |f: &Fragment| {
+        let n = f.points.len().max(1) as f32;
+        let s = f
+            .points
+            .iter()
+            .fold([0.0f32; 3], |a, p| [a[0] + p.x, a[1] + p.y, a[2] + p.z]);
+        [s[0] / n, s[1] / n, s[2] / n]
+    };
+    for p in &result.overlaps {
+        if result.instance_ids[p.i] == result.instance_ids[p.j] {
+            continue;
+        }
+        let best = p.ov_ij.max(p.ov_ji.unwrap_or(0.0));
+        if best < 0.02 {
+            continue;
+        }
+        let refused = result
+            .refused
+            .iter()
+            .any(|&(a, b)| (a, b) == (p.i, p.j) || (a, b) == (p.j, p.i));
+        tracing::debug!(
+            "dedup near miss `{}`: tracks {:?} ({} obs, {} pts, tau {:.4}, c {:?}) / {:?} ({} obs, {} pts, tau {:.4}, c {:?}): ov {:.3} / {:?}, refused {}",
+            fragments[p.i].category,
+            items[p.i].track_ids,
+            items[p.i].observations.len(),
+            fragments[p.i].points.len(),
+            result.taus[p.i],
+            centre(&fragments[p.i]),
+            items[p.j].track_ids,
+            items[p.j].observations.len(),
+            fragments[p.j].points.len(),
+            result.taus[p.j],
+            centre(&fragments[p.j]),
+            p.ov_ij,
+            p.ov_ji,
+            refused
+        );
+    }
 }
 
 /// Instance ids dense from 1 again after some were dropped.
@@ -366,7 +521,8 @@ impl Node for Spatial {
         // Every track is a fragment, a one-frame one too: a small object the segmenter finds
         // only now and then (a cup, a book) leaves nothing but one-frame tracks, which merge
         // in 3D into an instance seen in many frames. Noise is what stays thin after merging.
-        let kept: Vec<&crate::data::Track> = tracks.0.iter().collect();
+        let split = split_at_jumps(tracks.0, &g);
+        let kept: Vec<&crate::data::Track> = split.iter().collect();
         let max_points = ctx.params.usize("max_points")?;
         let fragments = fragments_of(&kept, &g, max_points);
         let items = track_items(&kept, &fragments);
@@ -394,5 +550,86 @@ impl Node for Spatial {
             Some((params.tau_scale, params.overlap)),
         );
         Ok(NodeOutputs::new().with("instances", list_value(&instances)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{MaskCrop, Observation, Track};
+    use ras_scene::{Camera, FloatMap, Intrinsics, Mask};
+
+    /// Two frames of one camera looking down +z at a wall 2 m away.
+    fn wall() -> Geometry {
+        let intr = Intrinsics::from_fov(64, 48, 60.0);
+        let cam = Camera {
+            intrinsics: intr,
+            world_to_camera: nalgebra::Isometry3::identity(),
+        };
+        let mut d = FloatMap::new(64, 48);
+        d.data.iter_mut().for_each(|v| *v = 2.0);
+        Geometry {
+            frames: vec![0, 1],
+            cameras: vec![cam, cam],
+            depth: vec![d.clone(), d.clone()],
+            confidence: vec![d.clone(), d],
+            backend: "test".into(),
+        }
+    }
+
+    fn obs(frame: usize, x0: u32, y0: u32) -> Observation {
+        let mut m = Mask::new(64, 48);
+        for y in y0..y0 + 8 {
+            for x in x0..x0 + 8 {
+                m.data[(y * 64 + x) as usize] = 1;
+            }
+        }
+        Observation {
+            frame,
+            mask: MaskCrop::from_mask(&m).unwrap(),
+            score: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_track_that_jumps_to_a_neighbour_in_3d_is_split_and_one_that_drifts_is_not() {
+        let g = wall();
+        let tracks = vec![
+            // One map seen in two frames, its mask moved by 2 pixels (about 8 cm at 2 m).
+            Track {
+                id: 4,
+                label: "map".into(),
+                observations: vec![obs(0, 10, 10), obs(1, 12, 10)],
+            },
+            // A track that continued on the map 1.7 m to the right of the first one.
+            Track {
+                id: 7,
+                label: "map".into(),
+                observations: vec![obs(0, 5, 30), obs(1, 50, 30)],
+            },
+        ];
+        let out = split_at_jumps(tracks, &g);
+        assert_eq!(out.len(), 3, "{out:?}");
+        assert_eq!((out[0].id, out[0].observations.len()), (4, 2));
+        assert_eq!((out[1].id, out[1].observations.len()), (7, 1));
+        assert_eq!(out[1].observations[0].frame, 0);
+        // The new piece gets a fresh id above every existing one.
+        assert_eq!((out[2].id, out[2].observations[0].frame), (8, 1));
+        assert!(out.iter().all(|t| t.label == "map"));
+    }
+
+    #[test]
+    fn observations_without_depth_do_not_split_a_track() {
+        let mut g = wall();
+        g.frames = vec![0];
+        g.cameras.truncate(1);
+        g.depth.truncate(1);
+        g.confidence.truncate(1);
+        let t = Track {
+            id: 0,
+            label: "box".into(),
+            observations: vec![obs(0, 10, 10), obs(1, 50, 30)],
+        };
+        assert_eq!(split_at_jumps(vec![t], &g).len(), 1);
     }
 }
