@@ -16,7 +16,7 @@ Usage (weights stay local; nothing is downloaded):
 
 `--random-weights` instead of `--checkpoint` exports the same architecture untrained; that is how
 the project checks the backend against the real graph (scripts/verify_sam3_export.py, then the
-ignored tests in nodes/backends/tests/real_exports.rs). The sam3 0.1.4 wheel does not ship CLIP's
+ignored tests in crates/ras-backends/tests/real_exports.rs). The sam3 0.1.4 wheel does not ship CLIP's
 merges file; the `open_clip_torch` wheel has a byte-identical copy.
 
 Patches applied here (monkeypatching only; the installed package is untouched):

@@ -11,7 +11,7 @@ and point ras at it in a config:
     backends:
       asset: { backend: sam3d-http, url: "http://127.0.0.1:8765", timeout_s: 600 }
 
-Contract (see nodes/backends/src/asset_http.rs):
+Contract (see crates/ras-backends/src/asset_http.rs):
   POST /v1/generate  {"image_png_b64", "mask_png_b64", "pointmap"?: {"width","height","data_b64"}}
   -> 200 {"glb_b64", "layout": {"rotation_xyzw", "translation", "scale"}}
   GET /v1/health -> 200 {"ok": true, "adapter": "module:function" | "fake"}  (`ras models check`)

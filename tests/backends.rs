@@ -249,7 +249,7 @@ fn backend_files_enter_cache_keys_by_content() {
 /// source names a simulator or ground truth.
 #[test]
 fn nodes_know_nothing_of_the_simulation() {
-    let nodes = root().join("nodes/builtin");
+    let nodes = root().join("nodes/ras-nodes");
     let manifest = std::fs::read_to_string(nodes.join("Cargo.toml")).unwrap();
     for dep in ["ras-synth", "ras-sim"] {
         // The dependency itself, not a crate whose name starts the same (`ras-simready`).

@@ -113,7 +113,7 @@ fn full_graph_reconstructs_most_objects_with_valid_exports() {
                 .map(|o| f.full.join(o["file"].as_str().unwrap())),
         );
         let out = Command::new("node")
-            .arg(root().join("nodes/synth/tests/validate_gltf.js"))
+            .arg(root().join("crates/ras-synth/tests/validate_gltf.js"))
             .args(&files)
             .env("GLTF_VALIDATOR_DIR", &dir)
             .output()

@@ -1,4 +1,4 @@
-//! A real stage as an external plugin: `plugins/umeyama` (`plugin.solve.umeyama`, a cdylib over
+//! A real stage as an external plugin: `plugins/ras-plugin-umeyama` (`plugin.solve.umeyama`, a cdylib over
 //! the typed port data of `ras-types`) in place of the built-in `solve.umeyama` gives
 //! bit-identical output on the full graph (every exported file byte for byte; `scene.json` but for
 //! its provenance, which names the graph and the node types), and a plugin built against other port layouts is

@@ -17,7 +17,7 @@ use std::path::Path;
 #[cfg(feature = "record")]
 use serde_json::Value as Json;
 
-/// The rerun crate's version (nodes/rerun/Cargo.toml); the reader must match it.
+/// The rerun crate's version (crates/ras-rerun/Cargo.toml); the reader must match it.
 #[cfg(feature = "record")]
 const RERUN_VERSION: &str = "0.36.3";
 

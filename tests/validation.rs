@@ -10,7 +10,7 @@ use ras_engine::graph::{load_graph_str, Overrides};
 fn a_normal_graph_is_within_the_limits() {
     let src = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../graphs/replicate.yaml"
+        "/../../graphs/replicate.yaml"
     ))
     .unwrap();
     let reg = ras_nodes::builtin_registry();

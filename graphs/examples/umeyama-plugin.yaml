@@ -1,5 +1,5 @@
 # The full method with Stage 4's solver served by an external plugin: `plugin.solve.umeyama`
-# from `plugins/umeyama` (a cdylib built against ras-types), wired exactly where the built-in
+# from `plugins/ras-plugin-umeyama` (a cdylib built against ras-types), wired exactly where the built-in
 # `solve.umeyama` sits in the iteration scope. Same algorithm, same port data: the outputs are
 # bit-identical to the full method's (`tests/plugins.rs`).
 #   cargo build -p ras-plugin-umeyama

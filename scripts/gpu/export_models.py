@@ -13,7 +13,7 @@ by (h, w), a DPT head that loops over frame chunks), which a tracing exporter ba
 "dynamic" export silently computes for the example size only. A static export is what the graph
 really supports, and it also lets ONNX Runtime's CUDA provider (and TensorRT) pick kernels once.
 ras pads nothing in the frame axis: with a static frame count it moves the last chunk back so that
-every chunk holds exactly that many frames (nodes/backends/src/vggt_onnx.rs).
+every chunk holds exactly that many frames (crates/ras-backends/src/vggt_onnx.rs).
 
 VGGT: torch.manual_seed(0); VGGT(); plus the FoV-bias adjustment of scripts/verify_vggt_export.py
 (with random weights the camera head's field of view is negative before its ReLU, i.e. infinite

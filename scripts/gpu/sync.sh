@@ -5,7 +5,7 @@
 # linked to $W/tree.
 HERE=$(cd "$(dirname "$0")" && pwd)
 source "$HERE/env.sh"
-mkdir -p $W/tree/nodes/backends /work
+mkdir -p $W/tree/crates/ras-backends /work
 rm -rf $W/tree/scripts $W/tree/graphs
 cp -r "$HERE/.." $W/tree/scripts
 cp -r "$HERE/../../graphs" $W/tree/graphs 2>/dev/null || echo "sync: no graphs/ beside scripts/"

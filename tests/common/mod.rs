@@ -13,7 +13,7 @@ pub fn ras() -> Command {
 
 /// The repository root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// Asserts a command succeeded, showing its output if not.

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use ras_backends::BackendRegistry;
 use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs};
 
-use super::registry::Registry;
+use super::registry::CategoryRegistry;
 use crate::backends;
 use crate::data::{input, Categories, Frames, Indices, PortData};
 
@@ -38,7 +38,7 @@ impl Node for Progressive {
         let frames: Frames = input(inputs, "frames")?;
         let keys: Indices = input(inputs, "keyframes")?;
         let vlm = backends::vlm(&self.1, ctx)?;
-        let mut reg = Registry {
+        let mut reg = CategoryRegistry {
             merge_synonyms: true,
             ..Default::default()
         };

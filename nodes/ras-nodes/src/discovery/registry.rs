@@ -46,15 +46,18 @@ pub fn same_concept(a: &str, b: &str) -> bool {
         .any(|set| set.iter().any(|s| normalise(s) == na) && set.iter().any(|s| normalise(s) == nb))
 }
 
+/// The dynamic category registry of progressive discovery (paper §3.1): the categories found so
+/// far, with the frame that first named each. Named apart from `ras_engine::Registry` (node
+/// types) and `ras_backends::BackendRegistry` (backends by role and name).
 #[derive(Default)]
-pub struct Registry {
+pub struct CategoryRegistry {
     pub entries: Vec<Category>,
     /// Whether synonyms merge (progressive discovery) or only identical strings do (the
     /// single-frame merging ablation, which is what makes its redundancy measurable).
     pub merge_synonyms: bool,
 }
 
-impl Registry {
+impl CategoryRegistry {
     /// Adds `label`; returns whether it was new.
     pub fn add(&mut self, label: &str, frame: usize) -> bool {
         let label = label.trim().to_lowercase();
@@ -97,7 +100,7 @@ mod tests {
 
     #[test]
     fn synonyms_fold_into_one_entry() {
-        let mut r = Registry {
+        let mut r = CategoryRegistry {
             merge_synonyms: true,
             ..Default::default()
         };
@@ -107,7 +110,7 @@ mod tests {
         assert!(!r.add("chairs", 4));
         assert_eq!(r.entries.len(), 2);
         assert_eq!(r.entries[0].synonyms, vec!["couch"]);
-        let mut plain = Registry::default();
+        let mut plain = CategoryRegistry::default();
         assert!(plain.add("sofa", 0) && plain.add("couch", 0));
     }
 }

@@ -24,7 +24,7 @@ fn manifest(name: &str, summary: &str, output: &str) -> NodeManifest {
 /// The ablations' union of answers: exact labels only (no synonym folding), each attributed to
 /// the frame whose query first named it. The redundancy this leaves is what they measure.
 fn exact_union(answers: Vec<(Vec<String>, usize)>, queries: usize) -> Categories {
-    let mut reg = registry::Registry {
+    let mut reg = registry::CategoryRegistry {
         merge_synonyms: false,
         ..Default::default()
     };

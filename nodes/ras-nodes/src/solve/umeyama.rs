@@ -4,7 +4,7 @@
 //! With too few pairs there is nothing to solve: `stop` is 1 and `pose` is the current pose,
 //! which ends an iteration scope whose `stop:` reads it.
 //!
-//! `plugins/umeyama` serves the same node as an external plugin (`plugin.solve.umeyama`), calling
+//! `plugins/ras-plugin-umeyama` serves the same node as an external plugin (`plugin.solve.umeyama`), calling
 //! the same `ras_geometry::robust::pose_update_from_pairs` on the same `ras-types` port data
 //! ( `tests/plugins.rs` checks that a full run gives bit-identical output with either).
 

@@ -17,7 +17,7 @@ centre distance), SRR and DGR. Geometric (MonoSDF protocol, 200k samples): accur
 completeness, Chamfer, precision/recall/F at 5 cm, normal consistency, for the scene and per
 object. Visual: PSNR and SSIM of prediction vs ground truth rendered from held-out cameras with
 the same renderer and lighting; LPIPS and MUSIQ through ONNX exports given with --lpips-onnx /
---musiq-onnx (contracts in nodes/backends/src/perceptual_onnx.rs), else reported unavailable.
+--musiq-onnx (contracts in crates/ras-backends/src/perceptual_onnx.rs), else reported unavailable.
 Physical (every object, not only those the pipeline labelled): floating gap under each object
 not mounted on a wall (wall mounts taken from the matched ground truth), interpenetration depth,
 tilt, and a rigid-body settle test (largest displacement, share moving more than 1 cm). The
@@ -26,7 +26,7 @@ unobservable; the four 90-degree yaw hypotheses of the room frame are all tried,
 names the winner); unaligned figures are reported too. The sampling floor (ground truth against
 an independent sampling of itself) is reported beside the geometry. The renders PSNR/SSIM
 compared are saved under eval/ beside the report (view*_pred.png, view*_gt.png, preview*.png).
-The report's schema (ras.eval/3) is documented in nodes/eval/src/report.rs.";
+The report's schema (ras.eval/3) is documented in crates/ras-eval/src/report.rs.";
 
 #[derive(Args)]
 pub struct EvalArgs {

@@ -1,5 +1,6 @@
 //! Computes `RAS_NODES_BUILD_ID`, a hash of every source file that can change what a built-in
-//! node computes (the node crates, the engine, the plugin API, and the lock file). It enters
+//! node computes (the node crate, the library crates under `crates/` except the binary's, the
+//! engine, the plugin API and the typed port data, and the lock file). It enters
 //! every built-in node's cache key, so a changed implementation never returns stale results,
 //! while rebuilding unchanged code keeps the cache warm.
 
@@ -30,10 +31,27 @@ fn main() {
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"));
     let root = manifest.join("../..");
     let mut files = Vec::new();
-    for d in ["nodes", "engine", "plugins/api"] {
-        let dir = root.join(d);
+    let mut dirs: Vec<PathBuf> = [
+        "nodes",
+        "engine",
+        "plugins/ras-plugin-api",
+        "plugins/ras-types",
+    ]
+    .iter()
+    .map(|d| root.join(d))
+    .collect();
+    // Every library crate; the binary (`crates/ras`) computes no node's output.
+    if let Ok(rd) = std::fs::read_dir(root.join("crates")) {
+        dirs.extend(
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_dir() && p.file_name().is_some_and(|n| n != "ras")),
+        );
+    }
+    println!("cargo:rerun-if-changed={}", root.join("crates").display());
+    for dir in &dirs {
         println!("cargo:rerun-if-changed={}", dir.display());
-        collect(&dir, &mut files);
+        collect(dir, &mut files);
     }
     let lock = root.join("Cargo.lock");
     println!("cargo:rerun-if-changed={}", lock.display());
