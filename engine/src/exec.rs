@@ -522,36 +522,11 @@ impl Inner {
     }
 }
 
+/// Runs one task: waits for its inputs, returns a verified cache hit if there is one, else
+/// computes the node on its resource class's pool and stores what it returns.
 async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Source)>) -> NodeResult {
-    let fail = |message: String| {
-        Arc::new(Failure {
-            node: task.path.clone(),
-            object: task.object.clone(),
-            message,
-        })
-    };
-    let mut values: BTreeMap<String, Resolved> = BTreeMap::new();
-    for (port, src) in sources {
-        match src.get().await {
-            Ok(r) => {
-                values.insert(port, r);
-            }
-            Err(upstream) => {
-                inner.record(NodeRecord {
-                    id: task.path.clone(),
-                    object: task.object.clone(),
-                    type_name: task.type_name.clone(),
-                    status: NodeStatus::Skipped,
-                    seconds: 0.0,
-                    saved_seconds: None,
-                    error: Some(format!("upstream `{}` failed", upstream.node)),
-                });
-                return Err(upstream);
-            }
-        }
-    }
+    let values = task_inputs(&inner, &task, sources).await?;
     let start = Instant::now();
-    let manifest = task.reg.manifest().clone();
     let cache = if task.cache {
         inner.cache.clone()
     } else {
@@ -572,23 +547,112 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
         if let Some(hit) = load_hit(c, &key, &task) {
             let _e = span.enter();
             tracing::debug!("cache hit {}", key.short());
-            inner.record(NodeRecord {
-                id: task.path.clone(),
-                object: task.object.clone(),
-                type_name: task.type_name.clone(),
-                status: NodeStatus::Cached,
-                seconds: start.elapsed().as_secs_f64(),
-                saved_seconds: Some(hit.1),
-                error: None,
-            });
+            let seconds = start.elapsed().as_secs_f64();
+            task.record(&inner, NodeStatus::Cached, seconds, Some(hit.1), None);
             return Ok(Arc::new(hit.0));
         }
     }
     if inner.cancel.load(Ordering::Relaxed) {
-        return Err(fail("cancelled before start".into()));
+        return Err(task.failure("cancelled before start".into()));
     }
+    // The permit is held until the outputs are stored, as the node's own work.
+    let (result, seconds, _permit) = compute(&inner, &task, &values, backend, &span).await;
+    let out = match result {
+        Ok(o) => o,
+        Err(message) => {
+            let _e = span.enter();
+            tracing::error!("failed: {message}");
+            task.record(
+                &inner,
+                NodeStatus::Failed,
+                seconds,
+                None,
+                Some(message.clone()),
+            );
+            return Err(task.failure(message));
+        }
+    };
+    Ok(Arc::new(store_outputs(
+        &inner,
+        &task,
+        cache.as_ref(),
+        &key,
+        out,
+        seconds,
+        &span,
+    )))
+}
+
+impl TaskSpec {
+    fn failure(&self, message: String) -> Arc<Failure> {
+        Arc::new(Failure {
+            node: self.path.clone(),
+            object: self.object.clone(),
+            message,
+        })
+    }
+
+    /// Adds this task's record to the run report.
+    fn record(
+        &self,
+        inner: &Inner,
+        status: NodeStatus,
+        seconds: f64,
+        saved_seconds: Option<f64>,
+        error: Option<String>,
+    ) {
+        inner.record(NodeRecord {
+            id: self.path.clone(),
+            object: self.object.clone(),
+            type_name: self.type_name.clone(),
+            status,
+            seconds,
+            saved_seconds,
+            error,
+        });
+    }
+}
+
+/// Waits for every input; an upstream failure skips this task (recorded as such) and is
+/// passed on.
+async fn task_inputs(
+    inner: &Inner,
+    task: &TaskSpec,
+    sources: Vec<(String, Source)>,
+) -> Result<BTreeMap<String, Resolved>, Arc<Failure>> {
+    let mut values: BTreeMap<String, Resolved> = BTreeMap::new();
+    for (port, src) in sources {
+        match src.get().await {
+            Ok(r) => {
+                values.insert(port, r);
+            }
+            Err(upstream) => {
+                let why = format!("upstream `{}` failed", upstream.node);
+                task.record(inner, NodeStatus::Skipped, 0.0, None, Some(why));
+                return Err(upstream);
+            }
+        }
+    }
+    Ok(values)
+}
+
+/// Runs the node under its resource class's semaphore (CPU work on the rayon pool, GPU and
+/// network work on blocking threads), catching panics; returns its checked outputs or the
+/// failure message, the compute time, and the semaphore permit.
+async fn compute(
+    inner: &Arc<Inner>,
+    task: &TaskSpec,
+    values: &BTreeMap<String, Resolved>,
+    backend: Option<serde_json::Value>,
+    span: &tracing::Span,
+) -> (
+    Result<NodeOutputs, String>,
+    f64,
+    tokio::sync::OwnedSemaphorePermit,
+) {
+    let manifest = task.reg.manifest();
     let sem = inner.semaphore(manifest.resource);
-    let _permit = sem
+    let permit = sem
         .acquire_owned()
         .await
         .expect("semaphores are never closed");
@@ -645,28 +709,25 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let outcome = rx.await.unwrap_or_else(|_| Err("worker vanished".into()));
     let seconds = compute_start.elapsed().as_secs_f64();
-    let result: Result<NodeOutputs, String> = match outcome {
+    let result = match outcome {
         Ok(Ok(out)) => check_outputs(&task.outputs, out),
         Ok(Err(e)) => Err(e.to_string()),
         Err(panic) => Err(format!("panicked: {panic}")),
     };
-    let mut out = match result {
-        Ok(o) => o,
-        Err(message) => {
-            let _e = span.enter();
-            tracing::error!("failed: {message}");
-            inner.record(NodeRecord {
-                id: task.path.clone(),
-                object: task.object.clone(),
-                type_name: task.type_name.clone(),
-                status: NodeStatus::Failed,
-                seconds,
-                saved_seconds: None,
-                error: Some(message.clone()),
-            });
-            return Err(fail(message));
-        }
-    };
+    (result, seconds, permit)
+}
+
+/// Stores a computed node's outputs (objects first, the action entry last) and records it;
+/// a degraded result is used but not cached.
+fn store_outputs(
+    inner: &Inner,
+    task: &TaskSpec,
+    cache: Option<&Arc<Cache>>,
+    key: &Digest,
+    mut out: NodeOutputs,
+    seconds: f64,
+    span: &tracing::Span,
+) -> BTreeMap<String, Resolved> {
     let mut resolved = BTreeMap::new();
     let mut entry = ActionEntry {
         node_type: task.type_name.clone(),
@@ -683,7 +744,7 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     }
     let mut stored_all = true;
     for (port, v) in out.values {
-        let Some(c) = &cache else {
+        let Some(c) = cache else {
             resolved.insert(port, Resolved::new(v));
             continue;
         };
@@ -702,25 +763,18 @@ async fn run_task(inner: Arc<Inner>, task: TaskSpec, sources: Vec<(String, Sourc
     // The action goes in last: an entry exists only once every object it names does. A
     // degraded result gets no entry, so the next run computes it again; nor does a result whose
     // objects could not all be stored (a full disk), which would only be a miss later.
-    if let (Some(c), None, true) = (&cache, &degraded, stored_all) {
-        if let Err(e) = c.put_action(&key, &entry) {
+    if let (Some(c), None, true) = (cache, &degraded, stored_all) {
+        if let Err(e) = c.put_action(key, &entry) {
             tracing::warn!("could not record `{}` in the cache: {e}", task.path);
         }
     }
-    inner.record(NodeRecord {
-        id: task.path.clone(),
-        object: task.object.clone(),
-        type_name: task.type_name.clone(),
-        status: if degraded.is_some() {
-            NodeStatus::Degraded
-        } else {
-            NodeStatus::Computed
-        },
-        seconds,
-        saved_seconds: None,
-        error: degraded,
-    });
-    Ok(Arc::new(resolved))
+    let status = if degraded.is_some() {
+        NodeStatus::Degraded
+    } else {
+        NodeStatus::Computed
+    };
+    task.record(inner, status, seconds, None, degraded);
+    resolved
 }
 
 /// Gathers the cache key's static part of a task ([`key::StaticParts`]): the backend section

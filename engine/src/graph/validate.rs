@@ -7,14 +7,15 @@ use std::path::{Path, PathBuf};
 
 use indexmap::IndexMap;
 use petgraph::graph::DiGraph;
+use ras_plugin_api::abi::NodeManifest;
 use ras_plugin_api::PortType;
 use serde_json::Value as Json;
 
 use super::extends::{self, Locator};
-use super::model::{GraphFile, NodeDecl};
+use super::model::{GraphFile, IterateDecl, NodeDecl};
 use super::plan::{Keep, Plan, PlanKind, PlanNode, PlanOutput, Ref, Scope};
 use crate::hash::KeyBuilder;
-use crate::params::{self, ParamError};
+use crate::params::{self, ParamError, Params};
 use crate::registry::Registry;
 
 /// What went wrong, without the location (see [`ValidationError`]).
@@ -456,47 +457,7 @@ impl Validator<'_> {
                 ),
             }
         }
-        // Graph params: defaults, then overrides without a dot.
-        let mut gparams: BTreeMap<String, Json> = gf
-            .params
-            .iter()
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
-        let mut node_overrides: BTreeMap<Vec<String>, BTreeMap<String, Json>> = BTreeMap::new();
-        for (key, value) in &overrides.0 {
-            let parts: Vec<String> = key.split('.').map(String::from).collect();
-            if parts.len() == 1 {
-                if !gparams.contains_key(key) {
-                    self.err(
-                        &["params"],
-                        None,
-                        None,
-                        ErrorKind::BadOverride {
-                            key: key.clone(),
-                            reason: "no such graph param".into(),
-                        },
-                    );
-                }
-                gparams.insert(key.clone(), value.clone());
-            } else {
-                let (param, node_path) = parts.split_last().expect("at least two parts");
-                if !node_exists(&gf.nodes, node_path) {
-                    self.err(
-                        &["nodes"],
-                        None,
-                        None,
-                        ErrorKind::BadOverride {
-                            key: key.clone(),
-                            reason: format!("no node `{}`", node_path.join(".")),
-                        },
-                    );
-                }
-                node_overrides
-                    .entry(node_path.to_vec())
-                    .or_default()
-                    .insert(param.clone(), value.clone());
-            }
-        }
+        let (gparams, node_overrides) = self.graph_params(gf, overrides);
         let input_types: HashMap<String, PortType> = inputs.iter().cloned().collect();
         let mut stack: Vec<ScopeInfo> = Vec::new();
         let ctx = Ctx {
@@ -541,6 +502,60 @@ impl Validator<'_> {
             outputs,
             graph_hash: key.finish(),
         }
+    }
+
+    /// Graph params (defaults, then overrides without a dot) and per-node param overrides
+    /// (`node.param`, `map.inner.param`), each override checked against what it names.
+    #[allow(clippy::type_complexity)]
+    fn graph_params(
+        &mut self,
+        gf: &GraphFile,
+        overrides: &Overrides,
+    ) -> (
+        BTreeMap<String, Json>,
+        BTreeMap<Vec<String>, BTreeMap<String, Json>>,
+    ) {
+        let mut gparams: BTreeMap<String, Json> = gf
+            .params
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        let mut node_overrides: BTreeMap<Vec<String>, BTreeMap<String, Json>> = BTreeMap::new();
+        for (key, value) in &overrides.0 {
+            let parts: Vec<String> = key.split('.').map(String::from).collect();
+            if parts.len() == 1 {
+                if !gparams.contains_key(key) {
+                    self.err(
+                        &["params"],
+                        None,
+                        None,
+                        ErrorKind::BadOverride {
+                            key: key.clone(),
+                            reason: "no such graph param".into(),
+                        },
+                    );
+                }
+                gparams.insert(key.clone(), value.clone());
+            } else {
+                let (param, node_path) = parts.split_last().expect("at least two parts");
+                if !node_exists(&gf.nodes, node_path) {
+                    self.err(
+                        &["nodes"],
+                        None,
+                        None,
+                        ErrorKind::BadOverride {
+                            key: key.clone(),
+                            reason: format!("no node `{}`", node_path.join(".")),
+                        },
+                    );
+                }
+                node_overrides
+                    .entry(node_path.to_vec())
+                    .or_default()
+                    .insert(param.clone(), value.clone());
+            }
+        }
+        (gparams, node_overrides)
     }
 
     /// Output types of the nodes of one scope (structural: a map's outputs depend only on its
@@ -791,256 +806,326 @@ impl Validator<'_> {
                 None
             }
             (Some(type_name), None) => {
-                if decl.nodes.is_some()
-                    || decl.as_name.is_some()
-                    || !decl.outputs.is_empty()
-                    || decl.concurrency.is_some()
-                {
-                    self.err(
-                        &yref,
-                        Some(path),
-                        None,
-                        ErrorKind::BadMap(
-                            "`nodes`, `as`, `outputs` and `concurrency` belong to `map` scopes"
-                                .into(),
-                        ),
-                    );
-                }
-                let Some(reg) = self.registry.get(type_name).cloned() else {
-                    let mut y = yref.clone();
-                    y.push("type");
-                    self.err(
-                        &y,
-                        Some(path),
-                        None,
-                        ErrorKind::UnknownNodeType {
-                            type_name: type_name.clone(),
-                            suggestions: self.registry.suggest(type_name),
-                        },
-                    );
-                    return None;
-                };
-                let manifest = reg.manifest().clone();
-                // Inputs: unknown ports, references, types, then missing required ports.
-                let mut inputs = Vec::new();
-                for (port, r) in &decl.inputs {
-                    let mut y = yref.clone();
-                    y.extend(["inputs", port.as_str()]);
-                    let Some(spec) = manifest.inputs.iter().find(|p| &p.name == port) else {
-                        self.err(
-                            &y,
-                            Some(path),
-                            Some(port),
-                            ErrorKind::UnknownPort {
-                                port: port.clone(),
-                                known: manifest
-                                    .inputs
-                                    .iter()
-                                    .map(|p| format!("{}: {}", p.name, p.ty))
-                                    .collect(),
-                            },
-                        );
-                        continue;
-                    };
-                    if let Some((src, ty)) =
-                        self.resolve(r, stack, ctx.input_types, &y, Some(path), Some(port))
-                    {
-                        if ty != spec.ty {
-                            self.err(
-                                &y,
-                                Some(path),
-                                Some(port),
-                                ErrorKind::TypeMismatch {
-                                    expected: spec.ty.clone(),
-                                    found: ty,
-                                    source: r.clone(),
-                                },
-                            );
-                        }
-                        inputs.push((port.clone(), src));
-                    }
-                }
-                for spec in &manifest.inputs {
-                    if spec.required && !decl.inputs.contains_key(&spec.name) {
-                        let mut y = yref.clone();
-                        y.push("inputs");
-                        self.err(
-                            &y,
-                            Some(path),
-                            Some(&spec.name),
-                            ErrorKind::MissingInput {
-                                port: spec.name.clone(),
-                                ty: spec.ty.clone(),
-                            },
-                        );
-                    }
-                }
-                // Params: substitute `$graph_param`, apply overrides, validate.
-                let mut given = serde_json::Map::new();
-                for (k, v) in &decl.params {
-                    let v = match v.as_str().and_then(|s| s.strip_prefix('$')) {
-                        Some(name) => match ctx.gparams.get(name) {
-                            Some(g) => g.clone(),
-                            None => {
-                                let mut y = yref.clone();
-                                y.extend(["params", k.as_str()]);
-                                self.err(
-                                    &y,
-                                    Some(path),
-                                    None,
-                                    ErrorKind::UnknownGraphParam {
-                                        name: name.to_string(),
-                                    },
-                                );
-                                continue;
-                            }
-                        },
-                        None => v.clone(),
-                    };
-                    given.insert(k.clone(), v);
-                }
-                let key: Vec<String> = path.split('/').map(String::from).collect();
-                if let Some(ov) = ctx.node_overrides.get(&key) {
-                    for (k, v) in ov {
-                        given.insert(k.clone(), v.clone());
-                    }
-                }
-                let params = match params::validate(&manifest.params, &given) {
-                    Ok(p) => p,
-                    Err(e) => {
-                        let mut y: Vec<String> = yaml.to_vec();
-                        y.push("params".into());
-                        if let ParamError::Unknown { name, .. } | ParamError::Invalid { name, .. } =
-                            &e
-                        {
-                            y.push(name.clone());
-                        }
-                        let y: Vec<&str> = y.iter().map(String::as_str).collect();
-                        self.err(&y, Some(path), None, ErrorKind::Param(e));
-                        return None;
-                    }
-                };
-                let cache = decl.cache.unwrap_or(true) && manifest.cacheable;
-                let outputs = manifest
-                    .outputs
-                    .iter()
-                    .map(|p| (p.name.clone(), p.ty.clone()))
-                    .collect();
-                Some(PlanNode {
-                    id: id.to_string(),
-                    path: path.to_string(),
-                    line,
-                    kind: PlanKind::Task {
-                        type_name: type_name.clone(),
-                        reg,
-                        params,
-                        cache,
-                    },
-                    inputs,
-                    outputs,
-                })
+                self.type_node(id, type_name, decl, yaml, path, line, stack, ctx)
             }
-            (None, Some(over)) => {
-                let mut y = yref.clone();
-                y.push("map");
-                let (over_ref, over_ty) =
-                    self.resolve(over, stack, ctx.input_types, &y, Some(path), Some("map"))?;
-                let Some(elem) = over_ty.element().cloned() else {
+            (None, Some(over)) => self.map_node(id, over, decl, yaml, path, line, stack, ctx),
+        }
+    }
+
+    /// A `type:` node: a task of a registered node type.
+    #[allow(clippy::too_many_arguments)]
+    fn type_node(
+        &mut self,
+        id: &str,
+        type_name: &str,
+        decl: &NodeDecl,
+        yaml: &[String],
+        path: &str,
+        line: Option<usize>,
+        stack: &[ScopeInfo],
+        ctx: &Ctx<'_>,
+    ) -> Option<PlanNode> {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        if decl.nodes.is_some()
+            || decl.as_name.is_some()
+            || !decl.outputs.is_empty()
+            || decl.concurrency.is_some()
+        {
+            self.err(
+                &yref,
+                Some(path),
+                None,
+                ErrorKind::BadMap(
+                    "`nodes`, `as`, `outputs` and `concurrency` belong to `map` scopes".into(),
+                ),
+            );
+        }
+        let Some(reg) = self.registry.get(type_name).cloned() else {
+            let mut y = yref.clone();
+            y.push("type");
+            self.err(
+                &y,
+                Some(path),
+                None,
+                ErrorKind::UnknownNodeType {
+                    type_name: type_name.to_string(),
+                    suggestions: self.registry.suggest(type_name),
+                },
+            );
+            return None;
+        };
+        let manifest = reg.manifest().clone();
+        let inputs = self.task_inputs(decl, &manifest, yaml, path, stack, ctx);
+        let params = self.task_params(decl, &manifest, yaml, path, ctx)?;
+        let cache = decl.cache.unwrap_or(true) && manifest.cacheable;
+        let outputs = manifest
+            .outputs
+            .iter()
+            .map(|p| (p.name.clone(), p.ty.clone()))
+            .collect();
+        Some(PlanNode {
+            id: id.to_string(),
+            path: path.to_string(),
+            line,
+            kind: PlanKind::Task {
+                type_name: type_name.to_string(),
+                reg,
+                params,
+                cache,
+            },
+            inputs,
+            outputs,
+        })
+    }
+
+    /// A task's inputs: unknown ports, references, types, then missing required ports.
+    fn task_inputs(
+        &mut self,
+        decl: &NodeDecl,
+        manifest: &NodeManifest,
+        yaml: &[String],
+        path: &str,
+        stack: &[ScopeInfo],
+        ctx: &Ctx<'_>,
+    ) -> Vec<(String, Ref)> {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        let mut inputs = Vec::new();
+        for (port, r) in &decl.inputs {
+            let mut y = yref.clone();
+            y.extend(["inputs", port.as_str()]);
+            let Some(spec) = manifest.inputs.iter().find(|p| &p.name == port) else {
+                self.err(
+                    &y,
+                    Some(path),
+                    Some(port),
+                    ErrorKind::UnknownPort {
+                        port: port.clone(),
+                        known: manifest
+                            .inputs
+                            .iter()
+                            .map(|p| format!("{}: {}", p.name, p.ty))
+                            .collect(),
+                    },
+                );
+                continue;
+            };
+            if let Some((src, ty)) =
+                self.resolve(r, stack, ctx.input_types, &y, Some(path), Some(port))
+            {
+                if ty != spec.ty {
                     self.err(
-                        &y,
-                        Some(path),
-                        Some("map"),
-                        ErrorKind::BadMap(format!("`{over}` is {over_ty}, not a List")),
-                    );
-                    return None;
-                };
-                let Some(as_name) = decl.as_name.clone() else {
-                    self.err(
-                        &yref,
-                        Some(path),
-                        None,
-                        ErrorKind::BadMap("a map needs `as: name` for its element".into()),
-                    );
-                    return None;
-                };
-                let Some(inner) = &decl.nodes else {
-                    self.err(
-                        &yref,
-                        Some(path),
-                        None,
-                        ErrorKind::BadMap("a map needs `nodes`".into()),
-                    );
-                    return None;
-                };
-                if !decl.inputs.is_empty() || !decl.params.is_empty() {
-                    self.err(
-                        &yref,
-                        Some(path),
-                        None,
-                        ErrorKind::BadMap(
-                            "a map takes no `inputs` or `params`; its nodes do".into(),
-                        ),
-                    );
-                }
-                let scope = self.scope(inner, yaml, stack, vec![(as_name.clone(), elem)], ctx);
-                // Gathered outputs refer to nodes of the map's own body.
-                stack.push(self.scope_info(inner, Vec::new(), yaml));
-                let mut gather = Vec::new();
-                let mut outputs = BTreeMap::new();
-                for (port, r) in &decl.outputs {
-                    let mut y = yref.clone();
-                    y.extend(["outputs", port.as_str()]);
-                    let own = r
-                        .split_once('.')
-                        .is_some_and(|(n, _)| inner.contains_key(n));
-                    if !own {
-                        self.err(
-                            &y,
-                            Some(path),
-                            Some(port),
-                            ErrorKind::BadMap(format!(
-                                "map output `{r}` must name a node inside the map"
-                            )),
-                        );
-                        continue;
-                    }
-                    if let Some((src, ty)) = self.resolve(
-                        r,
-                        &stack[stack.len() - 1..],
-                        ctx.input_types,
                         &y,
                         Some(path),
                         Some(port),
-                    ) {
-                        gather.push((port.clone(), src));
-                        outputs.insert(port.clone(), PortType::list_of(ty));
-                    }
-                }
-                stack.pop();
-                if outputs.is_empty() {
-                    self.err(
-                        &yref,
-                        Some(path),
-                        None,
-                        ErrorKind::BadMap("a map needs `outputs` to gather".into()),
+                        ErrorKind::TypeMismatch {
+                            expected: spec.ty.clone(),
+                            found: ty,
+                            source: r.clone(),
+                        },
                     );
                 }
-                Some(PlanNode {
-                    id: id.to_string(),
-                    path: path.to_string(),
-                    line,
-                    kind: PlanKind::Map {
-                        over: over_ref.clone(),
-                        as_name,
-                        scope,
-                        gather,
-                        concurrency: decl.concurrency,
-                    },
-                    inputs: vec![("map".to_string(), over_ref)],
-                    outputs,
-                })
+                inputs.push((port.clone(), src));
             }
         }
+        for spec in &manifest.inputs {
+            if spec.required && !decl.inputs.contains_key(&spec.name) {
+                let mut y = yref.clone();
+                y.push("inputs");
+                self.err(
+                    &y,
+                    Some(path),
+                    Some(&spec.name),
+                    ErrorKind::MissingInput {
+                        port: spec.name.clone(),
+                        ty: spec.ty.clone(),
+                    },
+                );
+            }
+        }
+        inputs
+    }
+
+    /// A task's params: `$graph_param` substituted, `--set` overrides applied, then checked
+    /// against the manifest's specs.
+    fn task_params(
+        &mut self,
+        decl: &NodeDecl,
+        manifest: &NodeManifest,
+        yaml: &[String],
+        path: &str,
+        ctx: &Ctx<'_>,
+    ) -> Option<Params> {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        let mut given = serde_json::Map::new();
+        for (k, v) in &decl.params {
+            let v = match v.as_str().and_then(|s| s.strip_prefix('$')) {
+                Some(name) => match ctx.gparams.get(name) {
+                    Some(g) => g.clone(),
+                    None => {
+                        let mut y = yref.clone();
+                        y.extend(["params", k.as_str()]);
+                        self.err(
+                            &y,
+                            Some(path),
+                            None,
+                            ErrorKind::UnknownGraphParam {
+                                name: name.to_string(),
+                            },
+                        );
+                        continue;
+                    }
+                },
+                None => v.clone(),
+            };
+            given.insert(k.clone(), v);
+        }
+        let key: Vec<String> = path.split('/').map(String::from).collect();
+        if let Some(ov) = ctx.node_overrides.get(&key) {
+            for (k, v) in ov {
+                given.insert(k.clone(), v.clone());
+            }
+        }
+        match params::validate(&manifest.params, &given) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                let mut y: Vec<String> = yaml.to_vec();
+                y.push("params".into());
+                if let ParamError::Unknown { name, .. } | ParamError::Invalid { name, .. } = &e {
+                    y.push(name.clone());
+                }
+                let y: Vec<&str> = y.iter().map(String::as_str).collect();
+                self.err(&y, Some(path), None, ErrorKind::Param(e));
+                None
+            }
+        }
+    }
+
+    /// A `map:` node: its body validated once per element type, with the element bound to
+    /// `as` and the gathered outputs resolved inside the body.
+    #[allow(clippy::too_many_arguments)]
+    fn map_node(
+        &mut self,
+        id: &str,
+        over: &str,
+        decl: &NodeDecl,
+        yaml: &[String],
+        path: &str,
+        line: Option<usize>,
+        stack: &mut Vec<ScopeInfo>,
+        ctx: &Ctx<'_>,
+    ) -> Option<PlanNode> {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        let mut y = yref.clone();
+        y.push("map");
+        let (over_ref, over_ty) =
+            self.resolve(over, stack, ctx.input_types, &y, Some(path), Some("map"))?;
+        let Some(elem) = over_ty.element().cloned() else {
+            self.err(
+                &y,
+                Some(path),
+                Some("map"),
+                ErrorKind::BadMap(format!("`{over}` is {over_ty}, not a List")),
+            );
+            return None;
+        };
+        let Some(as_name) = decl.as_name.clone() else {
+            self.err(
+                &yref,
+                Some(path),
+                None,
+                ErrorKind::BadMap("a map needs `as: name` for its element".into()),
+            );
+            return None;
+        };
+        let Some(inner) = &decl.nodes else {
+            self.err(
+                &yref,
+                Some(path),
+                None,
+                ErrorKind::BadMap("a map needs `nodes`".into()),
+            );
+            return None;
+        };
+        if !decl.inputs.is_empty() || !decl.params.is_empty() {
+            self.err(
+                &yref,
+                Some(path),
+                None,
+                ErrorKind::BadMap("a map takes no `inputs` or `params`; its nodes do".into()),
+            );
+        }
+        let scope = self.scope(inner, yaml, stack, vec![(as_name.clone(), elem)], ctx);
+        let (gather, outputs) = self.map_gather(decl, inner, yaml, path, stack, ctx);
+        if outputs.is_empty() {
+            self.err(
+                &yref,
+                Some(path),
+                None,
+                ErrorKind::BadMap("a map needs `outputs` to gather".into()),
+            );
+        }
+        Some(PlanNode {
+            id: id.to_string(),
+            path: path.to_string(),
+            line,
+            kind: PlanKind::Map {
+                over: over_ref.clone(),
+                as_name,
+                scope,
+                gather,
+                concurrency: decl.concurrency,
+            },
+            inputs: vec![("map".to_string(), over_ref)],
+            outputs,
+        })
+    }
+
+    /// A map's gathered outputs: each names a node of the map's own body, and gathers that
+    /// output over the elements as a `List` of its type.
+    #[allow(clippy::type_complexity)]
+    fn map_gather(
+        &mut self,
+        decl: &NodeDecl,
+        inner: &IndexMap<String, NodeDecl>,
+        yaml: &[String],
+        path: &str,
+        stack: &mut Vec<ScopeInfo>,
+        ctx: &Ctx<'_>,
+    ) -> (Vec<(String, Ref)>, BTreeMap<String, PortType>) {
+        let yref: Vec<&str> = yaml.iter().map(String::as_str).collect();
+        // Gathered outputs refer to nodes of the map's own body.
+        stack.push(self.scope_info(inner, Vec::new(), yaml));
+        let mut gather = Vec::new();
+        let mut outputs = BTreeMap::new();
+        for (port, r) in &decl.outputs {
+            let mut y = yref.clone();
+            y.extend(["outputs", port.as_str()]);
+            let own = r
+                .split_once('.')
+                .is_some_and(|(n, _)| inner.contains_key(n));
+            if !own {
+                self.err(
+                    &y,
+                    Some(path),
+                    Some(port),
+                    ErrorKind::BadMap(format!("map output `{r}` must name a node inside the map")),
+                );
+                continue;
+            }
+            if let Some((src, ty)) = self.resolve(
+                r,
+                &stack[stack.len() - 1..],
+                ctx.input_types,
+                &y,
+                Some(path),
+                Some(port),
+            ) {
+                gather.push((port.clone(), src));
+                outputs.insert(port.clone(), PortType::list_of(ty));
+            }
+        }
+        stack.pop();
+        (gather, outputs)
     }
 
     /// An `iterate` scope: the initial state resolves outside the body, `next` and `stop`
@@ -1080,35 +1165,7 @@ impl Validator<'_> {
                 bad("an iterate scope takes `state`, `nodes`, `next` (and `as`); its outputs are its state".into()),
             );
         }
-        // `times`: an integer or a graph param.
-        let times_json = match it.times.as_str().and_then(|s| s.strip_prefix('$')) {
-            Some(name) => match ctx.gparams.get(name) {
-                Some(v) => v.clone(),
-                None => {
-                    self.err(
-                        &y_it,
-                        Some(path),
-                        Some("times"),
-                        ErrorKind::UnknownGraphParam {
-                            name: name.to_string(),
-                        },
-                    );
-                    return None;
-                }
-            },
-            None => it.times.clone(),
-        };
-        let Some(times) = times_json.as_u64().filter(|t| *t <= MAX_ITERATIONS) else {
-            self.err(
-                &y_it,
-                Some(path),
-                Some("times"),
-                bad(format!(
-                    "`times` must be an integer from 0 to {MAX_ITERATIONS}, got {times_json}"
-                )),
-            );
-            return None;
-        };
+        let times = self.iterate_times(it, &y_it, path, ctx)?;
         let Some(inner) = &decl.nodes else {
             self.err(
                 &yref,
@@ -1127,7 +1184,63 @@ impl Validator<'_> {
             );
             return None;
         }
-        // Initial state: references outside the body.
+        let (inputs, state) = self.iterate_state(decl, yaml, path, stack, ctx);
+        let index_name = decl.as_name.clone();
+        let mut elements = state.clone();
+        if let Some(i) = &index_name {
+            if state.iter().any(|(s, _)| s == i) {
+                self.err(
+                    &sub(&["as"]).iter().map(String::as_str).collect::<Vec<_>>(),
+                    Some(path),
+                    None,
+                    bad(format!("`as: {i}` names a state too")),
+                );
+            }
+            elements.push((i.clone(), PortType::Scalar));
+        }
+        let keep = self.iterate_keep(it, &state, &y_it, path);
+        let scope = self.scope(inner, yaml, stack, elements, ctx);
+        let (next, stop) = self.iterate_next_stop(decl, it, &state, inner, yaml, path, stack, ctx);
+        let mut outputs = BTreeMap::new();
+        for (name, ty) in &state {
+            outputs.insert(name.clone(), ty.clone());
+            outputs.insert(format!("{name}_history"), PortType::list_of(ty.clone()));
+        }
+        Some(PlanNode {
+            id: id.to_string(),
+            path: path.to_string(),
+            line,
+            kind: PlanKind::Iterate {
+                times: times as usize,
+                keep,
+                stop,
+                index_name,
+                state,
+                next,
+                scope,
+                cache_iterations: it.cache_iterations.unwrap_or(false),
+            },
+            inputs,
+            outputs,
+        })
+    }
+
+    /// The initial state: each entry a valid name and a reference resolved outside the body.
+    #[allow(clippy::type_complexity)]
+    fn iterate_state(
+        &mut self,
+        decl: &NodeDecl,
+        yaml: &[String],
+        path: &str,
+        stack: &[ScopeInfo],
+        ctx: &Ctx<'_>,
+    ) -> (Vec<(String, Ref)>, Vec<(String, PortType)>) {
+        let sub = |k: &[&str]| -> Vec<String> {
+            yaml.iter()
+                .cloned()
+                .chain(k.iter().map(|s| s.to_string()))
+                .collect()
+        };
         let mut inputs = Vec::new();
         let mut state: Vec<(String, PortType)> = Vec::new();
         for (name, r) in &decl.state {
@@ -1143,20 +1256,59 @@ impl Validator<'_> {
                 state.push((name.clone(), ty));
             }
         }
-        let index_name = decl.as_name.clone();
-        let mut elements = state.clone();
-        if let Some(i) = &index_name {
-            if state.iter().any(|(s, _)| s == i) {
-                self.err(
-                    &sub(&["as"]).iter().map(String::as_str).collect::<Vec<_>>(),
-                    Some(path),
-                    None,
-                    bad(format!("`as: {i}` names a state too")),
-                );
-            }
-            elements.push((i.clone(), PortType::Scalar));
-        }
-        let keep = match it.keep.as_deref().map(str::trim) {
+        (inputs, state)
+    }
+
+    /// `times`: an integer up to `MAX_ITERATIONS`, or a graph param that is one.
+    fn iterate_times(
+        &mut self,
+        it: &IterateDecl,
+        y_it: &[&str],
+        path: &str,
+        ctx: &Ctx<'_>,
+    ) -> Option<u64> {
+        let bad = |why: String| ErrorKind::BadIterate(why);
+        let times_json = match it.times.as_str().and_then(|s| s.strip_prefix('$')) {
+            Some(name) => match ctx.gparams.get(name) {
+                Some(v) => v.clone(),
+                None => {
+                    self.err(
+                        y_it,
+                        Some(path),
+                        Some("times"),
+                        ErrorKind::UnknownGraphParam {
+                            name: name.to_string(),
+                        },
+                    );
+                    return None;
+                }
+            },
+            None => it.times.clone(),
+        };
+        let Some(times) = times_json.as_u64().filter(|t| *t <= MAX_ITERATIONS) else {
+            self.err(
+                y_it,
+                Some(path),
+                Some("times"),
+                bad(format!(
+                    "`times` must be an integer from 0 to {MAX_ITERATIONS}, got {times_json}"
+                )),
+            );
+            return None;
+        };
+        Some(times)
+    }
+
+    /// `keep`: `last`, or `best_by(STATE)` naming a Scalar state.
+    fn iterate_keep(
+        &mut self,
+        it: &IterateDecl,
+        state: &[(String, PortType)],
+        y_it: &[&str],
+        path: &str,
+    ) -> Keep {
+        let bad = |why: String| ErrorKind::BadIterate(why);
+        match it.keep.as_deref().map(str::trim) {
             None | Some("last") => Keep::Last,
             Some(k) => match k
                 .strip_prefix("best_by(")
@@ -1167,7 +1319,7 @@ impl Validator<'_> {
                     Some((_, PortType::Scalar)) => Keep::BestBy(name.to_string()),
                     Some((_, t)) => {
                         self.err(
-                            &y_it,
+                            y_it,
                             Some(path),
                             Some("keep"),
                             bad(format!(
@@ -1178,7 +1330,7 @@ impl Validator<'_> {
                     }
                     None => {
                         self.err(
-                            &y_it,
+                            y_it,
                             Some(path),
                             Some("keep"),
                             bad(format!("`best_by({name})` names no state")),
@@ -1188,7 +1340,7 @@ impl Validator<'_> {
                 },
                 None => {
                     self.err(
-                        &y_it,
+                        y_it,
                         Some(path),
                         Some("keep"),
                         bad(format!("`keep` is `last` or `best_by(STATE)`, not `{k}`")),
@@ -1196,8 +1348,32 @@ impl Validator<'_> {
                     Keep::Last
                 }
             },
+        }
+    }
+
+    /// `next` (one body output per state, of the state's type) and `stop` (a body Scalar),
+    /// both resolved inside the body.
+    #[allow(clippy::too_many_arguments)]
+    fn iterate_next_stop(
+        &mut self,
+        decl: &NodeDecl,
+        it: &IterateDecl,
+        state: &[(String, PortType)],
+        inner: &IndexMap<String, NodeDecl>,
+        yaml: &[String],
+        path: &str,
+        stack: &mut Vec<ScopeInfo>,
+        ctx: &Ctx<'_>,
+    ) -> (Vec<(String, Ref)>, Option<Ref>) {
+        let sub = |k: &[&str]| -> Vec<String> {
+            yaml.iter()
+                .cloned()
+                .chain(k.iter().map(|s| s.to_string()))
+                .collect()
         };
-        let scope = self.scope(inner, yaml, stack, elements, ctx);
+        let bad = |why: String| ErrorKind::BadIterate(why);
+        let y_it = sub(&["iterate"]);
+        let y_it: Vec<&str> = y_it.iter().map(String::as_str).collect();
         // `next` and `stop` refer to nodes of the body.
         stack.push(self.scope_info(inner, Vec::new(), yaml));
         let own = |r: &str| {
@@ -1205,7 +1381,7 @@ impl Validator<'_> {
                 .is_some_and(|(n, _)| inner.contains_key(n))
         };
         let mut next = Vec::new();
-        for (name, ty) in &state {
+        for (name, ty) in state {
             let Some(r) = decl.next.get(name) else {
                 self.err(
                     &sub(&["next"])
@@ -1269,11 +1445,27 @@ impl Validator<'_> {
                 );
             }
         }
+        let stop = self.iterate_stop(it, &own, &y_it, path, stack, ctx);
+        stack.pop();
+        (next, stop)
+    }
+
+    /// `stop`: a Scalar output of a body node, resolved inside the body (the top of `stack`).
+    fn iterate_stop(
+        &mut self,
+        it: &IterateDecl,
+        own: &dyn Fn(&str) -> bool,
+        y_it: &[&str],
+        path: &str,
+        stack: &[ScopeInfo],
+        ctx: &Ctx<'_>,
+    ) -> Option<Ref> {
+        let bad = |why: String| ErrorKind::BadIterate(why);
         let mut stop = None;
         if let Some(r) = &it.stop {
             if !own(r) {
                 self.err(
-                    &y_it,
+                    y_it,
                     Some(path),
                     Some("stop"),
                     bad(format!(
@@ -1284,13 +1476,13 @@ impl Validator<'_> {
                 r,
                 &stack[stack.len() - 1..],
                 ctx.input_types,
-                &y_it,
+                y_it,
                 Some(path),
                 Some("stop"),
             ) {
                 if found != PortType::Scalar {
                     self.err(
-                        &y_it,
+                        y_it,
                         Some(path),
                         Some("stop"),
                         ErrorKind::TypeMismatch {
@@ -1303,29 +1495,7 @@ impl Validator<'_> {
                 stop = Some(src);
             }
         }
-        stack.pop();
-        let mut outputs = BTreeMap::new();
-        for (name, ty) in &state {
-            outputs.insert(name.clone(), ty.clone());
-            outputs.insert(format!("{name}_history"), PortType::list_of(ty.clone()));
-        }
-        Some(PlanNode {
-            id: id.to_string(),
-            path: path.to_string(),
-            line,
-            kind: PlanKind::Iterate {
-                times: times as usize,
-                keep,
-                stop,
-                index_name,
-                state,
-                next,
-                scope,
-                cache_iterations: it.cache_iterations.unwrap_or(false),
-            },
-            inputs,
-            outputs,
-        })
+        stop
     }
 
     /// Orders a scope's nodes so every node follows what it reads; reports cycles by name.
