@@ -2,7 +2,9 @@
 //!
 //! The pipeline's nodes call these traits; a config file picks the implementation through the
 //! [`registry`]. Every real backend keeps its real loading and inference code (ONNX Runtime
-//! sessions with the exported tensor names, HTTP clients speaking the real protocols). The
+//! sessions with the exported tensor names, HTTP clients speaking the real protocols). The HTTP
+//! clients (`vlm_openai`, `asset_http`) sit behind the default feature `http`, so a user of the
+//! ONNX models alone (the evaluation's LPIPS/MUSIQ) builds no HTTP stack. The
 //! simulated backends used on the synthetic benchmark implement the same traits in `ras-sim`,
 //! which registers them; nothing here (and nothing in the nodes) knows of them or of ground truth.
 //!
@@ -13,6 +15,7 @@
 
 use ras_scene::{Camera, FloatMap, Image, Mask, Mesh, Sim3};
 
+#[cfg(feature = "http")]
 pub mod asset_http;
 pub mod clip_tokenizer;
 pub mod image_util;
@@ -25,11 +28,13 @@ pub mod sam3_onnx;
 pub mod vggt_onnx;
 pub mod video;
 pub mod vlm_json;
+#[cfg(feature = "http")]
 pub mod vlm_openai;
 pub mod vlm_prompts;
 
 pub use matcher_classical::{ClassicalMatcher, ClassicalMatcherConfig};
 pub use registry::{BackendRegistry, Built, Role};
+#[cfg(feature = "http")]
 pub use vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
 
 /// Why a backend failed; always names the backend and, where one is involved, the file.
@@ -286,11 +291,13 @@ impl registry::Knobs for mast3r_onnx::Mast3rOnnxConfig {
     }
 }
 impl registry::Knobs for ClassicalMatcherConfig {}
+#[cfg(feature = "http")]
 impl registry::Knobs for asset_http::Sam3dHttpConfig {
     fn check(&self) -> Result<(), registry::FieldError> {
         registry::non_negative("timeout_s", self.timeout_s)
     }
 }
+#[cfg(feature = "http")]
 impl registry::Knobs for OpenAiVlmConfig {}
 
 /// The real backends of this crate, by role and name.
@@ -336,6 +343,15 @@ fn builtin_entries(r: &mut BackendRegistry) {
         &[],
         |c| Ok(Built::Match(Arc::new(ClassicalMatcher::new(c)))),
     ));
+    #[cfg(feature = "http")]
+    http_entries(r);
+}
+
+/// The HTTP backends of this crate (feature `http`).
+#[cfg(feature = "http")]
+fn http_entries(r: &mut BackendRegistry) {
+    use registry::Entry;
+    use std::sync::Arc;
     r.register(
         Entry::new::<asset_http::Sam3dHttpConfig, _>(
             Role::Asset,

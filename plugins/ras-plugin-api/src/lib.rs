@@ -8,6 +8,9 @@
 //!   cache, stored on disk and sent across the plugin boundary;
 //! - the C ABI of external plugins ([`abi`]) and the [`declare_plugin!`] macro that implements it
 //!   for a plugin author, catching panics at the boundary.
+//!
+//! Its only dependencies are serde and serde_json: a `Value`'s metadata is canonical JSON, a
+//! node's manifest crosses the ABI as JSON, and params are a JSON map.
 
 pub mod abi;
 mod types;
