@@ -46,7 +46,7 @@ pub struct ApplyRules(NodeManifest);
 impl ApplyRules {
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "5", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "6", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -180,7 +180,8 @@ pub const MAX_WALL_ITEM_THICKNESS: f64 = 0.25;
 
 /// Gives objects the VLM named no relation for (`none`, or no edge at all) a wall mount when
 /// their geometry says they hang on a wall: thin along the nearest wall's normal (under
-/// [`MAX_WALL_ITEM_THICKNESS`], and under a third of their larger face side), their back within [`WALL_MOUNT_REACH`] of it, and their
+/// [`MAX_WALL_ITEM_THICKNESS`], and under a third of their larger face side), within [`WALL_MOUNT_REACH`] of it (in front or
+/// through it), and their
 /// bottom well off the floor (20 cm). `embedded_in` when the wall plane runs through their
 /// middle third (a window, a door), else `attached_to`. Why: a painting the VLM said nothing
 /// about has nothing under it, so the rules leave it in mid-air and the simulator, which sees
@@ -223,7 +224,13 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
         let thickness = front - back;
         let (a, b) = extent(Vector3::new(-n.y, n.x, 0.0));
         let face = height.max(b - a);
-        if thickness > MAX_WALL_ITEM_THICKNESS || thickness > face / 3.0 || back > WALL_MOUNT_REACH
+        // Alignment error pushes wall items through their wall as often as off it (measured:
+        // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
+        // normal only has to come within reach of the wall plane, from either side.
+        if thickness > MAX_WALL_ITEM_THICKNESS
+            || thickness > face / 3.0
+            || back > WALL_MOUNT_REACH
+            || front < -WALL_MOUNT_REACH
         {
             continue;
         }
@@ -231,10 +238,8 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
         let through = -back / thickness.max(1e-6);
         let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
             RelationKind::EmbeddedIn
-        } else if back >= -WALL_MOUNT_REACH {
-            RelationKind::AttachedTo
         } else {
-            continue;
+            RelationKind::AttachedTo
         };
         tracing::info!(
             object = o.id,
@@ -997,6 +1002,8 @@ mod tests {
             object(3, flat(0.4), at(-1.97, 1.0)),
             object(4, flat(0.04), at(-1.97, 0.0)),
             object(5, flat(0.04), at(-1.97, 1.2)),
+            // A 19 cm deep painting (a guessed back) pushed 15 cm through the wall.
+            object(6, flat(0.19), at(-2.15, 1.3)),
         ];
         let (lo, hi) = posed_bounds(&objs[0].mesh, &objs[0].pose);
         assert!((hi[0] - lo[0] - 0.04).abs() < 1e-9 && (lo[0] + 1.97).abs() < 1e-9);
@@ -1017,6 +1024,7 @@ mod tests {
         assert_eq!(kind(3), None, "a deep box is not a wall item");
         assert_eq!(kind(4), None, "what stands on the floor rests on it");
         assert_eq!(kind(5), Some(RelationKind::SupportedBy));
+        assert_eq!(kind(6), Some(RelationKind::AttachedTo));
         // The rules then hang it flush.
         refine(&mut objs, &relations, &walls, &settings(false, true));
         let (lo, _) = posed_bounds(&objs[0].mesh, &objs[0].pose);
