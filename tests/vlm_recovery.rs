@@ -38,13 +38,23 @@ fn statuses(run: &serde_json::Value) -> Vec<(String, String)> {
 }
 
 fn relation_kinds(out: &Path) -> Vec<String> {
+    relations(out).into_iter().map(|(kind, _)| kind).collect()
+}
+
+/// `(relation, target)` of every edge of the exported scene graph.
+fn relations(out: &Path) -> Vec<(String, String)> {
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
     s["relations"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| r["relation"].as_str().unwrap().to_string())
+        .map(|r| {
+            (
+                r["relation"].as_str().unwrap().to_string(),
+                r["target"].as_str().unwrap_or("").to_string(),
+            )
+        })
         .collect()
 }
 
@@ -128,7 +138,15 @@ fn a_vlm_outage_degrades_the_run_and_the_next_run_recovers_only_what_it_lost() {
         .map(|(id, _)| id.as_str())
         .collect();
     assert_eq!(degraded, BTreeSet::from(["relations"]), "{s1:?}");
-    assert!(relation_kinds(&out1).iter().all(|k| k == "none"));
+    // No answer from the VLM: every edge is `none`, except the wall mounts the refiner infers
+    // by geometry for thin objects flat against a wall (`refine.apply_rules`).
+    let rels1 = relations(&out1);
+    assert!(
+        rels1.iter().all(|(k, t)| k == "none"
+            || (matches!(k.as_str(), "attached_to" | "embedded_in") && t == "wall")),
+        "{rels1:?}"
+    );
+    assert!(rels1.iter().any(|(k, _)| k == "none"), "{rels1:?}");
 
     // 2. The server is back: the relations are asked again and answered, the run is ok, and
     //    nothing upstream of the relation stage is recomputed.
