@@ -180,9 +180,9 @@ pub const MAX_WALL_ITEM_THICKNESS: f64 = 0.25;
 
 /// Gives objects the VLM named no relation for (`none`, or no edge at all) a wall mount when
 /// their geometry says they hang on a wall: thin along the nearest wall's normal (under
-/// [`MAX_WALL_ITEM_THICKNESS`], and under a third of their larger face side), within [`WALL_MOUNT_REACH`] of it (in front or
-/// through it), and their
-/// bottom well off the floor (20 cm). `embedded_in` when the wall plane runs through their
+/// [`MAX_WALL_ITEM_THICKNESS`], and under a third of their larger face side), within
+/// [`WALL_MOUNT_REACH`] of it (in front or through it), and their bottom well off the floor
+/// (20 cm). `embedded_in` when the wall plane runs through their
 /// middle third (a window, a door), else `attached_to`. Why: a painting the VLM said nothing
 /// about has nothing under it, so the rules leave it in mid-air and the simulator, which sees
 /// a free body, drops it (measured on a hard synthetic scene: a painting and a windowpane
@@ -203,18 +203,11 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
             continue;
         }
         let height = hi[2] - lo[2];
-        let extent = |d: Vector3<f64>| {
-            posed
-                .vertices
-                .iter()
-                .map(|v| d.dot(&v.coords))
-                .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)))
-        };
         let nearest = walls
             .iter()
             .map(|w| {
                 let n = Vector3::from(w.normal);
-                let (mn, mx) = extent(n);
+                let (mn, mx) = posed.extent_along(&n);
                 (n, mn - w.offset, mx - w.offset)
             })
             .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
@@ -222,7 +215,7 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
             continue;
         };
         let thickness = front - back;
-        let (a, b) = extent(Vector3::new(-n.y, n.x, 0.0));
+        let (a, b) = posed.extent_along(&Vector3::new(-n.y, n.x, 0.0));
         let face = height.max(b - a);
         // Alignment error pushes wall items through their wall as often as off it (measured:
         // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
@@ -405,25 +398,7 @@ pub fn refine(objects: &mut [Object], relations: &Relations, walls: &[Plane], se
                 };
                 let Some(rot) = rot else { continue };
                 let mut pose = set_rotation(&o.mesh, &o.pose, rot);
-                let along: Vec<f64> = o
-                    .mesh
-                    .positions
-                    .iter()
-                    .map(|p| {
-                        n.dot(
-                            &pose
-                                .apply(&nalgebra::Point3::new(
-                                    p[0] as f64,
-                                    p[1] as f64,
-                                    p[2] as f64,
-                                ))
-                                .coords,
-                        )
-                    })
-                    .collect();
-                let (mn, mx) = along
-                    .iter()
-                    .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(*v), b.max(*v)));
+                let (mn, mx) = Posed::new(&o.mesh, &pose).extent_along(&n);
                 let target = if r.relation == RelationKind::AttachedTo {
                     wall.offset - mn
                 } else {
@@ -612,11 +587,7 @@ fn separate(
         for a in (0..n).filter(|&a| movable(a)) {
             for w in walls {
                 let nrm = Vector3::from(w.normal);
-                let lowest = posed[a]
-                    .vertices
-                    .iter()
-                    .map(|v| nrm.dot(&v.coords))
-                    .fold(f64::INFINITY, f64::min);
+                let (lowest, _) = posed[a].extent_along(&nrm);
                 let pen = w.offset - lowest;
                 if pen <= settings.tolerance {
                     continue;

@@ -48,6 +48,15 @@ impl Posed {
         (self.hi[2] - self.lo[2]).max(0.0)
     }
 
+    /// Smallest and largest `d · v` over the vertices: the object's slab along direction `d`
+    /// (a wall's normal, for snapping, separating and wall-mount tests).
+    pub fn extent_along(&self, d: &Vector3<f64>) -> (f64, f64) {
+        self.vertices
+            .iter()
+            .map(|v| d.dot(&v.coords))
+            .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)))
+    }
+
     /// The highest point where a downward vertical ray from `(x, y, from)` meets a triangle, at
     /// or below `from`.
     pub fn ray_down(&self, x: f64, y: f64, from: f64) -> Option<f64> {
