@@ -12,13 +12,22 @@
 //! ground truth and prediction alike) and prints seconds per object, which stays flat when
 //! the evaluation is linear in objects. CPU seconds (user + system, from /proc) are printed
 //! beside wall time because on a shared machine the wall time mostly measures the load.
+//!
+//! Every scene is evaluated twice, `cold` (an empty reference store: the ground truth's
+//! renders and sampling floor are computed) and `warm` (the store the cold run filled, as for
+//! a second graph on the same scene or a re-evaluation). With `--pred DIR --gt DIR` it also
+//! times the whole `ras eval` path on a real prediction folder (with the MuJoCo settle test of
+//! its `sim/` export and of the ground truth's), cold and then warm twice.
 
+use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
+use ras_eval::gt_figures::{ground_truth_digest, FigureStore};
 use ras_eval::prediction::{PredObject, Prediction};
-use ras_eval::{evaluate_loaded, EvalOptions};
+use ras_eval::{evaluate_loaded_with, evaluate_with, EvalOptions};
 use ras_scene::Sim3;
 use ras_synth::loader::LoadedScene;
 use ras_synth::{Preset, Relation, SupportTarget, SynthOptions};
@@ -95,15 +104,77 @@ fn cpu_seconds() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
-/// Evaluates `s` against its perturbed self; returns (report, wall seconds, CPU seconds).
-fn timed(s: &LoadedScene, opts: &EvalOptions) -> (ras_eval::EvalReport, f64, Option<f64>) {
+/// An in-memory reference store (what the binary keeps in the run cache).
+#[derive(Default)]
+struct Memory(Mutex<HashMap<[u8; 32], Vec<u8>>>);
+
+impl FigureStore for Memory {
+    fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
+        self.0.lock().unwrap().get(key).cloned()
+    }
+    fn save(&self, key: &[u8; 32], bytes: &[u8], _: f64) {
+        self.0.lock().unwrap().insert(*key, bytes.to_vec());
+    }
+}
+
+/// Evaluates `s` against its perturbed self through `store`; returns (report, wall seconds,
+/// CPU seconds). The digest is inside the timing, as `ras eval` computes it per evaluation.
+fn timed(
+    s: &LoadedScene,
+    opts: &EvalOptions,
+    store: &Memory,
+) -> (ras_eval::EvalReport, f64, Option<f64>) {
     let p = prediction(s);
     let c0 = cpu_seconds();
     let t = Instant::now();
-    let r = evaluate_loaded(&p, s, opts, t).expect("evaluate");
+    let digest = ground_truth_digest(s);
+    let store: &dyn FigureStore = store;
+    let r = evaluate_loaded_with(&p, s, opts, t, Some((store, &digest))).expect("evaluate");
     let wall = t.elapsed().as_secs_f64();
     let cpu = c0.zip(cpu_seconds()).map(|(a, b)| b - a);
     (r, wall, cpu)
+}
+
+/// CPU seconds of finished child processes (the MuJoCo check script), from /proc.
+fn children_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some((f.get(13)?.parse::<f64>().ok()? + f.get(14)?.parse::<f64>().ok()?) / 100.0)
+}
+
+/// The whole `ras eval` path on a prediction folder: cold, then warm twice.
+fn folder(pred: &std::path::Path, gt: &std::path::Path, opts: &EvalOptions) {
+    let store = Memory::default();
+    println!(
+        "\n`ras eval` path on {} against {}:\n",
+        pred.display(),
+        gt.display()
+    );
+    println!("| run | eval wall (s) | CPU, this process (s) | CPU, MuJoCo script (s) | GT settle cached | GT renders cached | floor cached |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for run in ["cold", "warm", "warm"] {
+        let (c0, k0) = (cpu_seconds(), children_cpu_seconds());
+        let t = Instant::now();
+        let r = evaluate_with(pred, gt, opts, Some(&store)).expect("evaluate");
+        let wall = t.elapsed().as_secs_f64();
+        let cpu = c0.zip(cpu_seconds()).map(|(a, b)| b - a);
+        let kids = k0.zip(children_cpu_seconds()).map(|(a, b)| b - a);
+        println!(
+            "| {run} | {wall:.2} | {} | {} | {} | {} | {} |",
+            fmt_cpu(cpu),
+            fmt_cpu(kids),
+            r.mujoco.ground_truth_cached,
+            r.visual.ground_truth_cached,
+            r.geometric.scene.sampling_floor.cached
+        );
+        let st: Vec<String> = r
+            .eval_stage_seconds
+            .iter()
+            .map(|s| format!("{} {:.2}", s.stage, s.seconds))
+            .collect();
+        eprintln!("  {run}: {}", st.join(", "));
+    }
 }
 
 fn fmt_cpu(c: Option<f64>) -> String {
@@ -137,6 +208,9 @@ fn main() {
     } else {
         EvalOptions::default()
     };
+    if let (Some(p), Some(g)) = (arg("--pred"), arg("--gt")) {
+        folder(p.as_ref(), g.as_ref(), &opts);
+    }
     let tmp = tempfile::tempdir().expect("temporary folder");
     let root = arg("--scenes").map_or_else(|| tmp.path().to_path_buf(), PathBuf::from);
     let threads = rayon::current_num_threads();
@@ -151,8 +225,8 @@ fn main() {
             format!("{}x{}", opts.render_width, opts.render_height)
         }
     );
-    println!("\n| preset | objects | views | eval wall (s) | eval CPU (s) | yaw | F1 | CD (m) | PSNR | SSIM |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("\n| preset | objects | views | run | eval wall (s) | eval CPU (s) | yaw | F1 | CD (m) | PSNR | SSIM |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut last = None;
     let mut stages = Vec::new();
     for name in &presets {
@@ -171,19 +245,22 @@ fn main() {
             );
         }
         let scene = ras_synth::load_scene(&dir).expect("load the scene");
-        let (r, wall, cpu) = timed(&scene, &opts);
-        println!(
-            "| {name} | {} | {} | {wall:.2} | {} | {} | {:.3} | {:.4} | {} | {} |",
-            scene.gt.objects.len(),
-            r.visual.views.len(),
-            fmt_cpu(cpu),
-            r.alignment.yaw_degrees,
-            r.textual.instances.f1,
-            r.geometric.scene.aligned.chamfer,
-            r.visual.psnr.map_or("-".into(), |v| format!("{v:.3}")),
-            r.visual.ssim.map_or("-".into(), |v| format!("{v:.4}")),
-        );
-        stages.push((name.clone(), r.eval_stage_seconds.clone()));
+        let store = Memory::default();
+        for run in ["cold", "warm"] {
+            let (r, wall, cpu) = timed(&scene, &opts, &store);
+            println!(
+                "| {name} | {} | {} | {run} | {wall:.2} | {} | {} | {:.3} | {:.4} | {} | {} |",
+                scene.gt.objects.len(),
+                r.visual.views.len(),
+                fmt_cpu(cpu),
+                r.alignment.yaw_degrees,
+                r.textual.instances.f1,
+                r.geometric.scene.aligned.chamfer,
+                r.visual.psnr.map_or("-".into(), |v| format!("{v:.3}")),
+                r.visual.ssim.map_or("-".into(), |v| format!("{v:.4}")),
+            );
+            stages.push((format!("{name} {run}"), r.eval_stage_seconds.clone()));
+        }
         last = Some(scene);
     }
     println!("\nstages (wall s):");
@@ -203,7 +280,8 @@ fn main() {
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for &k in &tiles {
         let s = tiled(&scene, k, width);
-        let (r, wall, cpu) = timed(&s, &opts);
+        // Cold: a tiled scene is new content.
+        let (r, wall, cpu) = timed(&s, &opts, &Memory::default());
         let n = s.gt.objects.len() as f64;
         println!(
             "| {k} | {} | {wall:.2} | {} | {:.1} | {} | {} | {:.3} | {:.4} |",

@@ -66,6 +66,9 @@ pub struct SamplingFloor {
     pub normal_consistency: f64,
     /// The Poisson estimate `0.5 √(A_gt / N)` of the Chamfer floor.
     pub estimate: f64,
+    /// Whether the measured floor came from a [`crate::gt_figures::FigureStore`] (an earlier
+    /// evaluation of the same ground-truth content and settings).
+    pub cached: bool,
 }
 
 /// Geometry of one matched object pair, in the aligned frame.

@@ -23,6 +23,7 @@
 pub mod align;
 pub mod error;
 pub mod geometric;
+pub mod gt_figures;
 pub mod mujoco;
 pub mod options;
 pub mod physical;
@@ -83,11 +84,30 @@ fn transformed(m: &Mesh, t: &Sim3) -> Mesh {
     m
 }
 
+/// The `eval_stage_seconds` name of the MuJoCo settle test, which runs beside the other
+/// stages (their seconds and its own add up to more than `eval_seconds`).
+pub const MUJOCO_STAGE: &str = "mujoco settle (concurrent)";
+
 /// Evaluates the prediction in `pred_dir` against the C3DR-Synth scene in `gt_dir`.
 pub fn evaluate(
     pred_dir: &Path,
     gt_dir: &Path,
     opts: &EvalOptions,
+) -> Result<EvalReport, EvalError> {
+    evaluate_with(pred_dir, gt_dir, opts, None)
+}
+
+/// [`evaluate`], keeping the ground truth's figures in `store` (see
+/// [`mujoco::FigureStore`]): a second evaluation against the same ground truth skips
+/// exporting and simulating it.
+///
+/// The MuJoCo settle test runs on its own thread beside the in-process metrics: it is mostly
+/// a Python subprocess, so the two overlap even on two cores.
+pub fn evaluate_with(
+    pred_dir: &Path,
+    gt_dir: &Path,
+    opts: &EvalOptions,
+    store: Option<&dyn mujoco::FigureStore>,
 ) -> Result<EvalReport, EvalError> {
     let t0 = Instant::now();
     opts.validate()?;
@@ -96,9 +116,38 @@ pub fn evaluate(
     for (o, m) in gt.gt.objects.iter().zip(&gt.meshes) {
         prediction::validate_mesh(m, &gt_dir.join(&o.mesh))?;
     }
-    let mut report = evaluate_loaded(&pred, &gt, opts, t0)?;
-    if opts.settle {
-        report.mujoco = mujoco::settle(pred_dir, &gt, opts.settle_seconds);
+    // Only a store needs the digest (hashing every mesh buffer costs a little).
+    let digest = store
+        .map(|_| gt_figures::ground_truth_digest(&gt))
+        .unwrap_or_default();
+    let (report, settled) = std::thread::scope(|s| {
+        let settle = opts.settle.then(|| {
+            s.spawn(|| {
+                let _span = tracing::info_span!("mujoco_settle").entered();
+                let t = Instant::now();
+                let r = mujoco::settle(pred_dir, &gt, &digest, opts.settle_seconds, store);
+                (r, t.elapsed().as_secs_f64())
+            })
+        });
+        let reference = store.map(|s| (s, &digest));
+        let report = evaluate_loaded_with(&pred, &gt, opts, t0, reference);
+        let settled = settle.map(|h| {
+            h.join().unwrap_or_else(|_| {
+                let m = mujoco::MujocoReport::not_run("the MuJoCo settle test panicked");
+                (m, 0.0)
+            })
+        });
+        (report, settled)
+    });
+    let mut report = report?;
+    if let Some((m, seconds)) = settled {
+        report.mujoco = m;
+        // Overlapped with the stages above, so not a lap of theirs: its own line.
+        tracing::debug!(stage = MUJOCO_STAGE, seconds);
+        report.eval_stage_seconds.push(report::StageTime {
+            stage: MUJOCO_STAGE.into(),
+            seconds,
+        });
         report.eval_seconds = t0.elapsed().as_secs_f64();
     }
     Ok(report)
@@ -110,6 +159,22 @@ pub fn evaluate_loaded(
     gt: &ras_synth::loader::LoadedScene,
     opts: &EvalOptions,
     started: Instant,
+) -> Result<EvalReport, EvalError> {
+    evaluate_loaded_with(pred, gt, opts, started, None)
+}
+
+/// Bumped whenever the sampling floor changes for the same inputs (part of its
+/// [`mujoco::FigureStore`] key).
+pub const SAMPLING_FLOOR_VERSION: u32 = 1;
+
+/// [`evaluate_loaded`], reading and keeping the ground truth's renders and sampling floor in
+/// a store, with the ground truth's content digest ([`gt_figures::ground_truth_digest`]).
+pub fn evaluate_loaded_with(
+    pred: &Prediction,
+    gt: &ras_synth::loader::LoadedScene,
+    opts: &EvalOptions,
+    started: Instant,
+    reference: Option<(&dyn mujoco::FigureStore, &[u8; 32])>,
 ) -> Result<EvalReport, EvalError> {
     let _span = tracing::info_span!("eval", objects = pred.objects.len()).entered();
     opts.validate()?;
@@ -263,14 +328,41 @@ pub fn evaluate_loaded(
 
     // Geometric.
     let gt_area: f64 = gt_world.iter().map(Mesh::area).sum();
-    let gt_floor_s = sample_meshes_seeded(
-        &gt_world,
-        opts.scene_samples,
-        &seeds(Stream::SceneGroundTruthFloor, &gt_ids),
-    )?;
-    let floor = compare(&gt_floor_s, &gt_s, opts.fscore_threshold)?;
+    // The ground truth against an independent sampling of itself: ground truth only, so
+    // kept in the store under its content, the sample count, the seed and the threshold.
+    let floor_key = reference.map(|(_, digest)| {
+        let mut k = gt_figures::KeyHasher::new("sampling floor");
+        k.part(&SAMPLING_FLOOR_VERSION.to_le_bytes())
+            .part(digest)
+            .part(&(opts.scene_samples as u64).to_le_bytes())
+            .part(&opts.seed.to_le_bytes())
+            .part(&opts.fscore_threshold.to_le_bytes());
+        k.finish()
+    });
+    let store = reference.map(|(s, _)| s);
+    let stored_floor = floor_key.and_then(|k| gt_figures::load_json(store, &k));
+    let floor_cached = stored_floor.is_some();
+    let floor = match stored_floor {
+        Some(f) => f,
+        None => {
+            let t = Instant::now();
+            let gt_floor_s = sample_meshes_seeded(
+                &gt_world,
+                opts.scene_samples,
+                &seeds(Stream::SceneGroundTruthFloor, &gt_ids),
+            )?;
+            let f = compare(&gt_floor_s, &gt_s, opts.fscore_threshold)?;
+            if let Some(k) = floor_key {
+                gt_figures::save_json(store, &k, &f, t.elapsed().as_secs_f64());
+            }
+            f
+        }
+    };
+    stage.lap("scene geometry: sampling floor");
+    let aligned = compare(&pred_s_aligned, &gt_s, opts.fscore_threshold)?;
+    stage.lap("scene geometry: aligned");
     let scene = SceneGeometry {
-        aligned: compare(&pred_s_aligned, &gt_s, opts.fscore_threshold)?,
+        aligned,
         unaligned: compare(&pred_s, &gt_s, opts.fscore_threshold)?,
         samples: opts.scene_samples,
         sampling_floor: SamplingFloor {
@@ -278,6 +370,7 @@ pub fn evaluate_loaded(
             fscore: floor.fscore,
             normal_consistency: floor.normal_consistency,
             estimate: sampling_floor(gt_area, opts.scene_samples),
+            cached: floor_cached,
         },
         threshold: opts.fscore_threshold,
     };
@@ -346,6 +439,7 @@ pub fn evaluate_loaded(
             lpips_onnx: opts.lpips_onnx.as_deref(),
             musiq_onnx: opts.musiq_onnx.as_deref(),
             unaligned: opts.unaligned_visual,
+            reference,
         })
     } else {
         visual::VisualReport {

@@ -9,16 +9,27 @@
 //! package is missing the report says so (`available: false`) instead of failing the
 //! evaluation. Ground-truth objects hung on or built into walls are static, like the
 //! prediction's `attached_to` / `embedded_in` objects.
+//!
+//! The ground truth's figures depend on nothing the prediction gives, but exporting it (a
+//! convex decomposition of every object) is most of an evaluation's time: about 35 s of a hard
+//! scene's 50 s on 2 cores. A [`FigureStore`] (see [`crate::gt_figures`]) keeps them between
+//! evaluations under a key of the ground truth's content, the export settings, the check
+//! script and the simulator's version, so a bench that scores several graphs on one scene, or
+//! a re-evaluation, exports it once. [`GROUND_TRUTH_SETTLE_VERSION`] is part of the key: bump
+//! it whenever the export or the figures change for the same inputs.
 
 use std::path::Path;
 use std::process::Command;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+pub use crate::gt_figures::FigureStore;
+use crate::gt_figures::{load_json, save_json, KeyHasher};
 
 const SCRIPT: &str = include_str!("../../../scripts/sim_check.py");
 
 /// Settle numbers of one scene in MuJoCo.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MujocoScene {
     pub dynamic_bodies: usize,
     /// Largest centre-of-mass displacement (metres).
@@ -40,7 +51,34 @@ pub struct MujocoReport {
     pub seconds: f64,
     pub prediction: Option<MujocoScene>,
     pub ground_truth: Option<MujocoScene>,
+    /// Whether `ground_truth` came from a [`FigureStore`] (an earlier evaluation of the same
+    /// ground-truth content with the same settings and simulator) instead of being simulated now.
+    #[serde(default)]
+    pub ground_truth_cached: bool,
     pub note: Option<String>,
+}
+
+/// Bumped whenever the ground-truth export or its settle figures change for the same inputs
+/// (part of the [`FigureStore`] key).
+pub const GROUND_TRUTH_SETTLE_VERSION: u32 = 1;
+
+/// The store key of the ground truth's settle figures: its content (`digest`, from
+/// [`crate::gt_figures::ground_truth_digest`]), the export settings, the check script and
+/// `simulator` (the version string the script reports, e.g. `mujoco 3.3.0`).
+pub fn ground_truth_key(
+    digest: &[u8; 32],
+    settings: &ras_simready::ExportSettings,
+    seconds: f64,
+    simulator: &str,
+) -> [u8; 32] {
+    let mut h = KeyHasher::new("mujoco settle");
+    h.part(&GROUND_TRUTH_SETTLE_VERSION.to_le_bytes())
+        .part(digest)
+        .json(settings)
+        .part(&seconds.to_le_bytes())
+        .part(simulator.as_bytes())
+        .part(SCRIPT.as_bytes());
+    h.finish()
 }
 
 impl MujocoReport {
@@ -56,8 +94,8 @@ fn python() -> String {
     std::env::var("RAS_PYTHON").unwrap_or_else(|_| "python3".into())
 }
 
-/// Runs the embedded check script's `mujoco` check on a sim folder.
-fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<MujocoScene, String> {
+/// Runs the check script on `sim_dir`: the scene's figures and the simulator's version string.
+fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<(MujocoScene, String), String> {
     let script = work.join("sim_check.py");
     if !script.exists() {
         std::fs::write(&script, SCRIPT).map_err(|e| e.to_string())?;
@@ -86,11 +124,14 @@ fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<MujocoScene, S
     if let Some(u) = m["unavailable"].as_str().or(m["error"].as_str()) {
         return Err(u.to_string());
     }
+    let simulator = m["simulator"]
+        .as_str()
+        .unwrap_or("mujoco (version unknown)");
     let runtime: u64 = m["runtime_warnings"]
         .as_object()
         .map(|o| o.values().filter_map(|v| v.as_u64()).sum())
         .unwrap_or(0);
-    Ok(MujocoScene {
+    let scene = MujocoScene {
         dynamic_bodies: m["dynamic_bodies"].as_u64().unwrap_or(0) as usize,
         max_displacement: m["max_displacement"].as_f64().unwrap_or(f64::NAN),
         mean_displacement: m["mean_displacement"].as_f64().unwrap_or(f64::NAN),
@@ -105,11 +146,16 @@ fn run_check(sim_dir: &Path, seconds: f64, work: &Path) -> Result<MujocoScene, S
             })
             .unwrap_or_default(),
         warnings: m["warnings"].as_array().map_or(0, Vec::len) + runtime as usize,
-    })
+    };
+    Ok((scene, simulator.to_string()))
 }
 
-/// Exports the ground-truth scene with the default sim settings into `dir`.
-pub fn export_ground_truth(gt: &ras_synth::loader::LoadedScene, dir: &Path) -> Result<(), String> {
+/// Exports the ground-truth scene with `settings` into `dir`.
+pub fn export_ground_truth(
+    gt: &ras_synth::loader::LoadedScene,
+    settings: &ras_simready::ExportSettings,
+    dir: &Path,
+) -> Result<(), String> {
     let poses = gt.poses();
     let objects: Vec<ras_simready::ObjectInput<'_>> = gt
         .gt
@@ -135,13 +181,7 @@ pub fn export_ground_truth(gt: &ras_synth::loader::LoadedScene, dir: &Path) -> R
             .map(|w| (w.normal, w.offset))
             .collect(),
     };
-    let scene = ras_simready::build(
-        &objects,
-        &room,
-        &ras_simready::ExportSettings::default(),
-        dir,
-    )
-    .map_err(|e| e.to_string())?;
+    let scene = ras_simready::build(&objects, &room, settings, dir).map_err(|e| e.to_string())?;
     for (rel, bytes) in ras_simready::write_files(&scene) {
         let p = dir.join(rel);
         if let Some(parent) = p.parent() {
@@ -152,8 +192,15 @@ pub fn export_ground_truth(gt: &ras_synth::loader::LoadedScene, dir: &Path) -> R
     Ok(())
 }
 
-/// The MuJoCo settle test of a prediction folder and its ground truth.
-pub fn settle(pred_dir: &Path, gt: &ras_synth::loader::LoadedScene, seconds: f64) -> MujocoReport {
+/// The MuJoCo settle test of a prediction folder and its ground truth. The ground truth's
+/// figures come from `store` when it has them for this content, and are saved there otherwise.
+pub fn settle(
+    pred_dir: &Path,
+    gt: &ras_synth::loader::LoadedScene,
+    gt_digest: &[u8; 32],
+    seconds: f64,
+    store: Option<&dyn FigureStore>,
+) -> MujocoReport {
     let sim = pred_dir.join("sim");
     if !sim.join("scene.xml").exists() {
         return MujocoReport::not_run(
@@ -164,22 +211,39 @@ pub fn settle(pred_dir: &Path, gt: &ras_synth::loader::LoadedScene, seconds: f64
         Ok(w) => w,
         Err(e) => return MujocoReport::not_run(format!("no temporary folder: {e}")),
     };
-    let prediction = match run_check(&sim, seconds, work.path()) {
+    let (prediction, simulator) = match run_check(&sim, seconds, work.path()) {
         Ok(p) => p,
         Err(e) => return MujocoReport::not_run(format!("MuJoCo check unavailable: {e}")),
     };
-    let gt_dir = work.path().join("gt-sim");
-    let (ground_truth, note) = match export_ground_truth(gt, &gt_dir)
-        .and_then(|_| run_check(&gt_dir, seconds, work.path()))
-    {
-        Ok(g) => (Some(g), None),
-        Err(e) => (None, Some(format!("ground-truth settle failed: {e}"))),
+    let settings = ras_simready::ExportSettings::default();
+    let key = ground_truth_key(gt_digest, &settings, seconds, &simulator);
+    let stored: Option<MujocoScene> = load_json(store, &key);
+    let (ground_truth, cached, note) = match stored {
+        Some(g) => (Some(g), true, None),
+        None => {
+            let started = std::time::Instant::now();
+            let gt_dir = work.path().join("gt-sim");
+            match export_ground_truth(gt, &settings, &gt_dir)
+                .and_then(|_| run_check(&gt_dir, seconds, work.path()))
+            {
+                Ok((g, _)) => {
+                    save_json(store, &key, &g, started.elapsed().as_secs_f64());
+                    (Some(g), false, None)
+                }
+                Err(e) => (
+                    None,
+                    false,
+                    Some(format!("ground-truth settle failed: {e}")),
+                ),
+            }
+        }
     };
     MujocoReport {
         available: true,
         seconds,
         prediction: Some(prediction),
         ground_truth,
+        ground_truth_cached: cached,
         note,
     }
 }

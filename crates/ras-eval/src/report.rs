@@ -45,7 +45,8 @@
 //!   "mujoco": { "available": true, "seconds": 2.0, "note": null,
 //!               "prediction": { "dynamic_bodies": 7, "max_displacement": .., "mean_displacement": ..,
 //!                               "max_tilt_degrees": .., "moved_share": 0.14, "over_limits": [..], "warnings": 0 },
-//!               "ground_truth": { same } | null },
+//!               "ground_truth": { same } | null,
+//!               "ground_truth_cached": false },
 //!   "eval_seconds": 1.9, "eval_stage_seconds": [ { "stage": "scene sampling", "seconds": 0.1 }, .. ] }
 //! ```
 //! `compute_seconds` counts a cached node at its original compute time (`saved_seconds`), so a

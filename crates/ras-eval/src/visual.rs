@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::EvalError;
+use crate::gt_figures::{load_images, save_images, FigureStore, KeyHasher};
 
 /// Upper bound of a single view's PSNR (identical images have infinite PSNR).
 pub const PSNR_CAP: f64 = 100.0;
@@ -35,6 +36,9 @@ pub struct VisualReport {
     pub height: u32,
     pub psnr: Option<f64>,
     pub ssim: Option<f64>,
+    /// Whether the ground truth's renders came from a [`FigureStore`] (made by an earlier
+    /// evaluation of the same content, bit-identical to rendering them now).
+    pub ground_truth_cached: bool,
     /// Before alignment; `None` unless [`crate::EvalOptions::unaligned_visual`] asked for it.
     pub psnr_unaligned: Option<f64>,
     pub ssim_unaligned: Option<f64>,
@@ -213,6 +217,21 @@ fn render_rgb(
     Ok(out)
 }
 
+/// The overview's bird's-eye camera over the ground truth's objects, at the size of the
+/// first view; `None` without objects or views.
+fn bird_camera(gt: &[(&Mesh, Sim3)], views: &[Image]) -> Option<Camera> {
+    match (ras_render::preview::posed_bounds(gt), views.first()) {
+        (Some((lo, hi)), Some(v)) => {
+            Some(ras_render::preview::birds_eye(lo, hi, v.width, v.height))
+        }
+        _ => None,
+    }
+}
+
+/// Bumped whenever the ground truth's renders change for the same inputs (part of their
+/// [`FigureStore`] key).
+pub const GROUND_TRUTH_RENDERS_VERSION: u32 = 1;
+
 /// Inputs of the visual evaluation.
 pub struct VisualInputs<'a> {
     pub pred: &'a [(&'a Mesh, Sim3)],
@@ -228,6 +247,9 @@ pub struct VisualInputs<'a> {
     pub musiq_onnx: Option<&'a Path>,
     /// Also render and score the prediction before alignment (a diagnostic).
     pub unaligned: bool,
+    /// Where the ground truth's renders are kept between evaluations, with the ground truth's
+    /// content digest ([`crate::gt_figures::ground_truth_digest`]).
+    pub reference: Option<(&'a dyn FigureStore, &'a [u8; 32])>,
 }
 
 /// Mean of a learned metric over views, or why it is unavailable.
@@ -260,6 +282,7 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
         return rep;
     }
     let cams: Vec<Camera> = views.iter().map(|&i| inp.cameras[i]).collect();
+    let device_started = std::time::Instant::now();
     let renderer = match Renderer::new() {
         Ok(r) => r,
         Err(e) => {
@@ -267,6 +290,10 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             return rep;
         }
     };
+    tracing::debug!(
+        stage = "visual: renderer",
+        seconds = device_started.elapsed().as_secs_f64()
+    );
     let opts = RenderOptions {
         width: inp.width,
         height: inp.height,
@@ -281,22 +308,49 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
     let gt_poses: Vec<Sim3> = inp.gt.iter().map(|(_, p)| *p).collect();
     let result = (|| -> Result<_, String> {
         let _span = tracing::info_span!("visual", views = cams.len()).entered();
+        let render_started = std::time::Instant::now();
         let (g, a, u, birds_eye) = {
             let _render = tracing::info_span!("render").entered();
-            let gt = upload(&renderer, inp.gt.iter().map(|(m, _)| *m))?;
-            let g = render_rgb(&renderer, &gt, &gt_poses, &cams, &opts)?;
-            // The overview's bird's-eye camera, over the ground truth's objects.
-            let bird = match (ras_render::preview::posed_bounds(inp.gt), g.first()) {
-                (Some((lo, hi)), Some(v)) => {
-                    Some(ras_render::preview::birds_eye(lo, hi, v.width, v.height))
+            let key = inp.reference.map(|(_, digest)| {
+                let mut k = KeyHasher::new("ground-truth renders");
+                k.part(&GROUND_TRUTH_RENDERS_VERSION.to_le_bytes())
+                    .part(digest)
+                    .json(&views)
+                    .part(format!("{opts:?}").as_bytes())
+                    .part(renderer.adapter_info().as_bytes());
+                k.finish()
+            });
+            let store = inp.reference.map(|(s, _)| s);
+            // Cached: the views, then the bird's-eye view when the ground truth has bounds.
+            let has_bird = ras_render::preview::posed_bounds(inp.gt).is_some();
+            let cached = key
+                .and_then(|k| load_images(store, &k))
+                .filter(|imgs| imgs.len() == cams.len() + usize::from(has_bird));
+            rep.ground_truth_cached = cached.is_some();
+            let (g, gb) = match cached {
+                Some(mut imgs) => {
+                    let gb = has_bird.then(|| imgs.pop()).flatten();
+                    (imgs, gb)
                 }
-                _ => None,
+                None => {
+                    let started = std::time::Instant::now();
+                    let gt = upload(&renderer, inp.gt.iter().map(|(m, _)| *m))?;
+                    let g = render_rgb(&renderer, &gt, &gt_poses, &cams, &opts)?;
+                    let gb = match (bird_camera(inp.gt, &g), has_bird) {
+                        (Some(cam), true) => {
+                            render_rgb(&renderer, &gt, &gt_poses, &[cam], &opts)?.pop()
+                        }
+                        _ => None,
+                    };
+                    if let Some(k) = key {
+                        let mut all = g.clone();
+                        all.extend(gb.clone());
+                        save_images(store, &k, &all, started.elapsed().as_secs_f64());
+                    }
+                    (g, gb)
+                }
             };
-            let gb = match &bird {
-                Some(cam) => render_rgb(&renderer, &gt, &gt_poses, &[*cam], &opts)?.pop(),
-                None => None,
-            };
-            drop(gt);
+            let bird = bird_camera(inp.gt, &g);
             // The prediction's meshes are uploaded once for all of its renders.
             let pred = upload(&renderer, inp.pred.iter().map(|(m, _)| *m))?;
             let a = render_rgb(&renderer, &pred, &aligned, &cams, &opts)?;
@@ -312,8 +366,17 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             };
             (g, a, u, birds_eye)
         };
+        tracing::debug!(
+            stage = "visual: render",
+            seconds = render_started.elapsed().as_secs_f64()
+        );
+        let metrics_started = std::time::Instant::now();
         let _metrics = tracing::info_span!("psnr_ssim").entered();
         let (pa, sa) = image_metrics(&a, &g).map_err(|e| e.to_string())?;
+        tracing::debug!(
+            stage = "visual: psnr/ssim",
+            seconds = metrics_started.elapsed().as_secs_f64()
+        );
         let (pu, su) = match &u {
             Some(u) => {
                 let (p, s) = image_metrics(u, &g).map_err(|e| e.to_string())?;

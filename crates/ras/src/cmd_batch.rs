@@ -117,6 +117,10 @@ pub struct CollectArgs {
     /// Do not evaluate items against ground truth (only the status table).
     #[arg(long)]
     pub no_eval: bool,
+    /// Cache that keeps the ground truths' reference figures between evaluations (default:
+    /// the run cache, as `ras batch run`).
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
     #[command(flatten)]
     pub metrics: MetricArgs,
 }
@@ -664,6 +668,7 @@ pub fn collect_items(
     layout: &Layout,
     items: &[Item],
     eval: Option<&MetricArgs>,
+    store: Option<&dyn ras_eval::mujoco::FigureStore>,
 ) -> Result<Collected> {
     let mut status_md = String::from(
         "| Item | Input | Graph | Status | Time (s) | Computed | Cached | Failed |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
@@ -703,7 +708,7 @@ pub fn collect_items(
             continue;
         }
         let out = layout.item_out(&it.id);
-        let report = evaluate(&out, &it.input, m)?;
+        let report = evaluate(&out, &it.input, m, store)?;
         if let Some(t) = &report.timings {
             for (ty, v) in &t.per_node_type {
                 timings.push_str(&format!(
@@ -727,8 +732,13 @@ pub fn collect_items(
     })
 }
 
-fn evaluate(out: &Path, gt: &Path, m: &MetricArgs) -> Result<ras_eval::EvalReport> {
-    let r = ras_eval::evaluate(out, gt, &crate::cmd_eval::options(m))
+fn evaluate(
+    out: &Path,
+    gt: &Path,
+    m: &MetricArgs,
+    store: Option<&dyn ras_eval::mujoco::FigureStore>,
+) -> Result<ras_eval::EvalReport> {
+    let r = ras_eval::evaluate_with(out, gt, &crate::cmd_eval::options(m), store)
         .with_context(|| format!("evaluating {} against {}", out.display(), gt.display()))?;
     crate::cmd_eval::write_report(&r, &out.join("report.json"))?;
     Ok(r)
@@ -737,7 +747,17 @@ fn evaluate(out: &Path, gt: &Path, m: &MetricArgs) -> Result<ras_eval::EvalRepor
 fn collect(a: CollectArgs) -> Result<ExitCode> {
     let layout = Layout::new(&a.out)?;
     let items = layout.read_items()?;
-    let c = collect_items(&layout, &items, (!a.no_eval).then_some(&a.metrics))?;
+    let store = (!a.no_eval)
+        .then(|| crate::cmd_eval::figure_store(a.cache_dir.as_deref()))
+        .flatten();
+    let c = collect_items(
+        &layout,
+        &items,
+        (!a.no_eval).then_some(&a.metrics),
+        store
+            .as_ref()
+            .map(|s| s as &dyn ras_eval::mujoco::FigureStore),
+    )?;
     write_unique(&layout.out.join("table.md"), c.status_md.as_bytes())?;
     write_unique(&layout.out.join("table.csv"), c.status_csv.as_bytes())?;
     print!("{}", c.status_md);

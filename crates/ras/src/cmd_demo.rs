@@ -117,8 +117,16 @@ pub fn run_timed(a: DemoArgs) -> Result<(ExitCode, DemoTimings)> {
         return Ok((code, t));
     }
     // The C3DR metrics of this run against the scene's ground truth.
-    let report = ras_eval::evaluate(&a.out, &scene, &ras_eval::EvalOptions::default())
-        .context("evaluating the demo reconstruction")?;
+    let store = crate::cmd_eval::figure_store(a.cache_dir.as_deref());
+    let report = ras_eval::evaluate_with(
+        &a.out,
+        &scene,
+        &ras_eval::EvalOptions::default(),
+        store
+            .as_ref()
+            .map(|s| s as &dyn ras_eval::mujoco::FigureStore),
+    )
+    .context("evaluating the demo reconstruction")?;
     crate::cmd_eval::write_report(&report, &a.out.join("report.json"))?;
     t.total = t0.elapsed().as_secs_f64();
     t.eval = t.total - t.synth - t.pipeline;

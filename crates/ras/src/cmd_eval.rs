@@ -3,9 +3,10 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use ras_eval::{evaluate, EvalOptions, EvalReport};
+use ras_eval::{evaluate_with, EvalOptions, EvalReport};
 
-use ras_engine::cache::Cache;
+use ras_engine::cache::{ActionEntry, Cache};
+use ras_engine::hash::Digest;
 
 use crate::{batch_manifest, cmd_batch, cmd_run, cmd_synth};
 
@@ -26,7 +27,11 @@ unobservable; the four 90-degree yaw hypotheses of the room frame are all tried,
 names the winner); unaligned figures are reported too. The sampling floor (ground truth against
 an independent sampling of itself) is reported beside the geometry. The renders PSNR/SSIM
 compared are saved under eval/ beside the report (view*_pred.png, view*_gt.png, preview*.png).
-The report's schema (ras.eval/3) is documented in crates/ras-eval/src/report.rs.";
+What depends only on the ground truth (its renders, its sampling floor and its MuJoCo settle,
+which needs a convex decomposition of every object: most of a cold evaluation's time) is kept
+in the run cache under the ground truth's content, so later evaluations against the same
+ground truth reuse it, with identical figures (--no-cache recomputes; the report's
+ground_truth_cached / cached flags say what was reused). The report's schema (ras.eval/3) is documented in crates/ras-eval/src/report.rs.";
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -39,8 +44,67 @@ pub struct EvalArgs {
     /// Report file (JSON).
     #[arg(long)]
     pub out: PathBuf,
+    /// Cache that keeps the ground truth's figures (its MuJoCo settle, most of an
+    /// evaluation's time) between evaluations, keyed by the ground truth's content: the run
+    /// cache by default (--cache-dir, else RAS_CACHE_DIR, else ~/.cache/ras), as `ras run`.
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+    /// Recompute the ground truth's figures instead of reading or keeping them.
+    #[arg(long)]
+    pub no_cache: bool,
     #[command(flatten)]
     pub metrics: MetricArgs,
+}
+
+/// The ground truth's reference figures kept in the run cache: one action per key, whose
+/// output `figures` is a value holding their bytes, so `ras cache gc`, `clear` and `stats`
+/// cover them like node outputs.
+pub struct CacheFigureStore(pub Cache);
+
+const REFERENCE_OUTPUT: &str = "figures";
+
+impl ras_eval::mujoco::FigureStore for CacheFigureStore {
+    fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
+        let entry = self.0.get_action(&Digest(*key))?;
+        let hash = Digest::from_hex(entry.outputs.get(REFERENCE_OUTPUT)?)?;
+        let value = self.0.get_value(&hash).ok()??;
+        value.blobs.first().map(|b| b.to_vec())
+    }
+
+    fn save(&self, key: &[u8; 32], bytes: &[u8], seconds: f64) {
+        // The figures' bytes (JSON or framed PNGs) as the one blob of a value.
+        let mut value = ras_engine::Value::json(
+            ras_engine::PortType::Json,
+            serde_json::json!({ "bytes": bytes.len() }),
+        );
+        value.blobs.push(std::sync::Arc::new(bytes.to_vec()));
+        let stored = self.0.put_value(&value).and_then(|hash| {
+            let entry = ActionEntry {
+                node_type: "eval.ground_truth_figures".into(),
+                node_path: "ras eval".into(),
+                outputs: [(REFERENCE_OUTPUT.to_string(), hash.to_hex())].into(),
+                seconds,
+                created_unix: Cache::now_unix(),
+            };
+            self.0.put_action(&Digest(*key), &entry)
+        });
+        if let Err(e) = stored {
+            tracing::warn!("cannot keep the ground truth's figures: {e}");
+        }
+    }
+}
+
+/// Opens the cache of ground-truth figures at `dir` (the run cache's default when `None`); an
+/// evaluation without one still runs, it only recomputes them.
+pub fn figure_store(dir: Option<&Path>) -> Option<CacheFigureStore> {
+    let dir = Cache::default_dir(dir);
+    match Cache::open(&dir) {
+        Ok(c) => Some(CacheFigureStore(c)),
+        Err(e) => {
+            tracing::warn!("no cache for the ground truth's figures: {e}");
+            None
+        }
+    }
 }
 
 /// Evaluation settings shared by `ras eval` and `ras bench run`.
@@ -116,7 +180,13 @@ fn refuse_inputs_as_report(a: &EvalArgs) -> Result<()> {
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
     refuse_inputs_as_report(&a)?;
-    let r = evaluate(&a.pred, &a.gt, &options(&a.metrics))
+    let store = (!a.no_cache)
+        .then(|| figure_store(a.cache_dir.as_deref()))
+        .flatten();
+    let store = store
+        .as_ref()
+        .map(|s| s as &dyn ras_eval::mujoco::FigureStore);
+    let r = evaluate_with(&a.pred, &a.gt, &options(&a.metrics), store)
         .with_context(|| format!("evaluating {} against {}", a.pred.display(), a.gt.display()))?;
     write_report(&r, &a.out)?;
     print!(
@@ -341,7 +411,15 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         items.len(),
         layout.out.join("batch.json").display()
     );
-    let c = cmd_batch::collect_items(&layout, &items, Some(&a.metrics))?;
+    let store = figure_store(a.cache_dir.as_deref());
+    let c = cmd_batch::collect_items(
+        &layout,
+        &items,
+        Some(&a.metrics),
+        store
+            .as_ref()
+            .map(|s| s as &dyn ras_eval::mujoco::FigureStore),
+    )?;
     let (groups, rows, timings) = (c.groups, c.rows, c.timings);
     let md = format!(
         "Mean over {} {} scene(s) ({seed_range}):\n\n{}",
