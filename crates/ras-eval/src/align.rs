@@ -43,12 +43,15 @@ use crate::textual::{match_instances, GtInstance, InstancePair, PredInstance};
 #[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct AlignOptions {
+    /// Off: the identity transform (metrics in the prediction's own frame, as if it were the GT world).
     pub enabled: bool,
     /// Try the four 90° yaw hypotheses (off: only the prediction's own yaw).
     pub yaw_search: bool,
     /// Samples per side used by ICP and by the accept/reject Chamfer test.
     pub icp_samples: usize,
+    /// ICP correspondence cut-off (metres): pairs farther apart are ignored, so clutter the other side lacks does not drag the fit.
     pub icp_max_distance: f64,
+    /// ICP iteration cap of the final refinement (the per-hypothesis screening ICP runs shorter).
     pub icp_iterations: usize,
 }
 
@@ -67,6 +70,7 @@ impl Default for AlignOptions {
 /// One yaw hypothesis as tried.
 #[derive(Clone, Debug, Serialize)]
 pub struct YawHypothesis {
+    /// Rotation about +z (0, 90, 180 or 270) applied to the prediction before fitting.
     pub yaw_degrees: u32,
     /// Label-consistent centre matches of its Umeyama fit (0 when the fit was not possible).
     pub centre_matches: usize,
@@ -85,15 +89,21 @@ pub struct AlignmentReport {
     pub transform: PoseOut,
     /// The yaw hypothesis (degrees about z, applied to the prediction) that won.
     pub yaw_degrees: u32,
+    /// Every hypothesis tried, in yaw order (the evidence for `yaw_degrees`).
     pub hypotheses: Vec<YawHypothesis>,
     /// Object-centre matches the winning Umeyama fit used (0 when it was not used).
     pub centre_matches: usize,
+    /// Whether the Umeyama centre fit lowered the Chamfer distance and was kept.
     pub umeyama_accepted: bool,
+    /// Whether the ICP refinement lowered the Chamfer distance and was kept.
     pub icp_accepted: bool,
+    /// ICP iterations the final refinement ran.
     pub icp_iterations: usize,
+    /// Final ICP residual (metres); `None` when ICP did not run.
     pub icp_rmse: Option<f64>,
     /// Chamfer (subsampled) before any alignment and with the final transform.
     pub chamfer_identity: f64,
+    /// Chamfer (subsampled, metres) with the final transform: never above `chamfer_identity`, since a step is kept only when it lowers it.
     pub chamfer_final: f64,
     /// Why a step was skipped, when one was.
     pub notes: Vec<String>,

@@ -50,19 +50,26 @@ pub fn compare(pred: &Samples, gt: &Samples, threshold: f64) -> Result<GeometryM
 /// prediction's own frame (to show what the alignment contributed).
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneGeometry {
+    /// Prediction mapped into the GT world by the report's alignment: the headline number.
     pub aligned: GeometryMetrics,
+    /// Prediction in its own room frame: the difference to `aligned` is what the alignment contributed.
     pub unaligned: GeometryMetrics,
+    /// Surface samples per side ([`crate::EvalOptions::scene_samples`]).
     pub samples: usize,
     /// What a perfect prediction scores at this sample count.
     pub sampling_floor: SamplingFloor,
+    /// F-score distance threshold (metres).
     pub threshold: f64,
 }
 
 /// The ground truth against an independent sampling of itself (same count, same threshold).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct SamplingFloor {
+    /// Chamfer distance (metres) of two independent samplings of the ground truth.
     pub chamfer: f64,
+    /// F-score at the threshold of those two samplings (below 1 only through sampling noise).
     pub fscore: f64,
+    /// Normal consistency of those two samplings.
     pub normal_consistency: f64,
     /// The Poisson estimate `0.5 √(A_gt / N)` of the Chamfer floor.
     pub estimate: f64,
@@ -71,10 +78,15 @@ pub struct SamplingFloor {
 /// Geometry of one matched object pair, in the aligned frame.
 #[derive(Clone, Debug, Serialize)]
 pub struct ObjectGeometry {
+    /// Object id in the prediction's `scene.json`.
     pub pred_id: u64,
+    /// Ground-truth object id.
     pub gt_id: u32,
+    /// Ground-truth label of the pair.
     pub label: String,
+    /// Metrics of the pair's aligned meshes, sampled with [`crate::EvalOptions::object_samples`] each.
     pub metrics: GeometryMetrics,
+    /// Poisson estimate of the Chamfer floor of this object at that sample count (metres; see [`sampling_floor`]).
     pub sampling_floor: f64,
 }
 

@@ -20,10 +20,13 @@ const SCRIPT: &str = include_str!("../../../scripts/sim_check.py");
 /// Settle numbers of one scene in MuJoCo.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct MujocoScene {
+    /// Bodies MuJoCo let move (not static wall-mounted ones).
     pub dynamic_bodies: usize,
     /// Largest centre-of-mass displacement (metres).
     pub max_displacement: f64,
+    /// Mean centre-of-mass displacement (metres).
     pub mean_displacement: f64,
+    /// Largest tilt of a body's up direction (degrees).
     pub max_tilt_degrees: f64,
     /// Share of dynamic bodies that moved more than 1 cm (0..1; `None` from a script that
     /// does not report it).
@@ -34,16 +37,24 @@ pub struct MujocoScene {
     pub warnings: usize,
 }
 
+/// The MuJoCo settle column: the prediction's and the ground truth's scenes side by side, so a
+/// displacement reads against what the ground truth's own export does in the same simulator.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct MujocoReport {
+    /// False when the test did not run (no `sim/scene.xml`, no Python or no `mujoco`); `note` says why.
     pub available: bool,
+    /// Simulated seconds ([`crate::EvalOptions::settle_seconds`]).
     pub seconds: f64,
+    /// The prediction's `sim/` export, when it ran.
     pub prediction: Option<MujocoScene>,
+    /// The ground truth exported by `ras-simready` the same way, when it ran.
     pub ground_truth: Option<MujocoScene>,
+    /// Why the test did not run, or what failed.
     pub note: Option<String>,
 }
 
 impl MujocoReport {
+    /// A report of a test that did not run, with the reason (`available: false`).
     pub fn not_run(note: impl Into<String>) -> Self {
         MujocoReport {
             note: Some(note.into()),

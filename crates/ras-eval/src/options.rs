@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 use crate::align::AlignOptions;
 use crate::error::EvalError;
 
+/// Settings of one evaluation ([`crate::evaluate`]); written back into the report so a number
+/// carries the settings it was measured with. Missing fields take the C3DR defaults; ranges are
+/// checked before any work starts.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct EvalOptions {
@@ -19,13 +22,17 @@ pub struct EvalOptions {
     pub fscore_threshold: f64,
     /// Instance match radius floor: centre distance < max(this, half GT bbox diagonal).
     pub match_min_distance: f64,
+    /// Seed of every sampling stream (see [`crate::sampling::stream_seed`]): same seed, same numbers.
     pub seed: u64,
+    /// Prediction → ground-truth alignment (see [`crate::align`]).
     pub align: AlignOptions,
     /// Render every n-th ground-truth camera for the visual metrics.
     pub view_stride: usize,
     /// Render size; 0 = the cameras' own intrinsics size (intrinsics are rescaled otherwise).
     pub render_width: u32,
+    /// Render height; 0 = the cameras' own (see `render_width`).
     pub render_height: u32,
+    /// Compute the visual metrics (needs a GPU adapter; reported unavailable without one).
     pub visual: bool,
     /// Also render the prediction *before* alignment and report `psnr_unaligned` /
     /// `ssim_unaligned`. A diagnostic of what the alignment contributes, off by default: it
@@ -33,11 +40,13 @@ pub struct EvalOptions {
     pub unaligned_visual: bool,
     /// Run the rigid-body settle test (needs the `physics` feature).
     pub settle: bool,
+    /// Simulated seconds of the settle test (0..=60).
     pub settle_seconds: f64,
     /// Category names from the caller; overrides a `categories.*` file in the prediction.
     pub categories: Option<Vec<String>>,
     /// Optional ONNX exports for LPIPS / MUSIQ (contracts in `ras_backends::perceptual_onnx`).
     pub lpips_onnx: Option<PathBuf>,
+    /// MUSIQ ONNX export (see `lpips_onnx`).
     pub musiq_onnx: Option<PathBuf>,
     /// The SSIM convention (a statement for the report, not a setting: read back, it is
     /// always the implemented one).

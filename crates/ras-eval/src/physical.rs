@@ -83,7 +83,9 @@ pub fn mounts(ids: &[u64], gt_mount: &[Option<Mount>], relations: &[Relation]) -
 pub struct PhysicalOptions {
     /// Depths and gaps below this (metres) count as contact.
     pub contact_tolerance: f64,
+    /// Run the rigid-body settle test.
     pub settle: bool,
+    /// Simulated seconds of the settle test.
     pub settle_seconds: f64,
 }
 
@@ -100,14 +102,19 @@ impl Default for PhysicalOptions {
 /// An object as the checks see it (room frame).
 #[derive(Clone, Debug)]
 pub struct PhysObject {
+    /// Object id in `scene.json`.
     pub id: u64,
+    /// The object's label (for reports).
     pub label: String,
+    /// Canonical → room frame pose.
     pub pose: Sim3,
     /// Canonical-frame bbox of the mesh.
     pub canonical_min: [f64; 3],
+    /// See `canonical_min`.
     pub canonical_max: [f64; 3],
     /// Room-frame axis-aligned bbox of the posed mesh.
     pub min: [f64; 3],
+    /// See `min`.
     pub max: [f64; 3],
     /// Room-frame surface samples of this object.
     pub samples: Samples,
@@ -121,12 +128,16 @@ pub struct PhysObject {
 /// Mean and maximum of a set of values (0 for none).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Stat {
+    /// Number of values.
     pub count: usize,
+    /// Mean of the values (0 for none).
     pub mean: f64,
+    /// Largest value (0 for none).
     pub max: f64,
 }
 
 impl Stat {
+    /// The statistics of `v`.
     pub fn of(v: &[f64]) -> Stat {
         if v.is_empty() {
             return Stat::default();
@@ -139,9 +150,12 @@ impl Stat {
     }
 }
 
+/// Signed gap between an object expected to rest on something and what it rests on.
 #[derive(Clone, Debug, Serialize)]
 pub struct SupportGap {
+    /// Object id.
     pub object: u64,
+    /// Object label.
     pub label: String,
     /// `floor` or the supporter's id.
     pub supporter: String,
@@ -149,9 +163,12 @@ pub struct SupportGap {
     pub gap: f64,
 }
 
+/// One penetrating object pair (depths in metres).
 #[derive(Clone, Debug, Serialize)]
 pub struct Penetration {
+    /// Id of the first object.
     pub a: u64,
+    /// Id of the second object.
     pub b: u64,
     /// Deepest sample of either inside the other, by its distance to the other's triangles
     /// (see module docs).
@@ -163,15 +180,20 @@ pub struct Penetration {
 /// Angle between an object's canonical up (pose · +y) and +z: the asset frame's tilt.
 #[derive(Clone, Debug, Serialize)]
 pub struct Tilt {
+    /// Object id.
     pub object: u64,
+    /// Object label.
     pub label: String,
+    /// The tilt (degrees).
     pub degrees: f64,
 }
 
 /// One dynamic body after the settle test.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct SettledObject {
+    /// Object id.
     pub object: u64,
+    /// Object label.
     pub label: String,
     /// Centre-of-mass displacement (metres).
     pub displacement: f64,
@@ -182,9 +204,13 @@ pub struct SettledObject {
     pub parts: usize,
 }
 
+/// The rapier3d settle test (see [`crate::settle`]): how far the dynamic bodies move when the
+/// scene is let go under gravity. A plausible scene barely moves.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct SettleReport {
+    /// False without the `physics` feature or when the test is off; `note` says why.
     pub available: bool,
+    /// Simulated seconds.
     pub seconds: f64,
     /// What each object's collider is (see [`crate::settle`]).
     pub collider: String,
@@ -197,26 +223,32 @@ pub struct SettleReport {
     pub tip_degrees: Stat,
     /// Every dynamic body, in id order.
     pub objects: Vec<SettledObject>,
+    /// Bodies free to move (wall-mounted objects are static).
     pub dynamic_bodies: usize,
     /// Share of dynamic bodies whose centre moved more than [`MOVING_THRESHOLD`] (0..1).
     pub moved_share: f64,
     /// The threshold of `moved_share` (metres).
     pub moving_threshold: f64,
+    /// Why the test did not run, when it did not.
     pub note: Option<String>,
 }
 
+/// Physical plausibility of the prediction in its own room frame (needs no ground truth, so no
+/// alignment is applied). Distances in metres, angles in degrees.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PhysicalReport {
     /// Floating part (`max(gap, 0)`) of every object expected to rest on something.
     pub floating_gap: Stat,
     /// Sinking part (`max(-gap, 0)`) of the same objects.
     pub sinking_depth: Stat,
+    /// The gap of every resting object, in id order.
     pub support_gaps: Vec<SupportGap>,
     /// Object pairs penetrating deeper than the contact tolerance.
     pub interpenetration: Stat,
     /// Deepest penetration of each object into any other (0 below the contact tolerance),
     /// over all objects: `max` is the worst pair, `mean` how widespread it is.
     pub interpenetration_per_object: Stat,
+    /// Every pair counted in `interpenetration`.
     pub penetrating_pairs: Vec<Penetration>,
     /// Depth below the floor (z < 0) of every object.
     pub floor_penetration: Stat,
@@ -225,8 +257,11 @@ pub struct PhysicalReport {
     /// Angle between canonical up (pose · +y) and +z, every object: the asset frame's tilt,
     /// not the geometry's (see module docs; the geometry's is `settle.tip_degrees`).
     pub canonical_tilt_degrees: Stat,
+    /// Every object's canonical tilt, in id order.
     pub canonical_tilts: Vec<Tilt>,
+    /// The settle test.
     pub settle: SettleReport,
+    /// The contact tolerance used (metres; [`PhysicalOptions::contact_tolerance`]).
     pub contact_tolerance: f64,
 }
 
@@ -234,8 +269,11 @@ pub struct PhysicalReport {
 /// (flush with it) or embedded in one (doors, windows: they straddle the wall plane).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mount {
+    /// Stands on the floor or on another object; its support gap is checked.
     Resting,
+    /// Hangs on a wall (`attached_to`); no support gap, checked against wall penetration.
     Attached,
+    /// Built into a wall (`embedded_in`); exempt from the wall-penetration check.
     Embedded,
 }
 

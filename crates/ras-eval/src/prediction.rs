@@ -20,9 +20,13 @@ pub use ras_scene::{Relation, Wall};
 /// A predicted object: canonical mesh and its canonical -> room pose.
 #[derive(Clone, Debug)]
 pub struct PredObject {
+    /// Object id in `scene.json` (the ids relations name).
     pub id: u64,
+    /// Label the pipeline gave it.
     pub label: String,
+    /// Canonical mesh from `objects/*.glb`.
     pub mesh: Mesh,
+    /// Canonical → room frame.
     pub pose: Sim3,
 }
 
@@ -38,12 +42,16 @@ impl PredObject {
 /// One record of `run.json` (`ras.run/1`), the fields timing needs.
 #[derive(Clone, Debug, Deserialize)]
 pub struct RunNode {
+    /// Node type (`type` in `run.json`), e.g. `asset.generate`.
     #[serde(rename = "type")]
     pub type_name: String,
+    /// `computed`, `cached`, `degraded`, `failed` or `skipped`.
     #[serde(default)]
     pub status: String,
+    /// Wall seconds this run spent on the node (a cache hit's lookup time).
     #[serde(default)]
     pub seconds: f64,
+    /// For a cached node: the compute seconds the cache saved (its original run's time).
     #[serde(default)]
     pub saved_seconds: Option<f64>,
 }
@@ -51,11 +59,15 @@ pub struct RunNode {
 /// `run.json` as far as evaluation reads it.
 #[derive(Clone, Debug, Deserialize)]
 pub struct RunFile {
+    /// Path of the graph file the run executed.
     #[serde(default)]
     pub graph: String,
+    /// `ok`, `degraded`, `failed` or `interrupted`.
     #[serde(default)]
     pub status: String,
+    /// Wall seconds of the whole run.
     pub seconds: f64,
+    /// One record per node run (every `map` item counts).
     #[serde(default)]
     pub nodes: Vec<RunNode>,
 }
@@ -63,6 +75,7 @@ pub struct RunFile {
 /// The discovery registry (`categories` graph output), when the run exported it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CategoryList {
+    /// Discovered category names, in registry order.
     pub labels: Vec<String>,
     /// VLM queries the discovery stage made, when recorded.
     pub queries: Option<u64>,
@@ -73,11 +86,17 @@ pub struct CategoryList {
 /// Everything read from a prediction folder.
 #[derive(Clone, Debug)]
 pub struct Prediction {
+    /// The prediction folder.
     pub dir: PathBuf,
+    /// Every object of `scene.json`, with its mesh.
     pub objects: Vec<PredObject>,
+    /// The scene graph's edges (support, attachment, embedding).
     pub relations: Vec<Relation>,
+    /// Room walls of `scene.json` (for the wall-penetration check).
     pub walls: Vec<Wall>,
+    /// `run.json`, when present (timing columns).
     pub run: Option<RunFile>,
+    /// The discovery registry, when exported or given by the caller (discovery columns).
     pub categories: Option<CategoryList>,
 }
 

@@ -75,15 +75,20 @@ pub const SCHEMA: &str = "ras.eval/3";
 /// Wall-clock seconds of one evaluation stage.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StageTime {
+    /// Stage name (`scene sampling`, `alignment`, `matching`, ...).
     pub stage: String,
+    /// Wall seconds.
     pub seconds: f64,
 }
 
 /// A similarity as written in reports (same layout as `scene.json` poses).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PoseOut {
+    /// Uniform scale.
     pub scale: f64,
+    /// Unit quaternion, `[x, y, z, w]`.
     pub rotation_xyzw: [f64; 4],
+    /// Translation (metres, target frame).
     pub translation: [f64; 3],
     /// Row-major 4×4.
     pub matrix: [[f64; 4]; 4],
@@ -111,35 +116,56 @@ impl From<&Sim3> for PoseOut {
 /// One accepted instance match.
 #[derive(Clone, Debug, Serialize)]
 pub struct MatchOut {
+    /// Object id in the prediction's `scene.json`.
     pub pred_id: u64,
+    /// The prediction's label.
     pub pred_label: String,
+    /// Ground-truth object id.
     pub gt_id: u32,
+    /// Ground-truth label.
     pub gt_label: String,
+    /// Aligned centre distance (metres).
     pub distance: f64,
 }
 
+/// Textual metrics (paper Table 1, Rec and instance F1) and the discovery columns (Table 2).
 #[derive(Clone, Debug, Serialize)]
 pub struct TextualReport {
+    /// Number of ground-truth categories.
     pub gt_categories: usize,
+    /// Rec: share of GT categories named by the discovered list.
     pub category_recall: f64,
+    /// GT categories that were named.
     pub categories_found: Vec<String>,
+    /// GT categories that were not named.
     pub categories_missed: Vec<String>,
+    /// Instance precision / recall / F1 with centres in the GT world (after alignment).
     pub instances: InstanceScores,
+    /// The same in the prediction's own frame (what alignment contributed).
     pub instances_unaligned: InstanceScores,
+    /// Every accepted aligned match.
     pub matches: Vec<MatchOut>,
+    /// SRR / DGR of the category list.
     pub discovery: DiscoveryScores,
+    /// The match rule in words (radius and label rule), so a report says what it counted.
     pub match_threshold: String,
 }
 
+/// Geometric metrics (MonoSDF protocol) of the scene and of each matched object.
 #[derive(Clone, Debug, Serialize)]
 pub struct GeometricReport {
+    /// The whole scene, aligned and unaligned.
     pub scene: SceneGeometry,
+    /// Every matched object pair, in the aligned frame.
     pub per_object: Vec<ObjectGeometry>,
+    /// Mean over `per_object`; `None` without matches.
     pub per_object_mean: Option<GeometryMetrics>,
 }
 
+/// Time of one node type over a run, summed over its node runs.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct NodeTypeTime {
+    /// Node runs of the type (`map` items each count).
     pub runs: usize,
     /// Wall seconds the run spent (cache lookups count as their lookup time).
     pub seconds: f64,
@@ -147,11 +173,16 @@ pub struct NodeTypeTime {
     pub compute_seconds: f64,
 }
 
+/// The prediction run's own timing (`run.json`), per node type: the cost columns of the tables.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Timings {
+    /// Graph file of the run.
     pub graph: String,
+    /// The run's final status.
     pub status: String,
+    /// Wall seconds of the whole run.
     pub total_seconds: f64,
+    /// Per node type name.
     pub per_node_type: BTreeMap<String, NodeTypeTime>,
 }
 
@@ -185,18 +216,29 @@ impl From<&RunFile> for Timings {
 /// The whole evaluation of one prediction (serialise with `serde_json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
+    /// [`SCHEMA`].
     pub schema: String,
+    /// Prediction folder, as given.
     pub prediction: String,
+    /// Ground-truth scene folder, as given.
     pub ground_truth: String,
+    /// The settings the numbers were measured with.
     pub options: EvalOptions,
+    /// Rec, instance F1, SRR, DGR.
     pub textual: TextualReport,
+    /// MonoSDF surface metrics.
     pub geometric: GeometricReport,
+    /// PSNR / SSIM / LPIPS / MUSIQ.
     pub visual: VisualReport,
+    /// Plausibility in the prediction's own frame.
     pub physical: PhysicalReport,
+    /// The prediction → ground-truth transform and how it was found.
     pub alignment: AlignmentReport,
+    /// The run's timing, when `run.json` is present.
     pub timings: Option<Timings>,
     /// Settle test of the `sim/` export in MuJoCo, beside the ground truth's (see `mujoco.rs`).
     pub mujoco: crate::mujoco::MujocoReport,
+    /// Wall seconds of this evaluation.
     pub eval_seconds: f64,
     /// Where the evaluation's time went, stage by stage.
     pub eval_stage_seconds: Vec<StageTime>,

@@ -15,16 +15,21 @@ use crate::error::EvalError;
 /// Points with unit normals, index-aligned, plus which mesh each point came from.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Samples {
+    /// Sample positions (frame of the meshes as given).
     pub points: Vec<Point3<f32>>,
+    /// Unit normals, one per point.
     pub normals: Vec<Vector3<f32>>,
+    /// Index of the mesh each point was drawn from (into the slice given to the sampler).
     pub owner: Vec<usize>,
 }
 
 impl Samples {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
@@ -117,11 +122,15 @@ pub fn allocate_by(areas: &[f64], n: usize, tiebreak: &[u64]) -> Vec<usize> {
 /// ground-truth set that measures the sampling floor) draw from different streams.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stream {
+    /// Samples of the predicted scene.
     ScenePrediction,
+    /// Samples of the ground-truth scene.
     SceneGroundTruth,
     /// A second, independent sampling of the ground truth (the sampling floor).
     SceneGroundTruthFloor,
+    /// Per-object samples of a predicted object.
     ObjectPrediction,
+    /// Per-object samples of a ground-truth object.
     ObjectGroundTruth,
 }
 

@@ -365,12 +365,18 @@ fn paired(groups: &[(String, Vec<[Option<f64>; N]>)]) -> String {
 /// interval excludes 0 in the column's direction (absent otherwise, or where the column has none).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PairedDifference {
+    /// Graph (table row) compared with the reference.
     pub graph: String,
+    /// Column header, as in the table.
     pub metric: String,
+    /// Mean of `graph − reference` over the paired scenes, in the column's units.
     pub mean: f64,
+    /// 95% Student t half-width of `mean`; absent for one scene.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub ci95: Option<f64>,
+    /// Number of paired scenes.
     pub n: usize,
+    /// `"worse"` / `"better"` where the interval excludes 0 in the column's direction.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub verdict: Option<String>,
 }

@@ -26,7 +26,9 @@ pub fn normalise(label: &str) -> String {
 /// A ground-truth category: its label and every synonym any of its instances lists.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GtCategory {
+    /// Ground-truth label (the first instance's spelling).
     pub label: String,
+    /// Synonyms of its instances, deduplicated after normalising.
     pub synonyms: Vec<String>,
 }
 
@@ -70,11 +72,15 @@ pub fn gt_categories<'a>(
 /// truth (nothing to find).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CategoryRecall {
+    /// Share of ground-truth categories found (1 for an empty ground truth).
     pub recall: f64,
+    /// Labels of the categories found, in ground-truth order.
     pub found: Vec<String>,
+    /// Labels of the categories missed, in ground-truth order.
     pub missed: Vec<String>,
 }
 
+/// Category recall (Rec) of `names` against the ground-truth categories (see [`CategoryRecall`]).
 pub fn category_recall(names: &[String], cats: &[GtCategory]) -> CategoryRecall {
     let (found, missed): (Vec<&GtCategory>, Vec<&GtCategory>) = cats
         .iter()
@@ -94,8 +100,11 @@ pub fn category_recall(names: &[String], cats: &[GtCategory]) -> CategoryRecall 
 /// A ground-truth instance as matching sees it.
 #[derive(Clone, Debug)]
 pub struct GtInstance {
+    /// Ground-truth label.
     pub label: String,
+    /// Its synonyms (a predicted label may name any of them).
     pub synonyms: Vec<String>,
+    /// World-frame bbox centre (metres).
     pub centre: Point3<f64>,
     /// Half the diagonal of the world bbox: bigger objects tolerate bigger centre errors.
     pub half_diagonal: f64,
@@ -104,14 +113,18 @@ pub struct GtInstance {
 /// A predicted instance as matching sees it (centre already in the ground-truth frame).
 #[derive(Clone, Debug)]
 pub struct PredInstance {
+    /// The prediction's label.
     pub label: String,
+    /// Bbox centre mapped into the ground-truth world (metres).
     pub centre: Point3<f64>,
 }
 
 /// One accepted predicted ↔ ground-truth pair.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct InstancePair {
+    /// Index into the predicted instances.
     pub pred: usize,
+    /// Index into the ground-truth instances.
     pub gt: usize,
     /// Centre distance (metres).
     pub distance: f64,
@@ -233,15 +246,22 @@ pub fn match_instances(
 /// Instance precision / recall / F1 from match counts.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct InstanceScores {
+    /// Accepted one-to-one matches.
     pub matched: usize,
+    /// Predicted instances.
     pub predicted: usize,
+    /// Ground-truth instances.
     pub ground_truth: usize,
+    /// `matched / predicted` (0 for no predictions).
     pub precision: f64,
+    /// `matched / ground_truth` (0 for an empty ground truth).
     pub recall: f64,
+    /// Harmonic mean of precision and recall (0 when both are 0).
     pub f1: f64,
 }
 
 impl InstanceScores {
+    /// The scores of `matched` matches among `predicted` and `ground_truth` instances.
     pub fn new(matched: usize, predicted: usize, ground_truth: usize) -> Self {
         let ratio = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
         let precision = ratio(matched, predicted);
@@ -267,6 +287,7 @@ impl InstanceScores {
 pub struct DiscoveryScores {
     /// Where the names came from: a categories file, the caller, or the object labels.
     pub source: String,
+    /// Names in the list.
     pub names: usize,
     /// Concepts after collapsing synonyms of one GT category (and exact repeats).
     pub distinct_concepts: usize,

@@ -23,22 +23,32 @@ use crate::error::EvalError;
 /// Upper bound of a single view's PSNR (identical images have infinite PSNR).
 pub const PSNR_CAP: f64 = 100.0;
 
+/// The `unavailable` note when no LPIPS / MUSIQ model is configured (the values are then `null`, never estimated).
 pub const LPIPS_MUSIQ_NOTE: &str =
     "LPIPS/MUSIQ need ONNX model files (none configured: --lpips-onnx, --musiq-onnx)";
 
+/// Visual metrics (paper Table 1) over the held-out ground-truth views, objects only (see the module docs).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct VisualReport {
+    /// False when nothing could be rendered (renderer unavailable, visual metrics off); see `unavailable`.
     pub available: bool,
     /// Indices of the ground-truth cameras used.
     pub views: Vec<usize>,
+    /// Render width (pixels).
     pub width: u32,
+    /// Render height (pixels).
     pub height: u32,
+    /// Mean PSNR over the views (dB, each view capped at [`PSNR_CAP`]), aligned prediction.
     pub psnr: Option<f64>,
+    /// Mean SSIM over the views, aligned prediction.
     pub ssim: Option<f64>,
     /// Before alignment; `None` unless [`crate::EvalOptions::unaligned_visual`] asked for it.
     pub psnr_unaligned: Option<f64>,
+    /// See `psnr_unaligned`.
     pub ssim_unaligned: Option<f64>,
+    /// Mean LPIPS (lower is better), when a model is configured.
     pub lpips: Option<f64>,
+    /// Mean MUSIQ of the aligned prediction's renders (higher is better), when a model is configured.
     pub musiq: Option<f64>,
     /// What could not be computed, and why.
     pub unavailable: Option<String>,
@@ -52,7 +62,9 @@ pub struct VisualReport {
 pub struct Renders {
     /// Ground-truth camera index of each pair.
     pub views: Vec<usize>,
+    /// The aligned prediction's render of each view.
     pub prediction: Vec<Image>,
+    /// The ground truth's render of each view.
     pub ground_truth: Vec<Image>,
     /// Bird's-eye views (looking down the ground truth's z over its objects' bounds) of the
     /// aligned prediction and of the ground truth, same size as the views.
@@ -215,16 +227,23 @@ fn render_rgb(
 
 /// Inputs of the visual evaluation.
 pub struct VisualInputs<'a> {
+    /// Predicted canonical meshes with their canonical → room poses.
     pub pred: &'a [(&'a Mesh, Sim3)],
     /// Prediction → GT alignment.
     pub alignment: Sim3,
+    /// Ground-truth meshes with their poses in the GT world.
     pub gt: &'a [(&'a Mesh, Sim3)],
+    /// Ground-truth cameras (GT world).
     pub cameras: &'a [Camera],
+    /// Use every n-th camera (held-out views).
     pub stride: usize,
+    /// Render width; 0 = the cameras' own.
     pub width: u32,
+    /// Render height; 0 = the cameras' own.
     pub height: u32,
     /// LPIPS / MUSIQ exports (see `ras_backends::perceptual_onnx` for the contracts).
     pub lpips_onnx: Option<&'a Path>,
+    /// MUSIQ export.
     pub musiq_onnx: Option<&'a Path>,
     /// Also render and score the prediction before alignment (a diagnostic).
     pub unaligned: bool,
