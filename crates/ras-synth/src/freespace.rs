@@ -11,11 +11,17 @@ use std::collections::VecDeque;
 /// Occupancy grid over the room footprint.
 #[derive(Clone, Debug)]
 pub struct FreeGrid {
+    /// Cell side (metres).
     pub cell: f64,
+    /// Cells along x.
     pub nx: usize,
+    /// Cells along y.
     pub ny: usize,
+    /// World x of the grid's lower-left corner.
     pub x0: f64,
+    /// World y of the grid's lower-left corner.
     pub y0: f64,
+    /// Walkable flag per cell, row-major (`j * nx + i`).
     pub free: Vec<bool>,
 }
 
@@ -53,6 +59,7 @@ impl FreeGrid {
         }
     }
 
+    /// World xy of cell `idx`'s centre.
     pub fn center(&self, idx: usize) -> (f64, f64) {
         let (i, j) = (idx % self.nx, idx / self.nx);
         (
@@ -61,6 +68,7 @@ impl FreeGrid {
         )
     }
 
+    /// The cell containing world point `(x, y)`; `None` outside the grid.
     pub fn index_of(&self, x: f64, y: f64) -> Option<usize> {
         let i = ((x - self.x0) / self.cell).floor();
         let j = ((y - self.y0) / self.cell).floor();

@@ -16,15 +16,20 @@ use std::path::{Path, PathBuf};
 /// A scene folder in memory (frames stay on disk; read them with [`read_frame`] & co).
 #[derive(Clone, Debug)]
 pub struct LoadedScene {
+    /// The scene folder.
     pub dir: PathBuf,
+    /// One camera per frame, world → camera (OpenCV axes).
     pub cameras: Vec<Camera>,
+    /// Frame rate of the video.
     pub fps: u32,
+    /// `gt/scene.json` as written.
     pub gt: SceneFile,
     /// Canonical mesh of each object, in the order of `gt.objects`.
     pub meshes: Vec<Mesh>,
 }
 
 impl LoadedScene {
+    /// Number of video frames (one camera each).
     pub fn frame_count(&self) -> usize {
         self.cameras.len()
     }

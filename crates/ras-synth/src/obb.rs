@@ -11,17 +11,22 @@ use serde::{Deserialize, Serialize};
 /// Axis-aligned box `(min, max)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Aabb {
+    /// Lower corner.
     pub min: [f64; 3],
+    /// Upper corner.
     pub max: [f64; 3],
 }
 
 /// A z-rotated box: footprint centre, half extents along its two footprint axes, z range.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obb {
+    /// Footprint centre (world xy, metres).
     pub center: [f64; 2],
+    /// Half extents along `axes[0]` and `axes[1]` (metres).
     pub half: [f64; 2],
     /// Unit footprint axes (world xy) matching `half`.
     pub axes: [[f64; 2]; 2],
+    /// World z range `[bottom, top]` (metres).
     pub z: [f64; 2],
 }
 

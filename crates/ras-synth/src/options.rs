@@ -12,8 +12,11 @@ use std::str::FromStr;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
+    /// About 8 objects, 120 frames: the default benchmark scene and the tests' scene.
     Small,
+    /// About 15 objects, 240 frames.
     Medium,
+    /// 30+ objects, 360 frames, heavy occlusion and re-entries.
     Hard,
 }
 
@@ -51,6 +54,7 @@ impl Preset {
         }
     }
 
+    /// Lower-case name, as the CLI and `gt/scene.json` spell it.
     pub fn name(self) -> &'static str {
         match self {
             Preset::Small => "small",
@@ -88,7 +92,9 @@ impl FromStr for Preset {
 pub struct SynthOptions {
     /// Number of frames; `None` = the preset's default.
     pub frames: Option<usize>,
+    /// Frame width (pixels).
     pub width: u32,
+    /// Frame height (pixels).
     pub height: u32,
     /// Horizontal field of view in degrees.
     pub hfov_deg: f64,
@@ -115,6 +121,7 @@ impl Default for SynthOptions {
 }
 
 impl SynthOptions {
+    /// Frames to render for `preset`: `frames` or the preset's default, at least 1.
     pub fn frame_count(&self, preset: Preset) -> usize {
         self.frames.unwrap_or(preset.default_frames()).max(1)
     }

@@ -10,6 +10,7 @@ use ras_scene::Mesh;
 
 /// Accumulates primitives into one mesh; colours come from the texture passed per part.
 pub struct MeshBuilder {
+    /// The mesh built so far (canonical frame of the object being built).
     pub mesh: Mesh,
     /// Target vertex spacing in metres.
     pub spacing: f32,
@@ -41,6 +42,7 @@ fn steps(len: f32, spacing: f32) -> usize {
 }
 
 impl MeshBuilder {
+    /// An empty builder subdividing to about `spacing` metres.
     pub fn new(spacing: f32) -> Self {
         MeshBuilder {
             mesh: Mesh::default(),

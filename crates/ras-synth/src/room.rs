@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 /// Instance id of the floor in `instances/*.png`; structure ids start here so object ids
 /// (1, 2, ...) never collide with them.
 pub const STRUCTURE_ID_BASE: u32 = 1000;
+/// Instance id of the floor.
 pub const FLOOR_ID: u32 = STRUCTURE_ID_BASE;
+/// Instance id of the ceiling.
 pub const CEILING_ID: u32 = STRUCTURE_ID_BASE + 1;
 /// Wall `i` has id `WALL_ID_BASE + i`.
 pub const WALL_ID_BASE: u32 = STRUCTURE_ID_BASE + 2;
@@ -21,13 +23,19 @@ pub const WALL_ID_BASE: u32 = STRUCTURE_ID_BASE + 2;
 /// the room. `tangent` runs along the wall (right-handed with the normal and z).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Wall {
+    /// Position in `Room::walls` (south, east, north, west).
     pub index: usize,
+    /// Instance id ([`WALL_ID_BASE`] + `index`).
     pub id: u32,
+    /// Inward unit normal (horizontal).
     pub normal: [f64; 3],
+    /// Plane offset (metres): see the type's docs.
     pub offset: f64,
+    /// Unit direction along the wall.
     pub tangent: [f64; 3],
     /// Centre of the wall's footprint segment (z = 0).
     pub center: [f64; 3],
+    /// Length along `tangent` (metres).
     pub length: f64,
 }
 
@@ -50,21 +58,29 @@ impl Wall {
 /// Room dimensions: x in [-width/2, width/2], y in [-depth/2, depth/2], z in [0, height].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Room {
+    /// Extent along x (metres).
     pub width: f64,
+    /// Extent along y (metres).
     pub depth: f64,
+    /// Floor-to-ceiling height (metres).
     pub height: f64,
+    /// The four walls, counter-clockwise seen from above: south, east, north, west.
     pub walls: Vec<Wall>,
 }
 
 /// A piece of room structure (floor, ceiling, wall) with its world-space mesh.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Structure {
+    /// Instance id ([`FLOOR_ID`], [`CEILING_ID`] or a wall's id).
     pub id: u32,
+    /// `floor`, `ceiling` or `wall_<i>`.
     pub name: String,
+    /// World-space mesh (the inward-facing surface).
     pub mesh: Mesh,
 }
 
 impl Room {
+    /// A room of the given size (metres) centred on the origin, its four walls computed.
     pub fn new(width: f64, depth: f64, height: f64) -> Room {
         let (hw, hd) = (width / 2.0, depth / 2.0);
         // Walls counter-clockwise seen from above: south (y=-hd), east, north, west.

@@ -18,6 +18,7 @@ pub const GENERATOR_VERSION: u32 = 1;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SupportTarget {
+    /// The floor (z = 0).
     Floor,
     /// Another object, by id.
     Object(u32),
@@ -30,11 +31,20 @@ pub enum SupportTarget {
 #[serde(tag = "relation", rename_all = "snake_case")]
 pub enum Relation {
     /// Bottom of the object's bbox touches the top of the target (within 1 mm).
-    SupportedBy { target: SupportTarget },
+    SupportedBy {
+        /// The floor or the supporting object.
+        target: SupportTarget,
+    },
     /// Back face flush with wall `wall` (index into `Room::walls`).
-    AttachedTo { wall: usize },
+    AttachedTo {
+        /// Index into `Room::walls`.
+        wall: usize,
+    },
     /// Part of wall `wall`: the bbox straddles the wall plane, centred on it.
-    EmbeddedIn { wall: usize },
+    EmbeddedIn {
+        /// Index into `Room::walls`.
+        wall: usize,
+    },
 }
 
 impl Relation {
@@ -73,16 +83,20 @@ impl Relation {
 pub struct SceneObject {
     /// Instance id (> 0) as rendered in `instances/*.png`.
     pub id: u32,
+    /// Category (label, synonyms, mount).
     pub category: Category,
     /// Canonical -> world similarity transform.
     pub pose: Sim3,
     /// Mesh in the canonical frame (y up, +z front, origin bottom-centre), metres.
     pub mesh: Mesh,
+    /// Bbox of `mesh` in its canonical frame.
     pub canonical_bbox: Aabb,
+    /// Ground-truth scene-graph edges (at most one support, attachment or embedding).
     pub relations: Vec<Relation>,
 }
 
 impl SceneObject {
+    /// The category's label.
     pub fn label(&self) -> &'static str {
         self.category.label()
     }
@@ -123,12 +137,19 @@ impl SceneObject {
 /// A generated scene: room, objects with ground truth, and the camera trajectory.
 #[derive(Clone, Debug)]
 pub struct SynthScene {
+    /// Seed the scene was generated from.
     pub seed: u64,
+    /// Difficulty preset.
     pub preset: Preset,
+    /// Rendering and camera options.
     pub options: SynthOptions,
+    /// The room shell.
     pub room: Room,
+    /// Floor, ceiling and wall meshes with their instance ids.
     pub structure: Vec<Structure>,
+    /// Every object, ids 1..N in order.
     pub objects: Vec<SceneObject>,
+    /// Camera of each video frame (world → camera, OpenCV axes).
     pub cameras: Vec<Camera>,
 }
 

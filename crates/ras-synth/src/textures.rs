@@ -16,24 +16,59 @@ pub type Rgb = [f32; 3];
 pub enum Pattern {
     /// Parallel bands of two colours.
     Stripes {
+        /// Width of one band pair (metres).
         period: f32,
+        /// Direction of the bands in the `(u, v)` plane (radians).
         angle: f32,
+        /// First band colour.
         a: Rgb,
+        /// Second band colour.
         b: Rgb,
     },
     /// A checkerboard of square cells.
-    Checks { size: f32, a: Rgb, b: Rgb },
+    Checks {
+        /// Cell side (metres).
+        size: f32,
+        /// Colour of the even cells.
+        a: Rgb,
+        /// Colour of the odd cells.
+        b: Rgb,
+    },
     /// Rings of a wood grain, stretched along `u`.
-    Wood { base: Rgb, dark: Rgb, ring: f32 },
+    Wood {
+        /// Colour between the rings.
+        base: Rgb,
+        /// Colour of the rings and streaks.
+        dark: Rgb,
+        /// Ring spacing factor (1 ≈ 10 cm between rings; larger is wider).
+        ring: f32,
+    },
     /// Floor boards: wood grain in planks of `width` along `u`, each plank a slightly
     /// different shade, with dark seams.
-    Planks { width: f32, base: Rgb, dark: Rgb },
+    Planks {
+        /// Plank width across `u` (metres).
+        width: f32,
+        /// Mean plank colour.
+        base: Rgb,
+        /// Colour of the grain and seams.
+        dark: Rgb,
+    },
     /// Smooth multi-octave value noise between two colours.
-    Noise { scale: f32, a: Rgb, b: Rgb },
+    Noise {
+        /// Feature size of the coarsest octave (metres).
+        scale: f32,
+        /// Colour at noise 0.
+        a: Rgb,
+        /// Colour at noise 1.
+        b: Rgb,
+    },
     /// Random rectangles ("blotches") on a background: paintings, maps, book covers.
     Blotches {
+        /// Side of the grid cell each rectangle lives in (metres).
         cell: f32,
+        /// Background colour.
         bg: Rgb,
+        /// Colours the rectangles pick from.
         palette: [Rgb; 3],
     },
 }
@@ -41,25 +76,38 @@ pub enum Pattern {
 /// A pattern plus fine-scale grain so that even the "plain" bands carry texture.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Texture {
+    /// The colour pattern.
     pub pattern: Pattern,
     /// Amplitude of the per-vertex grain noise (fraction of the colour).
     pub grain: f32,
+    /// Seed of the pattern's noise and grain (per object, so look-alikes still differ).
     pub seed: u32,
 }
 
 /// What a surface is made of; chooses plausible palettes and pattern families.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Style {
+    /// Wood grain (furniture bodies).
     Wood,
+    /// Stripes, checks or noise (upholstery).
     Fabric,
+    /// Low-contrast noise.
     Metal,
+    /// Blotches (book pages, boxes).
     Paper,
+    /// Fine glazed bands (cups, vases).
     Ceramic,
+    /// Green noise (plants).
     Foliage,
+    /// Paint: soft stripes or noise.
     Wall,
+    /// Tiles (checks) or floor boards (planks).
     Floor,
+    /// Near-white, low-contrast noise.
     Ceiling,
+    /// Bluish noise (window panes, bottles).
     Glass,
+    /// Colourful blotches (paintings, maps, book covers, labels).
     Art,
 }
 

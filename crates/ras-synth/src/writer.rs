@@ -24,8 +24,11 @@ const BATCH: usize = 16;
 /// What [`write_scene`] produced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SynthSummary {
+    /// The scene folder written.
     pub out: PathBuf,
+    /// Frames rendered.
     pub frames: usize,
+    /// Objects in the ground truth.
     pub objects: usize,
     /// Whether `video.mp4` was written.
     pub video: bool,
