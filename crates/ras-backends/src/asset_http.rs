@@ -32,6 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{image_util, AssetGenerator, BackendError, GeneratedAsset};
 
+/// Config of `sam3d-http` (`backends.asset` with `backend: sam3d-http`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Sam3dHttpConfig {
@@ -50,6 +51,7 @@ impl Default for Sam3dHttpConfig {
     }
 }
 
+/// Client of the SAM 3D Objects service (protocol in the module docs).
 pub struct Sam3dHttp {
     cfg: Sam3dHttpConfig,
     agent: ureq::Agent,
@@ -71,6 +73,7 @@ struct Reply {
 }
 
 impl Sam3dHttp {
+    /// A client for `cfg.url`; nothing is contacted until the first request.
     pub fn new(cfg: Sam3dHttpConfig) -> Sam3dHttp {
         let agent: ureq::Agent = ureq::Agent::config_builder()
             .timeout_global(Some(Duration::from_secs_f64(cfg.timeout_s)))

@@ -15,6 +15,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+/// CLIP BPE tokenizer: text → `<|startoftext|> … <|endoftext|>` ids, padded (module docs).
 #[derive(Debug, Clone)]
 pub struct ClipTokenizer {
     vocab: HashMap<String, i64>,
@@ -137,6 +138,7 @@ impl ClipTokenizer {
         })
     }
 
+    /// Loads a Hugging Face `tokenizer.json` (`model.vocab`, `model.merges`); see [`ClipTokenizer::from_clip_merges`] for CLIP's own file.
     pub fn from_file(path: &Path) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text)

@@ -40,18 +40,33 @@ pub use vlm_openai::{OpenAiVlm, OpenAiVlmConfig};
 /// Why a backend failed; always names the backend and, where one is involved, the file.
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
+    /// A model file is missing, unreadable, or does not match the backend's contract
+    /// (tensor names, types, ranks), or its inference failed.
     #[error("backend `{backend}`: model file {file}: {message}")]
     Model {
+        /// The backend's name.
         backend: String,
+        /// The model file.
         file: std::path::PathBuf,
+        /// What is wrong (expected vs found).
         message: String,
     },
+    /// Any other failure: bad config, unusable input, an answer that does not parse.
     #[error("backend `{backend}`: {message}")]
-    Failed { backend: String, message: String },
+    Failed {
+        /// The backend's name.
+        backend: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A request to an HTTP service failed (after the client's retries, where it retries).
     #[error("backend `{backend}`: request to {url} failed: {message}")]
     Http {
+        /// The backend's name.
         backend: String,
+        /// The URL requested.
         url: String,
+        /// Status and body, or the transport error.
         message: String,
     },
 }
@@ -59,17 +74,25 @@ pub enum BackendError {
 /// What a geometry model (VGGT) estimates for a set of frames, in one arbitrary-scale world.
 #[derive(Clone, Debug, Default)]
 pub struct GeometryEstimate {
+    /// One camera per frame (world → camera, OpenCV axes), in the model's arbitrary-scale world.
     pub cameras: Vec<Camera>,
     /// Camera-space z per pixel; 0 where invalid.
     pub depth: Vec<FloatMap>,
+    /// Per-pixel confidence of `depth` (the model's own scale: higher is surer).
     pub depth_confidence: Vec<FloatMap>,
     /// World points per pixel, row-major `[x, y, z]`.
     pub points: Vec<Vec<[f32; 3]>>,
+    /// Per-pixel confidence of `points`.
     pub point_confidence: Vec<FloatMap>,
 }
 
+/// Stage 1's geometry model (VGGT in the paper, `backends.geometry`): cameras, depth and
+/// world points of the sampled frames, all in one world whose scale is arbitrary (the room
+/// frame and metric scale are fixed later by `refine.room_frame`).
 pub trait GeometryBackend: Send + Sync {
+    /// Backend name, for messages and provenance.
     fn name(&self) -> &str;
+    /// Cameras, depth and points of `frames`, in input order.
     fn estimate(&self, frames: &[Image]) -> Result<GeometryEstimate, BackendError>;
     /// `indices[i]` is the index of `frames[i]` in the source video.
     fn estimate_frames(
@@ -85,22 +108,32 @@ pub trait GeometryBackend: Send + Sync {
 /// A text prompt: a category's label and the synonyms the registry folded into it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Prompt {
+    /// The registry's canonical name of the category.
     pub label: String,
+    /// Other names of the same concept (prompted too by models that take several texts).
     pub synonyms: Vec<String>,
 }
 
 /// One text-prompted detection in one image.
 #[derive(Clone, Debug)]
 pub struct Detection {
+    /// The prompt label it answers (a [`Prompt::label`]).
     pub label: String,
+    /// Full-frame mask of the instance.
     pub mask: Mask,
     /// `[x0, y0, x1, y1]` in pixels.
     pub bbox: [f32; 4],
+    /// Detection confidence in [0, 1].
     pub score: f32,
 }
 
+/// Stage 2's text-prompted segmenter (SAM3 in the paper, `backends.segment`): every
+/// instance of each prompted category in one image. Association across frames is the
+/// tracking node's job, not the segmenter's.
 pub trait Segmenter: Send + Sync {
+    /// Backend name, for messages and provenance.
     fn name(&self) -> &str;
+    /// Detections of every prompt in `image` (labels are the prompt strings).
     fn segment(&self, image: &Image, prompts: &[String]) -> Result<Vec<Detection>, BackendError>;
     /// Frame `index` of the source video, prompted with every category; detections are labelled
     /// with the prompt's `label`. Models prompted by one text per category see only the labels.
@@ -119,12 +152,18 @@ pub trait Segmenter: Send + Sync {
 /// A pixel correspondence `(x_a, y_a) <-> (x_b, y_b)` between two images, with a score.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelMatch {
+    /// Pixel in image `a` (x, y; pixels, origin top-left).
     pub a: [f32; 2],
+    /// The matching pixel in image `b`.
     pub b: [f32; 2],
+    /// Match confidence (higher is better; scale is the matcher's own).
     pub score: f32,
 }
 
+/// Stage 4's image matcher (MASt3R in the paper, `backends.match`): correspondences between a
+/// real frame and the asset rendered with that frame's camera, which the solver lifts to 3D.
 pub trait Matcher: Send + Sync {
+    /// Backend name, for messages and provenance.
     fn name(&self) -> &str;
     /// `mask_b` (optional) restricts matches to pixels of interest in `b` (the rendered object).
     fn match_pair(
@@ -149,6 +188,7 @@ pub trait Matcher: Send + Sync {
 
 /// One view of an alignment iteration: a real frame and the asset rendered with its camera.
 pub struct MatchPair<'a> {
+    /// The real video frame.
     pub real: &'a Image,
     /// Index of `real` in the source video.
     pub real_frame: usize,
@@ -156,19 +196,24 @@ pub struct MatchPair<'a> {
     pub real_depth: &'a FloatMap,
     /// The view's camera (the rendering uses it too).
     pub camera: &'a Camera,
+    /// The asset rendered with `camera` at the request's pose.
     pub rendered: &'a Image,
+    /// Camera-space z of the rendering (0 where the asset is not).
     pub rendered_depth: &'a FloatMap,
+    /// Where the asset covers the rendering.
     pub rendered_mask: Option<&'a Mask>,
 }
 
 /// What a matcher is asked in one alignment iteration.
 pub struct MatchRequest<'a> {
+    /// Every view of this iteration (the optimal view k* and its neighbours).
     pub pairs: Vec<MatchPair<'a>>,
     /// The pose (object -> world) the asset was rendered at.
     pub pose: Sim3,
     /// The view the asset was generated from (source-video frame index and the object's mask
     /// there): which object is being aligned, as the asset generator was shown it.
     pub object_frame: usize,
+    /// The object's mask in `object_frame`.
     pub object_mask: &'a Mask,
     /// Seed for stochastic matchers (deterministic per object and iteration).
     pub seed: u64,
@@ -177,12 +222,17 @@ pub struct MatchRequest<'a> {
 /// A generated asset: canonical mesh (y-up) and the layout mapping it into the camera frame.
 #[derive(Clone, Debug)]
 pub struct GeneratedAsset {
+    /// Canonical mesh: y up, +z front, origin bottom-centre.
     pub mesh: Mesh,
     /// Object -> camera (OpenCV camera frame of the conditioning view).
     pub object_to_camera: Sim3,
 }
 
+/// Stage 3's single-view asset generator (SAM 3D Objects in the paper, `backends.asset`):
+/// a mesh of one object from its optimal view, plus the layout that places it in that view's
+/// camera frame (the initial pose T0 of alignment).
 pub trait AssetGenerator: Send + Sync {
+    /// Backend name, for messages and provenance.
     fn name(&self) -> &str;
     /// `points`: the view's camera-frame point map (row-major, same size as the image), masked.
     fn generate(
@@ -199,9 +249,11 @@ pub trait AssetGenerator: Send + Sync {
 
 /// An asset request: the object's optimal view.
 pub struct AssetRequest<'a> {
+    /// The optimal view's frame.
     pub image: &'a Image,
     /// Index of the view in the source video.
     pub frame: usize,
+    /// The object's mask in that frame.
     pub mask: &'a Mask,
     /// The object's label (from discovery), for messages and text-conditioned generators.
     pub label: &'a str,
@@ -209,6 +261,7 @@ pub struct AssetRequest<'a> {
     pub points: Option<&'a [[f32; 3]]>,
     /// The view's depth and camera from the geometry model, when it has the frame.
     pub depth: Option<&'a FloatMap>,
+    /// The view's camera (intrinsics and world pose), when the geometry model has the frame.
     pub camera: Option<&'a Camera>,
     /// Seed for stochastic generators.
     pub seed: u64,
@@ -228,12 +281,17 @@ pub fn seed_with(seed: u64, salt: &str) -> u64 {
 /// A relation the VLM names for one object.
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RelationAnswer {
+    /// The relation (support, attachment, embedding).
     pub relation: ras_scene::RelationKind,
     /// The other party: an object label/id, `floor` or `wall`.
     pub target: String,
 }
 
+/// The vision-language model (`backends.vlm`): progressive discovery and naming (Stages 1–2),
+/// scene-graph relations (Stage 5) and, in the `vlm-materials` variant, materials;
+/// the real client words its requests with [`vlm_prompts`].
 pub trait Vlm: Send + Sync {
+    /// Backend name, for messages and provenance.
     fn name(&self) -> &str;
     /// Objects visible in `image` that are not already in `registry` (synonyms count as present).
     fn discover(&self, image: &Image, registry: &[String]) -> Result<Vec<String>, BackendError>;

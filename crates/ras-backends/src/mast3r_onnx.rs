@@ -33,10 +33,13 @@ use serde::{Deserialize, Serialize};
 use crate::ort_runtime::{f32_input, i64_input, take, OnnxModel, Provider};
 use crate::{image_util, BackendError, Matcher, PixelMatch};
 
+/// Config of `mast3r-onnx` (`backends.match`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Mast3rOnnxConfig {
+    /// The ONNX export (contract in the module docs); relative paths resolve against the config file.
     pub model: PathBuf,
+    /// ONNX Runtime library; see [`crate::ort_runtime`] for the fallbacks.
     pub ort_dylib: Option<PathBuf>,
     /// Model input width (512 for MASt3R; tests use small sizes).
     pub input_width: u32,
@@ -46,6 +49,7 @@ pub struct Mast3rOnnxConfig {
     pub border_px: f32,
     /// Rounds of the reciprocal search (MASt3R's `max_iter`, 10).
     pub max_rounds: usize,
+    /// ORT intra-op threads (0 = ORT default).
     pub threads: usize,
     /// Execution providers, tried in order (`cpu`, `cuda`, `cuda:N`, `tensorrt`); unset:
     /// env `RAS_ORT_PROVIDERS`, else `cpu` (see [`crate::ort_runtime`]).
@@ -67,6 +71,7 @@ impl Default for Mast3rOnnxConfig {
     }
 }
 
+/// MASt3R matcher on an ONNX export (contract and matching rule in the module docs).
 pub struct Mast3rOnnx {
     cfg: Mast3rOnnxConfig,
     model: OnnxModel,
@@ -79,6 +84,7 @@ pub struct Mast3rOnnx {
 const NAME: &str = "mast3r-onnx";
 
 impl Mast3rOnnx {
+    /// Loads the export and checks its signature (input/output names, types, ranks).
     pub fn new(cfg: Mast3rOnnxConfig) -> Result<Self, BackendError> {
         let model = OnnxModel::load(
             NAME,
@@ -145,6 +151,7 @@ impl Mast3rOnnx {
         )
     }
 
+    /// Model input `(width, height)` for an image of `w` x `h`: the static export size, else `input_width` and the aspect-preserving multiple of 16.
     pub fn input_size(&self, w: u32, h: u32) -> (u32, u32) {
         let iw = self.static_hw.1.unwrap_or(self.cfg.input_width);
         let ih = self.static_hw.0.unwrap_or_else(|| {

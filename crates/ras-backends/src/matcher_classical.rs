@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{image_util, BackendError, Matcher, PixelMatch};
 
+/// Config of the `classical` matcher (`backends.match`); the defaults suit 640x480 frames.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClassicalMatcherConfig {
@@ -44,6 +45,7 @@ impl Default for ClassicalMatcherConfig {
     }
 }
 
+/// The weight-free corner + BRIEF matcher (algorithm in the module docs).
 #[derive(Clone, Debug, Default)]
 pub struct ClassicalMatcher {
     cfg: ClassicalMatcherConfig,
@@ -59,6 +61,7 @@ struct Features {
 }
 
 impl ClassicalMatcher {
+    /// A matcher with these settings (nothing to load).
     pub fn new(cfg: ClassicalMatcherConfig) -> Self {
         ClassicalMatcher { cfg }
     }

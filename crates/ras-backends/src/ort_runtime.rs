@@ -127,6 +127,7 @@ pub fn environment(
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum Provider {
+    /// ONNX Runtime's default CPU provider (always available).
     Cpu,
     /// CUDA on this device index.
     Cuda(i32),
@@ -243,17 +244,23 @@ fn register_one<E: ExecutionProvider>(b: &mut SessionBuilder, ep: E) -> Result<(
 /// An output tensor copied out of ORT, converted to f32 (bool/int outputs become numbers).
 #[derive(Clone, Debug)]
 pub struct OutTensor {
+    /// Dimensions, outermost first.
     pub shape: Vec<usize>,
+    /// Values, row-major, converted to f32.
     pub data: Vec<f32>,
 }
 
 /// A loaded model: the session (behind a mutex: `Session::run` needs `&mut`) plus its
 /// input/output signature for validation.
 pub struct OnnxModel {
+    /// Backend name, for errors.
     pub backend: String,
+    /// The ONNX file loaded.
     pub file: PathBuf,
     session: Mutex<Session>,
+    /// Declared inputs (name, type with shape; dynamic axes negative).
     pub inputs: Vec<(String, ValueType)>,
+    /// Declared outputs (name, type with shape).
     pub outputs: Vec<(String, ValueType)>,
     /// The execution provider the session got (the first usable one of the config's list).
     pub provider: Provider,
@@ -350,6 +357,7 @@ impl OnnxModel {
         })
     }
 
+    /// A [`BackendError::Model`] naming this backend and file.
     pub fn err(&self, message: String) -> BackendError {
         BackendError::Model {
             backend: self.backend.clone(),
@@ -388,10 +396,12 @@ impl OnnxModel {
             .unwrap_or_else(|| format!("{name} (absent)"))
     }
 
+    /// Whether the export declares output `name` (to pick between export layouts).
     pub fn has_output(&self, name: &str) -> bool {
         self.outputs.iter().any(|(n, _)| n == name)
     }
 
+    /// Whether the export declares input `name`.
     pub fn has_input(&self, name: &str) -> bool {
         self.inputs.iter().any(|(n, _)| n == name)
     }
@@ -571,6 +581,7 @@ pub fn f32_input(
     Ok((name.to_string(), v))
 }
 
+/// A u8 tensor input `name` of `shape` (row-major `data`), for [`OnnxModel::run`].
 pub fn u8_input(
     model: &OnnxModel,
     name: &str,
@@ -582,6 +593,7 @@ pub fn u8_input(
     Ok((name.to_string(), t.into()))
 }
 
+/// An i64 tensor input `name` of `shape` (row-major `data`), for [`OnnxModel::run`].
 pub fn i64_input(
     model: &OnnxModel,
     name: &str,

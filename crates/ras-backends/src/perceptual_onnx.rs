@@ -57,6 +57,7 @@ pub struct LpipsOnnx {
 }
 
 impl LpipsOnnx {
+    /// Loads an LPIPS export and checks it against the contract (module docs).
     pub fn new(file: &Path, ort_dylib: Option<&Path>) -> Result<Self, BackendError> {
         let model = OnnxModel::load(LPIPS, file, ort_dylib, 0, &[])?;
         let s = model.expect_input("in0", TensorElementType::Float32, 4, &[(1, 3)])?;
@@ -68,10 +69,12 @@ impl LpipsOnnx {
         })
     }
 
+    /// The export loaded.
     pub fn file(&self) -> &PathBuf {
         &self.model.file
     }
 
+    /// LPIPS distance of `a` to `b` (same size; resized to a static export size).
     pub fn distance(&self, a: &Image, b: &Image) -> Result<f64, BackendError> {
         if (a.width, a.height) != (b.width, b.height) {
             return Err(self.model.err(format!(
@@ -104,6 +107,7 @@ pub struct MusiqOnnx {
 }
 
 impl MusiqOnnx {
+    /// Loads a MUSIQ export and checks it against the contract (module docs).
     pub fn new(file: &Path, ort_dylib: Option<&Path>) -> Result<Self, BackendError> {
         let model = OnnxModel::load(MUSIQ, file, ort_dylib, 0, &[])?;
         let s = model.expect_input("image", TensorElementType::Float32, 4, &[(1, 3)])?;
@@ -114,10 +118,12 @@ impl MusiqOnnx {
         })
     }
 
+    /// The export loaded.
     pub fn file(&self) -> &PathBuf {
         &self.model.file
     }
 
+    /// MUSIQ score of `img` on the model's own scale (higher is better).
     pub fn score(&self, img: &Image) -> Result<f64, BackendError> {
         let (w, h, p) = planes(img, self.hw, 1.0 / 255.0, 0.0);
         let mut outs = self.model.run(vec![f32_input(

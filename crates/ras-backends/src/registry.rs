@@ -22,14 +22,20 @@ use crate::{AssetGenerator, BackendError, GeometryBackend, Matcher, Segmenter, V
 /// What a backend does: one trait per role, one config section per role.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Role {
+    /// Stage 1 geometry ([`crate::GeometryBackend`]).
     Geometry,
+    /// Text-prompted segmentation ([`crate::Segmenter`]).
     Segment,
+    /// Image matching for alignment ([`crate::Matcher`]).
     Match,
+    /// Single-view asset generation ([`crate::AssetGenerator`]).
     Asset,
+    /// The vision-language model ([`crate::Vlm`]).
     Vlm,
 }
 
 impl Role {
+    /// Every role, in pipeline order.
     pub const ALL: [Role; 5] = [
         Role::Geometry,
         Role::Segment,
@@ -49,6 +55,7 @@ impl Role {
         }
     }
 
+    /// The role of config section `s` (`geometry`, `segment`, ...); `None` for another name.
     pub fn from_section(s: &str) -> Option<Role> {
         Role::ALL.into_iter().find(|r| r.section() == s)
     }
@@ -57,21 +64,29 @@ impl Role {
 /// A constructed backend.
 #[derive(Clone)]
 pub enum Built {
+    /// A geometry backend.
     Geometry(Arc<dyn GeometryBackend>),
+    /// A segmenter.
     Segment(Arc<dyn Segmenter>),
+    /// A matcher.
     Match(Arc<dyn Matcher>),
+    /// An asset generator.
     Asset(Arc<dyn AssetGenerator>),
+    /// A VLM.
     Vlm(Arc<dyn Vlm>),
 }
 
 /// A config problem, naming the field when there is one.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct FieldError {
+    /// The offending field, when one is to blame.
     pub field: Option<String>,
+    /// What is wrong and what is allowed.
     pub message: String,
 }
 
 impl FieldError {
+    /// An error about `field`.
     pub fn field(field: &str, message: impl Into<String>) -> FieldError {
         FieldError {
             field: Some(field.to_string()),
@@ -91,6 +106,7 @@ impl std::fmt::Display for FieldError {
 
 /// Range checks of a backend's knobs, beyond what its types say.
 pub trait Knobs {
+    /// `Ok` when every knob is in range; the default accepts everything.
     fn check(&self) -> Result<(), FieldError> {
         Ok(())
     }
@@ -140,7 +156,9 @@ type ProbeFn = dyn Fn(&serde_json::Value) -> Result<String, BackendError> + Send
 /// One registered backend.
 #[derive(Clone)]
 pub struct Entry {
+    /// The role (config section) it serves.
     pub role: Role,
+    /// The name a config's `backend:` picks it by.
     pub name: String,
     /// One line for listings and `ras models check`.
     pub about: String,
@@ -265,6 +283,7 @@ pub struct BackendRegistry {
 }
 
 impl BackendRegistry {
+    /// An empty registry (see [`BackendRegistry::builtin`] for the real backends).
     pub fn new() -> Self {
         Self::default()
     }
@@ -281,6 +300,7 @@ impl BackendRegistry {
         self.entries.insert((entry.role, entry.name.clone()), entry);
     }
 
+    /// The entry `name` of `role`, if registered.
     pub fn get(&self, role: Role, name: &str) -> Option<&Entry> {
         self.entries.get(&(role, name.to_string()))
     }
@@ -294,6 +314,7 @@ impl BackendRegistry {
             .collect()
     }
 
+    /// Every entry, by role then name.
     pub fn entries(&self) -> impl Iterator<Item = &Entry> {
         self.entries.values()
     }

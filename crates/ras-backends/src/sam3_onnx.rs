@@ -46,20 +46,27 @@ use crate::clip_tokenizer::ClipTokenizer;
 use crate::ort_runtime::{f32_input, i64_input, take, u8_input, OnnxModel, OutTensor, Provider};
 use crate::{image_util, BackendError, Detection, Segmenter};
 
+/// Config of `sam3-onnx` (`backends.segment`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Sam3OnnxConfig {
+    /// Folder holding the three ONNX files (and usually the tokenizer).
     pub dir: PathBuf,
     /// File names in `dir`; unset = recognise one of the public layouts (module docs).
     pub image_encoder: Option<String>,
+    /// See `image_encoder`.
     pub language_encoder: Option<String>,
+    /// See `image_encoder`.
     pub decoder: Option<String>,
     /// `tokenizer.json` or CLIP's merges file (relative to `dir`); unset = look in `dir`.
     pub tokenizer: Option<PathBuf>,
+    /// ONNX Runtime library; see [`crate::ort_runtime`] for the fallbacks.
     pub ort_dylib: Option<PathBuf>,
     /// Encoder input side when the export's axes are dynamic (1008 for SAM3).
     pub image_size: u32,
+    /// Detections scoring below this are dropped (0..1).
     pub score_threshold: f32,
+    /// ORT intra-op threads (0 = ORT default).
     pub threads: usize,
     /// Execution providers, tried in order (`cpu`, `cuda`, `cuda:N`, `tensorrt`); unset:
     /// env `RAS_ORT_PROVIDERS`, else `cpu` (see [`crate::ort_runtime`]).
@@ -144,6 +151,7 @@ enum Outputs {
     Pred { presence: bool },
 }
 
+/// SAM3 on a three-file ONNX export (layouts and decoding in the module docs).
 pub struct Sam3Onnx {
     cfg: Sam3OnnxConfig,
     image_encoder: OnnxModel,
@@ -224,6 +232,7 @@ fn shape_of(vt: &ValueType) -> Vec<i64> {
 }
 
 impl Sam3Onnx {
+    /// Finds the three files (or takes the configured names), loads them, wires the decoder's inputs by name and loads the tokenizer.
     pub fn new(cfg: Sam3OnnxConfig) -> Result<Self, BackendError> {
         let [ip, lp, dp] = model_files(&cfg)?;
         let load = |f: &Path| {
@@ -381,6 +390,7 @@ impl Sam3Onnx {
         })
     }
 
+    /// The tokenizer the language encoder is fed by.
     pub fn tokenizer(&self) -> &ClipTokenizer {
         &self.tokenizer
     }

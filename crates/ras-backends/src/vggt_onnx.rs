@@ -33,9 +33,11 @@ use serde::{Deserialize, Serialize};
 use crate::ort_runtime::{f32_input, take, OnnxModel, OutTensor, Provider};
 use crate::{image_util, BackendError, GeometryBackend, GeometryEstimate};
 
+/// Config of `vggt-onnx` (`backends.geometry`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VggtOnnxConfig {
+    /// The ONNX export (contract in the module docs); relative paths resolve against the config file.
     pub model: PathBuf,
     /// ONNX Runtime library; see [`crate::ort_runtime`] for the fallbacks.
     pub ort_dylib: Option<PathBuf>,
@@ -66,6 +68,7 @@ impl Default for VggtOnnxConfig {
     }
 }
 
+/// VGGT on an ONNX export (contract, preprocessing and chunking in the module docs).
 pub struct VggtOnnx {
     cfg: VggtOnnxConfig,
     model: OnnxModel,
@@ -80,17 +83,24 @@ pub struct VggtOnnx {
 /// (`left`, `top`) in a `width x height` tensor, the rest white.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct InputLayout {
+    /// Tensor width (pixels).
     pub width: u32,
+    /// Tensor height (pixels).
     pub height: u32,
+    /// Width of the resized frame inside the tensor.
     pub content_width: u32,
+    /// Height of the resized frame inside the tensor.
     pub content_height: u32,
+    /// Left padding (pixels).
     pub left: u32,
+    /// Top padding (pixels).
     pub top: u32,
 }
 
 const NAME: &str = "vggt-onnx";
 
 impl VggtOnnx {
+    /// Loads the export and picks its output variant (explicit matrices or pose encoding).
     pub fn new(cfg: VggtOnnxConfig) -> Result<Self, BackendError> {
         let model = OnnxModel::load(
             NAME,

@@ -20,18 +20,40 @@ pub const FFMPEG_HINT: &str = "install ffmpeg (Debian/Ubuntu: `apt-get install -
 `brew install ffmpeg`) or set RAS_FFMPEG / RAS_FFPROBE to the binaries, or pass a folder of \
 PNG/JPEG frames instead";
 
+/// Why frames could not be read; messages say what to install or pass instead.
 #[derive(Debug, thiserror::Error)]
 pub enum VideoError {
+    /// The input path does not exist.
     #[error("video input {0}: no such file or folder")]
     NotFound(PathBuf),
+    /// A folder without image frames.
     #[error("frame folder {0} contains no .png/.jpg/.jpeg frames")]
     EmptyFolder(PathBuf),
+    /// `ffmpeg` or `ffprobe` could not be started.
     #[error("`{tool}` was not found or could not start ({message}): {hint}", hint = FFMPEG_HINT)]
-    ToolMissing { tool: String, message: String },
+    ToolMissing {
+        /// `ffmpeg` or `ffprobe`.
+        tool: String,
+        /// Why it did not start.
+        message: String,
+    },
+    /// ffmpeg or ffprobe failed on the file.
     #[error("cannot decode {path}: {message} (corrupt or unsupported file?)")]
-    Decode { path: PathBuf, message: String },
+    Decode {
+        /// The video file.
+        path: PathBuf,
+        /// The tool's error output.
+        message: String,
+    },
+    /// An image of a frame folder could not be decoded.
     #[error("frame {path}: {message}")]
-    Frame { path: PathBuf, message: String },
+    Frame {
+        /// The image file.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+    /// The decoder ran but produced no frame.
     #[error("video {0} decoded to zero frames")]
     NoFrames(PathBuf),
 }
@@ -39,7 +61,9 @@ pub enum VideoError {
 /// The ffmpeg / ffprobe binaries to run.
 #[derive(Clone, Debug)]
 pub struct FfmpegTools {
+    /// The ffmpeg binary.
     pub ffmpeg: PathBuf,
+    /// The ffprobe binary (frame size and count).
     pub ffprobe: PathBuf,
 }
 
@@ -162,6 +186,7 @@ pub fn probe_frame_count(tools: &FfmpegTools, path: &Path) -> Option<usize> {
 
 /// Frames of a video checked against the count its container declares.
 pub struct CheckedVideo {
+    /// The decoded frames, in order.
     pub frames: Vec<Image>,
     /// What [`probe_frame_count`] said, when known.
     pub declared: Option<usize>,

@@ -66,10 +66,13 @@ pub struct OpenAiVlmConfig {
     pub max_retries: u32,
     /// First backoff in seconds; doubles per retry up to `backoff_max_s`.
     pub backoff_initial_s: f64,
+    /// Backoff cap in seconds.
     pub backoff_max_s: f64,
     /// Most requests in flight at once, across all clones of the client.
     pub max_concurrency: usize,
+    /// Most tokens the model may generate per answer.
     pub max_tokens: u32,
+    /// Sampling temperature (0: the most likely answer, repeatable where the server is).
     pub temperature: f64,
     /// Images are downscaled so their longer side is at most this (VLM servers resize anyway;
     /// sending 4K frames only costs upload time and context). `None` sends them as they are.
@@ -157,6 +160,7 @@ enum Attempt {
 }
 
 impl OpenAiVlm {
+    /// A client for `cfg`; checks `base_url` and `timeout_s`, contacts nothing yet.
     pub fn new(cfg: OpenAiVlmConfig) -> Result<Self, BackendError> {
         let name = format!("openai-vlm ({})", cfg.model);
         if !(cfg.base_url.starts_with("http://") || cfg.base_url.starts_with("https://")) {
@@ -190,6 +194,7 @@ impl OpenAiVlm {
         })
     }
 
+    /// The config the client was built with.
     pub fn config(&self) -> &OpenAiVlmConfig {
         &self.cfg
     }

@@ -11,13 +11,29 @@ use ras_scene::RelationKind;
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum PromptKind {
     /// Progressive discovery on one frame, against the current registry.
-    Discover { registry: Vec<String> },
+    Discover {
+        /// Category names already registered.
+        registry: Vec<String>,
+    },
     /// Global video inference: all frames in one request.
-    DiscoverVideo { frames: usize },
+    DiscoverVideo {
+        /// Number of frames sent.
+        frames: usize,
+    },
     /// Relation of the highlighted object `label` to `others` (plus `floor` / `wall`).
-    Relation { label: String, others: Vec<String> },
+    Relation {
+        /// The highlighted object's label.
+        label: String,
+        /// Labels of the other objects it may relate to.
+        others: Vec<String>,
+    },
     /// The material most of the highlighted object `label` is made of, one of `choices`.
-    Material { label: String, choices: Vec<String> },
+    Material {
+        /// The highlighted object's label.
+        label: String,
+        /// The material names to choose from.
+        choices: Vec<String>,
+    },
     /// The everyday name of the highlighted object, or `none` when it is not one object.
     Name,
 }
