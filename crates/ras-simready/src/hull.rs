@@ -28,11 +28,14 @@ use crate::volume::P3;
 /// A closed convex polyhedron, triangles wound counter-clockwise seen from outside.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Hull {
+    /// Corner points (body frame, metres).
     pub vertices: Vec<P3>,
+    /// Faces, indices into `vertices`, outward-wound.
     pub triangles: Vec<[u32; 3]>,
 }
 
 impl Hull {
+    /// A hull from its vertices and outward-wound faces (not checked for convexity).
     pub fn new(vertices: Vec<P3>, triangles: Vec<[u32; 3]>) -> Self {
         Hull {
             vertices,
@@ -103,6 +106,7 @@ impl Hull {
         (h.volume() > 0.0).then_some(h)
     }
 
+    /// Enclosed volume (m³; positive for outward winding).
     pub fn volume(&self) -> f64 {
         crate::mass::moments(&self.vertices, &self.triangles).0
     }
@@ -129,6 +133,7 @@ impl Hull {
             .collect()
     }
 
+    /// Axis-aligned bounds `(min, max)`.
     pub fn bounds(&self) -> (P3, P3) {
         let mut lo = [f64::MAX; 3];
         let mut hi = [f64::MIN; 3];
@@ -200,13 +205,18 @@ pub fn containment(hulls: &[Hull], points: &[P3], eps: f64) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// CoACD when its Python package is importable, else V-HACD.
     Auto,
+    /// CoACD through its Python package (fails where it is not installed).
     Coacd,
+    /// V-HACD from parry3d, in process.
     Vhacd,
+    /// One convex hull of all vertices.
     Single,
 }
 
 impl Method {
+    /// The method named `s` (`auto`, `coacd`, `vhacd`, `single`); `None` otherwise.
     pub fn parse(s: &str) -> Option<Method> {
         match s {
             "auto" => Some(Method::Auto),
@@ -221,6 +231,7 @@ impl Method {
 /// Hull count and quality (node params `decomposition`, `max_hulls`, ...).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HullSettings {
+    /// Decomposition method.
     pub method: Method,
     /// At most this many hulls per object from a decomposition (V-HACD, CoACD).
     pub max_hulls: u32,
@@ -265,6 +276,7 @@ impl Default for HullSettings {
 }
 
 impl HullSettings {
+    /// Rejects values the decomposition cannot use (zero hull counts, resolution outside 8..=512, concavity outside (0, 1), volume ratios below 1).
     pub fn validate(&self) -> Result<(), SimError> {
         let bad = |m: &str| Err(SimError::Settings(m.into()));
         if self.max_hulls == 0 || self.max_parts == 0 {
@@ -288,8 +300,11 @@ impl HullSettings {
 pub struct HullReport {
     /// `single`, `vhacd` or `coacd`: the method that produced the hulls.
     pub method: String,
+    /// Hulls produced.
     pub hulls: usize,
+    /// Σ hull volume (m³).
     pub hull_volume: f64,
+    /// The mesh's own watertight volume (m³; see [`crate::volume`]).
     pub mesh_volume: f64,
     /// Σ hull volume / mesh volume.
     pub volume_ratio: f64,
@@ -297,6 +312,7 @@ pub struct HullReport {
     pub within_bound: bool,
     /// Decompositions tried (1 + refinements used).
     pub attempts: u32,
+    /// What happened beyond the numbers (a fallback, a bound not met).
     pub note: Option<String>,
 }
 

@@ -50,7 +50,9 @@ pub use volume::{VolumeEstimate, VolumeMethod};
 /// One object to export.
 #[derive(Clone, Debug)]
 pub struct ObjectInput<'a> {
+    /// Object id (as in `scene.json`).
     pub id: usize,
+    /// Label, which picks the material (see [`material`]).
     pub label: &'a str,
     /// Canonical mesh (asset frame).
     pub mesh: &'a Mesh,
@@ -66,12 +68,14 @@ pub struct ObjectInput<'a> {
 /// The room: wall planes `normal · p = offset`, normals horizontal and pointing into the room.
 #[derive(Clone, Debug, Default)]
 pub struct RoomInput {
+    /// Wall planes `(normal, offset)`.
     pub walls: Vec<([f64; 3], f64)>,
 }
 
 /// Export settings (node params).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ExportSettings {
+    /// Convex decomposition settings.
     pub hulls: HullSettings,
     /// Columns of the column-winding volume estimate along the longer footprint side.
     pub volume_resolution: usize,
@@ -95,8 +99,11 @@ impl Default for ExportSettings {
 /// A static box: centre, half extents, rotation (room frame).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Slab {
+    /// Name of the body in the simulator files (`floor`, `wall_<i>`).
     pub name: String,
+    /// Centre (room frame, metres).
     pub center: [f64; 3],
+    /// Half extents along the box's own axes (metres).
     pub half_extents: [f64; 3],
     /// `[w, x, y, z]`.
     pub rotation_wxyz: [f64; 4],
@@ -105,24 +112,35 @@ pub struct Slab {
 /// One exported object.
 #[derive(Clone, Debug)]
 pub struct SimObject {
+    /// Object id (as in `scene.json`).
     pub id: usize,
+    /// Label, as given.
     pub label: String,
     /// `<id>_<sanitised label>`.
     pub stem: String,
     /// Body frame origin in the room.
     pub position: [f64; 3],
+    /// Body frame orientation in the room (the pose's rotation; its scale is baked into the meshes).
     pub rotation: UnitQuaternion<f64>,
     /// Visual mesh in the body frame (metres), with per-vertex colours when known.
     pub visual_positions: Vec<[f64; 3]>,
+    /// Visual mesh faces, indices into `visual_positions`.
     pub visual_triangles: Vec<[u32; 3]>,
+    /// Per-vertex RGB (0..1) of the visual mesh; empty when the mesh has none.
     pub visual_colors: Vec<[f32; 3]>,
     /// Mean colour (RGBA), for formats without vertex colours.
     pub rgba: [f64; 4],
+    /// Collision hulls (body frame, metres).
     pub hulls: Vec<Hull>,
+    /// Static body (attached to or embedded in a wall).
     pub fixed: bool,
+    /// Material, density, friction, restitution.
     pub spec: PhysicalSpec,
+    /// Watertight volume of the scaled mesh.
     pub volume: VolumeEstimate,
+    /// Mass, centre of mass and inertia from the hulls.
     pub mass: MassProps,
+    /// How the decomposition went (hull count, volume ratio).
     pub hull_report: HullReport,
     /// Fraction of the mesh's surface samples inside the hulls.
     pub containment: f64,
@@ -131,18 +149,26 @@ pub struct SimObject {
 /// An object that could not be exported, and why (recorded, never dropped silently).
 #[derive(Clone, Debug, Serialize)]
 pub struct Skipped {
+    /// Object id.
     pub id: usize,
+    /// Label.
     pub label: String,
+    /// Why it was skipped.
     pub reason: String,
 }
 
 /// The exported scene.
 #[derive(Clone, Debug)]
 pub struct SimScene {
+    /// Every exported object.
     pub objects: Vec<SimObject>,
+    /// Objects that could not be exported, with the reason.
     pub skipped: Vec<Skipped>,
+    /// Static floor slab (its top at z = 0).
     pub floor: Slab,
+    /// Static wall slabs, behind the wall planes.
     pub walls: Vec<Slab>,
+    /// The settings the export used.
     pub settings: ExportSettings,
 }
 

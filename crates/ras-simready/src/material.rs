@@ -34,14 +34,23 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord, Hash)]
 #[serde(rename_all = "snake_case")]
 pub enum Material {
+    /// Density 600 kg/m³; furniture, doors, frames.
     Wood,
+    /// Density 7850 kg/m³ (steel); lamps.
     Metal,
+    /// Density 950 kg/m³; bins, bottles, screens.
     Plastic,
+    /// Density 200 kg/m³ (foam + fabric); sofas, beds.
     Upholstery,
+    /// Density 2500 kg/m³; windows, vases.
     Glass,
+    /// Density 800 kg/m³; books.
     Paper,
+    /// Density 700 kg/m³; boxes.
     Cardboard,
+    /// Density 2400 kg/m³; cups, plant pots.
     Ceramic,
+    /// Density 2600 kg/m³; countertops, statues.
     Stone,
 }
 
@@ -50,12 +59,16 @@ pub enum Material {
 pub struct MaterialProps {
     /// kg/m³ of the solid material.
     pub density: f64,
+    /// Static friction coefficient against a like surface.
     pub static_friction: f64,
+    /// Kinetic friction coefficient.
     pub dynamic_friction: f64,
+    /// Coefficient of restitution (0 dead, 1 elastic).
     pub restitution: f64,
 }
 
 impl Material {
+    /// Every material, in the module table's order.
     pub const ALL: [Material; 9] = [
         Material::Wood,
         Material::Metal,
@@ -68,6 +81,7 @@ impl Material {
         Material::Stone,
     ];
 
+    /// Lower-case name, as files and the VLM answer write it.
     pub fn name(self) -> &'static str {
         match self {
             Material::Wood => "wood",
@@ -82,12 +96,14 @@ impl Material {
         }
     }
 
+    /// The material named `s` (case and surrounding spaces ignored).
     pub fn parse(s: &str) -> Option<Material> {
         Material::ALL
             .into_iter()
             .find(|m| m.name() == s.trim().to_ascii_lowercase())
     }
 
+    /// The material's row of the module table.
     pub fn props(self) -> MaterialProps {
         let p = |density, static_friction, dynamic_friction, restitution| MaterialProps {
             density,
@@ -113,8 +129,11 @@ impl Material {
 /// the share of the mesh's enclosed volume that is actually material.
 #[derive(Clone, Copy, Debug)]
 pub struct Rule {
+    /// Whole words of a label that select this rule.
     pub keywords: &'static [&'static str],
+    /// The material chosen.
     pub material: Material,
+    /// Share of the mesh's enclosed volume that is material (0..1).
     pub solid_fraction: f64,
 }
 
@@ -216,12 +235,17 @@ pub const DEFAULT_RULE: Rule = rule(&[], Material::Wood, 0.5);
 /// The physical description chosen for one object.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct PhysicalSpec {
+    /// The material.
     pub material: Material,
+    /// Share of the enclosed volume that is material.
     pub solid_fraction: f64,
     /// Effective density of the enclosed volume: material density × solid fraction.
     pub density: f64,
+    /// Static friction coefficient.
     pub static_friction: f64,
+    /// Kinetic friction coefficient.
     pub dynamic_friction: f64,
+    /// Coefficient of restitution.
     pub restitution: f64,
     /// `category` (a rule matched), `default` (none did) or `override` (given by the caller).
     pub source: &'static str,

@@ -3,6 +3,7 @@
 
 use std::fmt::Write;
 
+/// The OBJ text of a mesh; colours are written when there is one per position (else none).
 pub fn write(positions: &[[f64; 3]], triangles: &[[u32; 3]], colors: &[[f32; 3]]) -> Vec<u8> {
     let mut s = String::with_capacity(positions.len() * 40 + triangles.len() * 24);
     s.push_str("# ras-simready\n");

@@ -19,6 +19,7 @@
 
 use serde::Serialize;
 
+/// A point `[x, y, z]` (metres).
 pub type P3 = [f64; 3];
 
 fn sub(a: P3, b: P3) -> P3 {
@@ -39,14 +40,18 @@ fn dot(a: P3, b: P3) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VolumeMethod {
+    /// Exact divergence-theorem volume of a closed, consistently wound mesh.
     ClosedSurface,
+    /// Vertical-ray winding estimate for open or overlapping meshes.
     ColumnWinding,
 }
 
+/// A mesh's volume and how it was obtained (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct VolumeEstimate {
     /// m³.
     pub volume: f64,
+    /// Which estimator gave it.
     pub method: VolumeMethod,
     /// Whether the welded mesh is closed and consistently oriented.
     pub closed: bool,
@@ -55,7 +60,9 @@ pub struct VolumeEstimate {
 /// A mesh with coincident vertices merged and degenerate triangles dropped.
 #[derive(Clone, Debug, Default)]
 pub struct Welded {
+    /// Welded vertex positions.
     pub positions: Vec<P3>,
+    /// Triangles, indices into `positions`, degenerate ones dropped.
     pub triangles: Vec<[u32; 3]>,
 }
 
@@ -171,6 +178,7 @@ impl Welded {
             .collect()
     }
 
+    /// Divergence-theorem volume `Σ a·(b×c)/6` (m³; exact for a closed, consistently wound mesh).
     pub fn signed_volume(&self) -> f64 {
         self.triangles
             .iter()
