@@ -35,6 +35,7 @@ fn wrong(role: Role) -> NodeError {
     )
 }
 
+/// The `backends.geometry` backend of the node's run, built by the registry.
 pub fn geometry(
     reg: &BackendRegistry,
     ctx: &NodeContext<'_>,
@@ -45,6 +46,7 @@ pub fn geometry(
     }
 }
 
+/// The `backends.segment` backend of the node's run, built by the registry.
 pub fn segmenter(
     reg: &BackendRegistry,
     ctx: &NodeContext<'_>,
@@ -55,6 +57,7 @@ pub fn segmenter(
     }
 }
 
+/// The `backends.match` backend of the node's run, built by the registry.
 pub fn matcher(
     reg: &BackendRegistry,
     ctx: &NodeContext<'_>,
@@ -65,6 +68,7 @@ pub fn matcher(
     }
 }
 
+/// The `backends.asset` backend of the node's run, built by the registry.
 pub fn asset_generator(
     reg: &BackendRegistry,
     ctx: &NodeContext<'_>,
@@ -75,6 +79,7 @@ pub fn asset_generator(
     }
 }
 
+/// The `backends.vlm` backend of the node's run, built by the registry.
 pub fn vlm(reg: &BackendRegistry, ctx: &NodeContext<'_>) -> Result<Arc<dyn Vlm>, NodeError> {
     match build(reg, Role::Vlm, ctx)? {
         Built::Vlm(b) => Ok(b),

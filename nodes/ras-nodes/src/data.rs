@@ -39,6 +39,7 @@ pub fn input_list<T: PortData>(
         .collect()
 }
 
+/// A list value of `items`, each encoded by its [`PortData`] codec (the inverse of [`input_list`]).
 pub fn list_value<T: PortData>(items: &[T]) -> Value {
     Value::list(T::TYPE, items.iter().map(PortData::to_value).collect())
 }
@@ -46,9 +47,11 @@ pub fn list_value<T: PortData>(items: &[T]) -> Value {
 /// The decoded video.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Frames {
+    /// The frames kept, in order (RGB8).
     pub images: Vec<Image>,
     /// Index of each frame in the source video (after subsampling).
     pub source_index: Vec<usize>,
+    /// Frame rate of the kept frames (frames per second).
     pub fps: f64,
 }
 
@@ -158,8 +161,11 @@ fn blob_to_floats(b: &[u8], w: u32, h: u32) -> Option<FloatMap> {
 pub struct Geometry {
     /// Frame index (into [`Frames::images`]) of each entry.
     pub frames: Vec<usize>,
+    /// Camera of each entry (world → camera, OpenCV axes).
     pub cameras: Vec<Camera>,
+    /// Camera-space z per pixel of each entry (0 = invalid), in the world's arbitrary scale.
     pub depth: Vec<FloatMap>,
+    /// The geometry model's per-pixel confidence of `depth`.
     pub confidence: Vec<FloatMap>,
     /// Which model produced it (provenance).
     pub backend: String,
@@ -256,6 +262,7 @@ impl Geometry {
     }
 }
 
+/// Frame indices (into [`Frames::images`]), e.g. the keyframes of `frames.space_aware_sample`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Indices(pub Vec<usize>);
 
@@ -269,17 +276,22 @@ impl PortData for Indices {
 /// One registry entry: a canonical label and the synonyms that name the same concept.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Category {
+    /// The canonical label nodes prompt and report with.
     pub label: String,
+    /// Other names the registry folded into this concept.
     pub synonyms: Vec<String>,
     /// Keyframe where it was first reported.
     pub first_frame: usize,
 }
 
+/// The category list of discovery (`Categories` port): the dynamic registry's final entries.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Categories {
+    /// The categories, in discovery order.
     pub list: Vec<Category>,
     /// VLM queries made and raw answers (for SRR/DGR in the discovery ablation).
     pub queries: usize,
+    /// Names the VLM answered over all queries, repeats included.
     pub raw_answers: usize,
 }
 
@@ -294,12 +306,19 @@ impl PortData for Categories {
 /// a run's memory).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MaskCrop {
+    /// Width of the full frame (pixels).
     pub frame_width: u32,
+    /// Height of the full frame (pixels).
     pub frame_height: u32,
+    /// Left edge of the crop in the frame.
     pub x0: u32,
+    /// Top edge of the crop in the frame.
     pub y0: u32,
+    /// Crop width (pixels).
     pub width: u32,
+    /// Crop height (pixels).
     pub height: u32,
+    /// Crop pixels, row-major, 1 = inside.
     pub data: Vec<u8>,
 }
 
@@ -338,6 +357,7 @@ impl MaskCrop {
         })
     }
 
+    /// The full-frame mask.
     pub fn to_mask(&self) -> Mask {
         let mut m = Mask::new(self.frame_width, self.frame_height);
         for y in 0..self.height {
@@ -350,6 +370,7 @@ impl MaskCrop {
         m
     }
 
+    /// Pixels inside the mask.
     pub fn area(&self) -> usize {
         self.data.iter().filter(|&&v| v != 0).count()
     }
@@ -364,6 +385,7 @@ impl MaskCrop {
         })
     }
 
+    /// `[x0, y0, x1, y1]` in frame pixels (exclusive upper corner).
     pub fn bbox(&self) -> [f32; 4] {
         [
             self.x0 as f32,
@@ -377,19 +399,26 @@ impl MaskCrop {
 /// One observation of a track.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Observation {
+    /// Frame index in the video.
     pub frame: usize,
+    /// The instance's mask in that frame.
     pub mask: MaskCrop,
+    /// The segmenter's detection score.
     pub score: f32,
 }
 
 /// A 2D track: one category seen over consecutive frames.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Track {
+    /// Track id (unique within a `Tracks` value).
     pub id: usize,
+    /// Category label the detections answered.
     pub label: String,
+    /// Observations in frame order, at most one per frame.
     pub observations: Vec<Observation>,
 }
 
+/// Every track of the video (`Tracks` port).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Tracks(pub Vec<Track>);
 
@@ -403,9 +432,13 @@ impl PortData for Tracks {
 /// A deduplicated instance: the tracks that are one physical object, and its lifted points.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Instance {
+    /// Instance id (unique within a run's instance list).
     pub id: usize,
+    /// Category label (the canonical label after `dedup.canonical_labels`).
     pub label: String,
+    /// Ids of the tracks merged into it.
     pub track_ids: Vec<usize>,
+    /// Every observation of those tracks, in frame order.
     pub observations: Vec<Observation>,
     /// World points (subsampled) lifted from all observations.
     pub points: Vec<[f32; 3]>,
@@ -421,10 +454,15 @@ impl PortData for Instance {
 /// The chosen view of an instance.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct View {
+    /// Id of the instance it shows.
     pub instance: usize,
+    /// The instance's label.
     pub label: String,
+    /// Frame index of the chosen view.
     pub frame: usize,
+    /// The instance's mask there.
     pub mask: MaskCrop,
+    /// The selection score of that view (`view.select`: lifted surface area; `view.max_pixels`: mask pixels).
     pub score: f64,
     /// Frames (of the instance) ranked, with their scores, for diagnostics.
     pub candidates: Vec<(usize, f64)>,
@@ -440,11 +478,17 @@ impl PortData for View {
 /// A generated asset: canonical mesh and the initial pose T0 (object -> world).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Asset {
+    /// Instance id.
     pub id: usize,
+    /// Instance label.
     pub label: String,
+    /// Canonical mesh (y up, +z front, origin bottom-centre).
     pub mesh: Mesh,
+    /// T0: the generator's layout composed with the view's camera (object → world).
     pub initial_pose: Sim3,
+    /// Frame index of the conditioning view.
     pub view_frame: usize,
+    /// Name of the generator backend (provenance).
     pub backend: String,
 }
 
@@ -458,14 +502,21 @@ impl PortData for Asset {
 /// A reconstructed object: asset plus its final pose (object -> world).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Object {
+    /// Instance id.
     pub id: usize,
+    /// Instance label.
     pub label: String,
+    /// Canonical mesh (y up, +z front, origin bottom-centre).
     pub mesh: Mesh,
+    /// Final pose (object → world; room frame once assembled).
     pub pose: Sim3,
+    /// T0, for diagnostics and the no-alignment comparison.
     pub initial_pose: Sim3,
+    /// Frame index of the conditioning view.
     pub view_frame: usize,
     /// Mean mask IoU over the alignment views of every iterate (index 0 = T0).
     pub iou_history: Vec<f64>,
+    /// Solver of the kept iterate (`umeyama`, `icp`) or the node's label when none was kept.
     pub alignment: String,
 }
 
@@ -479,6 +530,7 @@ impl PortData for Object {
 /// One edge of the scene graph (shared with the exporters and `ras eval`).
 pub use ras_scene::{Plane, Relation, RelationKind, Room};
 
+/// The scene graph's edges (`Relations` port).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Relations(pub Vec<Relation>);
 
@@ -492,14 +544,19 @@ impl PortData for Relations {
 /// The assembled scene, in the gravity-aligned room frame (floor z = 0, z up).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Scene {
+    /// Objects with their poses in the room frame.
     pub objects: Vec<Object>,
+    /// Scene-graph edges, supporters resolved to object ids where one was found.
     pub relations: Vec<Relation>,
     /// Maps the geometry's world frame into the room frame.
     pub world_to_room: Sim3,
+    /// Wall planes in the room frame.
     pub walls: Vec<Plane>,
     /// Cameras of the geometry, in the room frame (for previews and evaluation).
     pub cameras: Vec<Camera>,
+    /// Frame index of each camera in `cameras`.
     pub camera_frames: Vec<usize>,
+    /// Which refiner produced the poses: `none`, `rules` or `scene_graph_only`.
     pub refinement: String,
 }
 
@@ -516,14 +573,17 @@ pub struct FileSet {
 }
 
 impl FileSet {
+    /// An empty set.
     pub fn new() -> Self {
         FileSet { files: Vec::new() }
     }
 
+    /// Adds a file at `path` (relative to the output folder).
     pub fn add(&mut self, path: impl Into<String>, bytes: Vec<u8>) {
         self.files.push((path.into(), bytes));
     }
 
+    /// The set as a `Files` port value (one blob per file, paths in `meta`).
     pub fn into_value(self) -> Value {
         let mut v = Value::json(PortType::Files, serde_json::Value::Null);
         let mut list = Vec::new();

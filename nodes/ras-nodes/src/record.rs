@@ -32,7 +32,9 @@ pub struct Origin<'a> {
 /// One dedup fragment: a track lifted to world points, and the instance it became.
 #[derive(Clone, Copy, Debug)]
 pub struct Fragment<'a> {
+    /// Track id.
     pub track: usize,
+    /// The track's label.
     pub label: &'a str,
     /// World points (the geometry's frame), evenly subsampled.
     pub points: &'a [nalgebra::Point3<f32>],
@@ -51,8 +53,11 @@ pub enum Artefact<'a> {
     Keyframes(&'a [usize]),
     /// `discovery.*`: one VLM query, on frame `frame` (`None`: all keyframes at once).
     DiscoveryQuery {
+        /// Keyframe queried; `None` when all keyframes went in one query.
         frame: Option<usize>,
+        /// The prompt sent.
         prompt: String,
+        /// The names the VLM answered.
         answer: &'a [String],
     },
     /// `discovery.*`: the final category registry.
@@ -61,6 +66,7 @@ pub enum Artefact<'a> {
     Tracks(&'a [Track]),
     /// `dedup.spatial`, `dedup.none`: every fragment, lifted, with the instance it became.
     Fragments {
+        /// Every fragment of the video.
         fragments: &'a [Fragment<'a>],
         /// The rule's parameters, to say why (`tau_scale`, `overlap`; `None` = ablation, off).
         rule: Option<(f64, f64)>,
@@ -68,9 +74,17 @@ pub enum Artefact<'a> {
     /// `view.select`, `view.max_pixels`: the chosen view with every candidate's score.
     View(&'a View),
     /// `asset.generate`: the generated mesh and its initial pose T0, with the view's image.
-    Asset { asset: &'a Asset, image: &'a Image },
+    Asset {
+        /// The generated asset.
+        asset: &'a Asset,
+        /// The conditioning view's frame.
+        image: &'a Image,
+    },
     /// `solve.*`: the pose of one iterate (the origin's `iteration`).
-    Iterate { pose: &'a Sim3 },
+    Iterate {
+        /// The iterate's pose (object → world).
+        pose: &'a Sim3,
+    },
     /// `align.object`: the kept pose, T0 and every iterate's mean mask IoU (T0 first).
     Aligned(&'a Object),
     /// `scene.assemble`: the scene in the room frame before refinement (room frame, walls,
@@ -82,6 +96,7 @@ pub enum Artefact<'a> {
 
 /// Receives artefacts. Called from many worker threads at once.
 pub trait ArtefactSink: Send + Sync {
+    /// Receives one artefact of the node described by `origin`; must not block for long (nodes wait on it).
     fn artefact(&self, origin: &Origin<'_>, artefact: Artefact<'_>);
 }
 

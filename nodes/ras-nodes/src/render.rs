@@ -14,6 +14,7 @@ use ras_render::{MeshHandle, Renderer};
 
 use crate::data::{Asset, PortData};
 
+/// The process-wide renderer, created on first use; later calls get the same one, or the same error.
 pub fn renderer() -> Result<Arc<Renderer>, NodeError> {
     static R: OnceLock<Result<Arc<Renderer>, String>> = OnceLock::new();
     R.get_or_init(|| Renderer::new().map(Arc::new).map_err(|e| e.to_string()))

@@ -8,9 +8,11 @@ use ras_engine::{
 use super::data::Pose;
 use crate::data::{input, Asset, Object, PortData, View};
 
+/// The `align.object` node type: the asset at the kept pose with its IoU history (module docs).
 pub struct AssembleObject(NodeManifest);
 
 impl AssembleObject {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         AssembleObject(
             NodeManifest::new("align.object", "2", "The aligned object: the asset at its kept pose, with the IoU of every iterate.")

@@ -25,9 +25,11 @@ use ras_scene::{Mesh, Sim3};
 
 use crate::data::{input, Asset, Frames, Geometry, Instance, Object, PortData, View};
 
+/// The `align.render_match_optimize` node type: Stage 4's whole loop in one node (module docs).
 pub struct RenderMatchOptimize(NodeManifest, Arc<BackendRegistry>);
 
 impl RenderMatchOptimize {
+    /// The node type; its matcher is built from the run's `backends.match` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         RenderMatchOptimize(
             NodeManifest::new("align.render_match_optimize", "1", "Aligns the asset to the scene by render-match-optimise iterations with Umeyama (Stage 4); ICP and no-alignment ablations.")
@@ -51,8 +53,11 @@ impl RenderMatchOptimize {
 
 /// One alignment view: geometry slot, frame, real mask.
 pub struct AlignView {
+    /// Position of the view's frame in the [`crate::data::Geometry`].
     pub slot: usize,
+    /// Index of the frame in the video.
     pub frame: usize,
+    /// The object's real mask in that frame (full frame).
     pub mask: ras_scene::Mask,
 }
 

@@ -11,9 +11,11 @@ use ras_engine::{
 use super::data::{AlignViewData, AlignViews};
 use crate::data::{input, Asset, Frames, Geometry, Instance, PortData, View};
 
+/// The `align.views` node type: the alignment views around the optimal view (module docs).
 pub struct Views(NodeManifest);
 
 impl Views {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Views(
             NodeManifest::new("align.views", "1", "The alignment views k*-r..k*+r of one object: real image, depth, camera and mask (Stage 4).")

@@ -17,9 +17,11 @@ use ras_scene::Sim3;
 
 use crate::data::{input, Asset, Frames, Geometry, PortData, View};
 
+/// The `asset.generate` node type: mesh and T0 from the optimal view (module docs).
 pub struct Generate(NodeManifest, Arc<BackendRegistry>);
 
 impl Generate {
+    /// The node type; its generator is built from the run's `backends.asset` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Generate(
             NodeManifest::new("asset.generate", "1", "Generates the object's mesh and initial pose T0 from its optimal view (SAM 3D or the configured asset backend).")

@@ -6,9 +6,11 @@ use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOut
 use crate::align::data::Pose;
 use crate::data::{input, Asset, PortData};
 
+/// The `asset.initial_pose` node type: T0 as a pose port (module docs).
 pub struct InitialPose(NodeManifest);
 
 impl InitialPose {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         InitialPose(
             NodeManifest::new(

@@ -40,9 +40,11 @@ use crate::backends;
 use crate::data::{input_list, list_value, Frames, Instance, Observation};
 use crate::discovery::registry::{normalise, SYNONYMS};
 
+/// The `dedup.canonical_labels` node type: one VLM-voted name per instance (module docs).
 pub struct CanonicalLabels(NodeManifest, Arc<BackendRegistry>);
 
 impl CanonicalLabels {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         CanonicalLabels(
             NodeManifest::new("dedup.canonical_labels", "1", "The VLM names each instance in several views; the majority name becomes its label, instances it calls no object are dropped, and instances that now share a name and overlap in 3D merge (Stage 2).")

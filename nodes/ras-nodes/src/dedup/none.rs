@@ -10,9 +10,11 @@ use ras_engine::{
 use super::spatial::{emit_fragments, fragments_of, group, track_items};
 use crate::data::{input, list_value, Geometry, Tracks};
 
+/// The `dedup.none` node type: the no-deduplication ablation (module docs).
 pub struct NoDedup(NodeManifest);
 
 impl NoDedup {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         NoDedup(
             NodeManifest::new(

@@ -23,9 +23,11 @@ use ras_geometry::dedup::{deduplicate_linked, DedupParams, Fragment, Link};
 
 use crate::data::{input, list_value, Geometry, Instance, Tracks};
 
+/// The `dedup.spatial` node type: the paper's spatial deduplication (module docs).
 pub struct Spatial(NodeManifest);
 
 impl Spatial {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Spatial(
             NodeManifest::new(
@@ -308,7 +310,9 @@ pub fn image_links(
 /// Parameters of [`merge_fragments`] (those of [`DedupParams`] a graph sets).
 #[derive(Clone, Copy, Debug)]
 pub struct MergeParams {
+    /// `tau_i = tau_scale * r_i` (the paper: 3).
     pub tau_scale: f64,
+    /// Merge when either directed overlap exceeds this (the paper: 0.5).
     pub overlap: f64,
     /// Points kept per merged instance (evenly subsampled).
     pub max_points: usize,

@@ -10,9 +10,11 @@ use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOut
 use crate::backends;
 use crate::data::{input, Frames, Indices, PortData};
 
+/// The `discovery.global` node type: the global-video ablation (module docs).
 pub struct Global(NodeManifest, Arc<BackendRegistry>);
 
 impl Global {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Global(
             super::manifest(

@@ -14,9 +14,11 @@ use super::registry::CategoryRegistry;
 use crate::backends;
 use crate::data::{input, Categories, Frames, Indices, PortData};
 
+/// The `discovery.progressive` node type: the paper's progressive discovery (module docs).
 pub struct Progressive(NodeManifest, Arc<BackendRegistry>);
 
 impl Progressive {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Progressive(
             super::manifest(

@@ -25,6 +25,7 @@ pub const SYNONYMS: &[&[&str]] = &[
     &["box", "storage box", "cardboard box"],
 ];
 
+/// The comparison key of a name: trimmed, lower case, single spaces, a trailing plural `s` dropped.
 pub fn normalise(s: &str) -> String {
     s.trim()
         .to_lowercase()
@@ -51,6 +52,7 @@ pub fn same_concept(a: &str, b: &str) -> bool {
 /// types) and `ras_backends::BackendRegistry` (backends by role and name).
 #[derive(Default)]
 pub struct CategoryRegistry {
+    /// The categories found so far, in discovery order.
     pub entries: Vec<Category>,
     /// Whether synonyms merge (progressive discovery) or only identical strings do (the
     /// single-frame merging ablation, which is what makes its redundancy measurable).

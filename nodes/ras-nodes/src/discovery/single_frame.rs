@@ -11,9 +11,11 @@ use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOut
 use crate::backends;
 use crate::data::{input, Frames, Indices, PortData};
 
+/// The `discovery.single_frame` node type: the single-frame merging ablation (module docs).
 pub struct SingleFrame(NodeManifest, Arc<BackendRegistry>);
 
 impl SingleFrame {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         SingleFrame(
             super::manifest(

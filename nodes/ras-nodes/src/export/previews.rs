@@ -24,9 +24,11 @@ use crate::data::{input, input_list, FileSet, Frames, Scene, View};
 /// Background of every rendered tile (linear RGB).
 const BACKGROUND: [f32; 3] = [0.15, 0.15, 0.18];
 
+/// The `export.previews` node type: `previews/overview.png` and `previews/objects.png` (module docs).
 pub struct ExportPreviews(NodeManifest);
 
 impl ExportPreviews {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ExportPreviews(
             NodeManifest::new("export.previews", "1", "Writes previews/overview.png (bird's-eye view of the room and three views from the video's cameras) and previews/objects.png (per object: chosen view crop, its mask, the generated asset).")

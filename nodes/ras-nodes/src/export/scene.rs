@@ -15,9 +15,11 @@ use ras_scene::Sim3;
 
 use crate::data::{input, FileSet, Scene};
 
+/// The `export.scene` node type: glTF, `scene.json` and previews (module docs).
 pub struct ExportScene(NodeManifest);
 
 impl ExportScene {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ExportScene(
             NodeManifest::new("export.scene", "1", "Writes scene.glb (glTF 2.0, one named node per object), objects/*.glb, scene.json and preview PNGs.")

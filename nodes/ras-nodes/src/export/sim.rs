@@ -19,9 +19,11 @@ use ras_simready::{ExportSettings, HullSettings, Material, Method, ObjectInput, 
 
 use crate::data::{input, FileSet, Relation, Scene};
 
+/// The `export.sim` node type: the simulator scenes under `sim/` (module docs).
 pub struct ExportSim(NodeManifest);
 
 impl ExportSim {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         let d = HullSettings::default();
         ExportSim(

@@ -14,9 +14,11 @@ use ras_engine::{
 use crate::data::{input, Geometry, Indices, PortData};
 use crate::io::load_frames::select;
 
+/// The `frames.space_aware_sample` node type: keyframes by greedy voxel cover (module docs).
 pub struct SpaceAwareSample(NodeManifest);
 
 impl SpaceAwareSample {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         SpaceAwareSample(
             NodeManifest::new(

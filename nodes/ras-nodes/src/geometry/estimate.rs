@@ -12,9 +12,11 @@ use ras_engine::{
 use crate::data::{input, Frames, Geometry, PortData};
 use crate::io::load_frames::select;
 
+/// The `geometry.estimate` node type: cameras and depth of the video (module docs).
 pub struct Estimate(NodeManifest, Arc<BackendRegistry>);
 
 impl Estimate {
+    /// The node type; its model is built from the run's `backends.geometry` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Estimate(
             NodeManifest::new("geometry.estimate", "1", "Estimates per-frame cameras and depth in one world frame (VGGT or the configured geometry backend).")

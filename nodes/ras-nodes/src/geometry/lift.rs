@@ -8,9 +8,11 @@ use crate::align::data::{AlignViews, Parts, PointPairs, Renders, ViewMatches};
 use crate::align::render_match_optimize::lift_matches;
 use crate::data::{input, PortData};
 
+/// The `geometry.lift` node type: both sides of every match to world points (module docs).
 pub struct Lift(NodeManifest);
 
 impl Lift {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Lift(
             NodeManifest::new("geometry.lift", "1", "Lifts matched pixels to 3D point pairs: real depth on the real side, rendered depth on the rendered side.")

@@ -10,9 +10,11 @@ use ras_scene::Image;
 
 use crate::data::{Frames, PortData};
 
+/// The `io.load_frames` node type: video, frame folder or scene folder to frames (module docs).
 pub struct LoadFrames(NodeManifest);
 
 impl LoadFrames {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         LoadFrames(
             NodeManifest::new(

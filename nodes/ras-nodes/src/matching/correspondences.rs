@@ -13,9 +13,11 @@ use ras_engine::{
 use crate::align::data::{AlignViews, Pose, Renders};
 use crate::data::{input, PortData};
 
+/// The `match.correspondences` node type: real ↔ rendered pixel matches per view (module docs).
 pub struct Correspondences(NodeManifest, Arc<BackendRegistry>);
 
 impl Correspondences {
+    /// The node type; its matcher is built from the run's `backends.match` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Correspondences(
             NodeManifest::new("match.correspondences", "1", "Matches each alignment view's real image against the rendering of the object (Stage 4).")

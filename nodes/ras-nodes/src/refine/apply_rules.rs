@@ -41,9 +41,11 @@ use super::contact::{
 };
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
+/// The `refine.apply_rules` node type: the rule refiner of Stage 5 (module docs).
 pub struct ApplyRules(NodeManifest);
 
 impl ApplyRules {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ApplyRules(
             NodeManifest::new("refine.apply_rules", "6", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
@@ -306,6 +308,7 @@ enum Held {
     Free,
 }
 
+/// Applies the rules (module docs) to `objects` in place, in the room frame; `relations` name supporters and walls by id.
 pub fn refine(objects: &mut [Object], relations: &Relations, walls: &[Plane], settings: &Settings) {
     let rel: HashMap<usize, &crate::data::Relation> =
         relations.0.iter().map(|r| (r.object, r)).collect();

@@ -15,13 +15,18 @@ use ras_scene::{Mesh, Sim3};
 /// A mesh in world coordinates with its box.
 #[derive(Clone, Debug)]
 pub struct Posed {
+    /// Vertices in the frame of the pose (room frame in refinement).
     pub vertices: Vec<Point3<f64>>,
+    /// Triangles, indices into `vertices`.
     pub triangles: Vec<[u32; 3]>,
+    /// Lower corner of the axis-aligned box.
     pub lo: [f64; 3],
+    /// Upper corner of the axis-aligned box.
     pub hi: [f64; 3],
 }
 
 impl Posed {
+    /// `mesh` placed by `pose`, with its box.
     pub fn new(mesh: &Mesh, pose: &Sim3) -> Self {
         let vertices: Vec<Point3<f64>> = mesh
             .positions
@@ -44,6 +49,7 @@ impl Posed {
         }
     }
 
+    /// Vertical extent of the box (z).
     pub fn height(&self) -> f64 {
         (self.hi[2] - self.lo[2]).max(0.0)
     }
@@ -128,6 +134,7 @@ pub struct Support {
     pub z: f64,
     /// Footprint points that hit a surface of that candidate / all footprint points.
     pub hits: usize,
+    /// Footprint points cast.
     pub points: usize,
     /// The footprint points (xy) that touch it: their surface is within [`TOUCH`] of `z`.
     pub touching: Vec<[f64; 2]>,
@@ -337,12 +344,16 @@ pub fn shift_over(c: [f64; 2], hull: &[[f64; 2]], margin: f64) -> [f64; 2] {
 /// and the centroids of the faces.
 #[derive(Clone, Debug)]
 pub struct Samples {
+    /// Sample positions.
     pub points: Vec<Point3<f32>>,
+    /// Outward unit normals, one per point.
     pub normals: Vec<Vector3<f32>>,
+    /// k-d tree over `points` for nearest-sample queries; `None` when there are no samples.
     pub tree: Option<KdTree>,
 }
 
 impl Samples {
+    /// The samples of `m`.
     pub fn new(m: &Posed) -> Self {
         let mut vn = vec![Vector3::<f64>::zeros(); m.vertices.len()];
         let mut points = Vec::with_capacity(m.vertices.len() + m.triangles.len());

@@ -25,9 +25,11 @@ use crate::data::{
 };
 use crate::discovery::registry::same_concept;
 
+/// The `refine.infer_relations` node type: the scene graph from the VLM (module docs).
 pub struct InferRelations(NodeManifest, Arc<BackendRegistry>);
 
 impl InferRelations {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         InferRelations(
             NodeManifest::new("refine.infer_relations", "1", "Asks the VLM for each object's relation (supported by / attached to / embedded in) and builds the scene graph.")
@@ -43,6 +45,7 @@ impl InferRelations {
     }
 }
 
+/// World position of the mesh's bbox centre under `pose`.
 pub fn centre(mesh: &Mesh, pose: &ras_scene::Sim3) -> nalgebra::Point3<f64> {
     pose.apply(&mesh.bbox_center())
 }

@@ -24,9 +24,11 @@ use ras_simready::Material;
 use crate::backends;
 use crate::data::{input, input_list, Frames, Instance, Object};
 
+/// The `refine.materials` node type: each object's material from the VLM (module docs).
 pub struct QueryMaterials(NodeManifest, Arc<BackendRegistry>);
 
 impl QueryMaterials {
+    /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         QueryMaterials(
             NodeManifest::new("refine.materials", "1", "Asks the VLM what each object is made of (wood, metal, glass, ...), for export.sim's mass and friction.")

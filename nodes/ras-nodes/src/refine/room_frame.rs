@@ -17,9 +17,11 @@ use ras_scene::Sim3;
 
 use crate::data::{input, Geometry, Plane, PortData, Room};
 
+/// The `refine.room_frame` node type: floor, gravity, wall yaw and metric scale (module docs).
 pub struct RoomFrame(NodeManifest);
 
 impl RoomFrame {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         RoomFrame(
             NodeManifest::new("refine.room_frame", "1", "Estimates the gravity-aligned room frame (floor z = 0, z up, walls axis-aligned) from geometry.")
@@ -93,6 +95,7 @@ fn densest_slab(mut pts: Vec<f64>, start: f64, bin: f64) -> Option<f64> {
     (!pts.is_empty()).then(|| percentile(&mut pts, 0.5))
 }
 
+/// The room frame of `g`'s points (every `stride`-th pixel), scaled so the median camera height is `camera_height` metres (0 keeps model units); fails with too few points.
 pub fn estimate(g: &Geometry, stride: u32, camera_height: f64) -> Result<Room, NodeError> {
     let mut pts: Vec<Point3<f64>> = Vec::new();
     for s in 0..g.frames.len() {

@@ -10,9 +10,11 @@ use ras_engine::{
 use super::apply_rules::refine_scene;
 use crate::data::{input, PortData};
 
+/// The `refine.scene_graph` node type: the scene-graph-only placement ablation (module docs).
 pub struct SceneGraphOnly(NodeManifest);
 
 impl SceneGraphOnly {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         SceneGraphOnly(
             NodeManifest::new("refine.scene_graph", "2", "Places objects by their relations only, keeping their aligned rotations (Stage 5 ablation).")

@@ -17,9 +17,11 @@ use ras_render::RenderOptions;
 use crate::align::data::{AlignViews, Parts, Pose, RenderedView, Renders};
 use crate::data::{input, PortData};
 
+/// The `render.views` node type: the asset rendered in every alignment view (module docs).
 pub struct RenderViews(NodeManifest, Arc<BackendRegistry>);
 
 impl RenderViews {
+    /// The node type; the run's `backends.match` matcher (through `backends`) says whether colour is rendered.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         RenderViews(
             NodeManifest::new(

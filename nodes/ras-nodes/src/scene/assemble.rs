@@ -10,9 +10,11 @@ use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOut
 use crate::data::{input, input_list, Geometry, Object, PortData, Relations, Room, Scene};
 use crate::refine::apply_rules::resolve_supporters;
 
+/// The `scene.assemble` node type: objects and scene graph in the room frame (module docs).
 pub struct Assemble(NodeManifest);
 
 impl Assemble {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Assemble(
             NodeManifest::new("scene.assemble", "1", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")

@@ -7,9 +7,11 @@ use ras_engine::{
 
 use crate::align::data::{AlignViews, Parts, Renders};
 
+/// The `score.mask_iou` node type: mean mask IoU over the alignment views (module docs).
 pub struct MaskIou(NodeManifest);
 
 impl MaskIou {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         MaskIou(
             NodeManifest::new(

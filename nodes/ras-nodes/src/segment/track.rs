@@ -15,9 +15,11 @@ use ras_engine::{
 use super::tracker::Tracker;
 use crate::data::{input, Categories, Frames, MaskCrop, PortData, Tracks};
 
+/// The `segment.track` node type: per-frame masks linked into tracks (module docs).
 pub struct Track(NodeManifest, Arc<BackendRegistry>);
 
 impl Track {
+    /// The node type; its segmenter is built from the run's `backends.segment` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         Track(
             NodeManifest::new("segment.track", "1", "Text-prompted segmentation of every category in every frame (SAM3 or the configured segmenter), linked into 2D tracks.")

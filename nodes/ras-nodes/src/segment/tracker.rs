@@ -8,8 +8,11 @@
 
 use crate::data::{MaskCrop, Observation, Track};
 
+/// Greedy IoU tracker (module docs): feed frames in order with [`Tracker::push`], then [`Tracker::finish`].
 pub struct Tracker {
+    /// Smallest mask IoU with a track's last mask that continues the track.
     pub iou_threshold: f64,
+    /// Most frames a track may go unseen and still continue.
     pub max_gap: usize,
     tracks: Vec<Track>,
 }
@@ -39,6 +42,7 @@ pub fn crop_iou(a: &MaskCrop, b: &MaskCrop) -> f64 {
 }
 
 impl Tracker {
+    /// A tracker with no tracks yet.
     pub fn new(iou_threshold: f64, max_gap: usize) -> Self {
         Tracker {
             iou_threshold,
@@ -85,6 +89,7 @@ impl Tracker {
         }
     }
 
+    /// Every track, in creation order (ids are their positions).
     pub fn finish(self) -> Vec<Track> {
         self.tracks
     }

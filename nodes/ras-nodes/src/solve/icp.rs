@@ -16,9 +16,11 @@ use ras_geometry::icp::{icp, IcpMethod, IcpParams};
 use crate::align::data::Pose;
 use crate::data::{input, Asset, Instance};
 
+/// The `solve.icp` node type: the ICP-alignment ablation's solver (module docs).
 pub struct Icp(NodeManifest);
 
 impl Icp {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Icp(
             NodeManifest::new("solve.icp", "2", "ICP (point-to-point, with scale) of asset surface samples to the instance's lifted points (Stage 4 ablation).")

@@ -16,9 +16,11 @@ use crate::align::data::{AlignViews, Parts, PointPairs, Pose};
 use crate::data::input;
 use ras_geometry::robust::pose_update_from_pairs;
 
+/// The `solve.umeyama` node type: robust Umeyama on the lifted pairs (module docs).
 pub struct Umeyama(NodeManifest);
 
 impl Umeyama {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Umeyama(
             NodeManifest::new("solve.umeyama", "2", "Robust Umeyama similarity from 3D point pairs, composed onto the current pose (Stage 4).")

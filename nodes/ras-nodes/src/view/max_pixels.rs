@@ -8,9 +8,11 @@ use ras_geometry::view_select::ViewCriterion;
 
 use crate::data::PortData;
 
+/// The `view.max_pixels` node type: the max-pixel-view ablation (module docs).
 pub struct MaxPixels(NodeManifest);
 
 impl MaxPixels {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         MaxPixels(
             NodeManifest::new(

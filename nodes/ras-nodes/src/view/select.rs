@@ -11,9 +11,11 @@ use ras_geometry::view_select::{select_view, ViewCandidate, ViewCriterion};
 
 use crate::data::{input, Geometry, Instance, PortData, View};
 
+/// The `view.select` node type: the view showing the most surface (module docs).
 pub struct Select(NodeManifest);
 
 impl Select {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Select(
             NodeManifest::new(
