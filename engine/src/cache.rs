@@ -47,51 +47,97 @@ use crate::cache_lock::{self, ExclusiveError, Lease};
 use crate::hash::{hash_bytes, Digest};
 use crate::CACHE_SCHEMA_VERSION;
 
+/// Why a cache operation failed. Each names the file or folder involved, so a message is
+/// actionable without a backtrace.
 #[derive(Debug, thiserror::Error)]
 pub enum CacheError {
+    /// A filesystem call on `path` failed (permissions, a full disk, a vanished NFS mount).
     #[error("cache {path}: {source}")]
-    Io { path: PathBuf, source: io::Error },
+    Io {
+        /// The file or folder the call was on.
+        path: PathBuf,
+        /// The operating system's error.
+        source: io::Error,
+    },
+    /// An object whose bytes no longer hash to its name, or an entry that does not parse;
+    /// the caller removes it and recomputes.
     #[error("corrupt cache object {path}: {reason}")]
-    Corrupt { path: PathBuf, reason: String },
+    Corrupt {
+        /// The damaged file.
+        path: PathBuf,
+        /// What the check found.
+        reason: String,
+    },
+    /// `gc` or `clear` holds the cache alone; opening it for a run would race the deletion.
     #[error("cache {path} is being cleaned by {holder}; try again when it has finished")]
-    Locked { path: PathBuf, holder: String },
+    Locked {
+        /// The cache folder.
+        path: PathBuf,
+        /// Who holds the exclusive lease (host, pid, command).
+        holder: String,
+    },
+    /// `gc` or `clear` was asked for while runs hold the cache: cleaning would delete their
+    /// results.
     #[error("cache {path} is in use by {} run(s): {}; cleaning it now would delete their results (wait for them, or pass --wait SECONDS)", .holders.len(), .holders.join("; "))]
-    InUse { path: PathBuf, holders: Vec<String> },
+    InUse {
+        /// The cache folder.
+        path: PathBuf,
+        /// One line per run holding a shared lease (host, pid, command).
+        holders: Vec<String>,
+    },
 }
 
 /// What one node run produced, recorded under its cache key.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ActionEntry {
+    /// The node type that ran (`geometry.estimate`), for `cache stats` and debugging.
     pub node_type: String,
     /// Informational only (the key does not depend on where the node sits in a graph).
     pub node_path: String,
+    /// Output port -> hex digest of the object holding its value.
     pub outputs: BTreeMap<String, String>,
     /// How long the computation took, so a hit can report the time it saved.
     pub seconds: f64,
+    /// When the entry was written, seconds since the Unix epoch.
     pub created_unix: u64,
 }
 
+/// A summary of what the cache folder holds (`ras cache stats`).
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct CacheStats {
+    /// The cache folder (its `v1/` level).
     pub root: PathBuf,
+    /// Action entries (node runs recorded).
     pub actions: usize,
+    /// Objects (distinct values).
     pub objects: usize,
+    /// Total bytes of the objects.
     pub object_bytes: u64,
+    /// Files left in `tmp/` by writes that never finished (a crash); `gc` removes them.
     pub tmp_files: usize,
 }
 
+/// What `ras cache verify` found: every object re-hashed, every action's outputs looked up.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct VerifyReport {
+    /// Objects re-hashed.
     pub checked: usize,
+    /// Objects whose bytes no longer match their name (removed by verify).
     pub corrupt: Vec<PathBuf>,
+    /// Actions naming an object that is gone (they would miss, and be recomputed).
     pub dangling_actions: Vec<PathBuf>,
 }
 
+/// What one `gc` removed and kept.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct GcReport {
+    /// Objects deleted.
     pub removed_objects: usize,
+    /// Bytes of the objects deleted.
     pub removed_bytes: u64,
+    /// Action entries deleted.
     pub removed_actions: usize,
+    /// Temporary files deleted.
     pub removed_tmp: usize,
     /// Bytes of objects left.
     pub kept_bytes: u64,
@@ -110,6 +156,7 @@ pub struct GcOptions {
 /// One graph's share of the cache (`ras cache stats --by-graph`).
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct GraphUsage {
+    /// The graph file's label, as `ras run` set it.
     pub graph: String,
     /// Runs recorded for this graph.
     pub runs: usize,
@@ -129,6 +176,9 @@ struct RefRecord {
     keys: Vec<String>,
 }
 
+/// An open cache folder. Opening takes a shared lease (runs) or an exclusive one (gc/clear), so
+/// cleaning never deletes what a live run is about to read; dropping it records what this run
+/// used, for `stats --by-graph`.
 pub struct Cache {
     root: PathBuf,
     counter: AtomicU64,
@@ -232,6 +282,7 @@ impl Cache {
         }
     }
 
+    /// The cache folder (its `v1/` level).
     pub fn root(&self) -> &Path {
         &self.root
     }
@@ -283,6 +334,8 @@ impl Cache {
         self.write_atomic(&p, bytes)
     }
 
+    /// Stores a value as an object (wire bytes named by their hash) and returns that digest;
+    /// storing bytes already present writes nothing.
     pub fn put_value(&self, v: &Value) -> Result<Digest, CacheError> {
         let bytes = v.encode();
         let h = hash_bytes(&bytes);
@@ -339,6 +392,8 @@ impl Cache {
         }
     }
 
+    /// Records what a node run with action key `key` produced. Written atomically; the last of two
+    /// concurrent writers of one key wins, and both entries are equivalent.
     pub fn put_action(&self, key: &Digest, entry: &ActionEntry) -> Result<(), CacheError> {
         let bytes = serde_json::to_vec_pretty(entry).expect("entries serialise");
         self.write_atomic(&self.action_path(key), &bytes)?;
@@ -352,6 +407,7 @@ impl Cache {
         crate::hash::hash_path(path)
     }
 
+    /// Seconds since the Unix epoch (0 if the clock is before it), the time base of entries.
     pub fn now_unix() -> u64 {
         SystemTime::now()
             .duration_since(UNIX_EPOCH)
@@ -379,6 +435,7 @@ impl Cache {
         out
     }
 
+    /// Counts entries, objects and their bytes; walks the folder, so it costs O(files).
     pub fn stats(&self) -> CacheStats {
         let objects = self.files("objects");
         CacheStats {
@@ -581,6 +638,7 @@ impl Cache {
         r
     }
 
+    /// Removes every entry and object (keeps the lock folder); callers hold the exclusive lease.
     pub fn clear(&self) -> Result<(), CacheError> {
         for sub in ["objects", "actions", "tmp", "refs", "digests"] {
             let p = self.root.join(sub);
@@ -597,6 +655,7 @@ impl Cache {
         self.files("objects")
     }
 
+    /// Paths of all action entries (tests age or remove them on purpose).
     pub fn action_files(&self) -> Vec<PathBuf> {
         self.files("actions")
     }

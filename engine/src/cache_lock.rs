@@ -94,6 +94,8 @@ pub fn is_network_fs(dir: &Path) -> bool {
     })
 }
 
+/// This host's name (from `/proc`, else `$HOSTNAME`, else `host`); leases record it so a
+/// stale lease from a dead process can be told from a live one on another host.
 pub fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .ok()
@@ -131,6 +133,7 @@ pub struct Lease {
 }
 
 impl Lease {
+    /// The lease file, removed when the lease is dropped.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -236,6 +239,7 @@ pub fn describe(path: &Path) -> String {
         .unwrap_or_else(|| path.display().to_string())
 }
 
+/// File name of the exclusive lease that gc/clear take in `locks/`.
 pub const EXCLUSIVE: &str = "exclusive.json";
 
 /// Takes a shared lease in `locks`, waiting while a live gc/clear holds the exclusive one.
@@ -266,6 +270,7 @@ pub fn shared(locks: &Path) -> std::io::Result<Lease> {
 /// Why the exclusive lease could not be taken.
 #[derive(Debug)]
 pub enum ExclusiveError {
+    /// Reading or writing the lock folder failed.
     Io(std::io::Error),
     /// Another gc/clear holds it.
     Held(String),

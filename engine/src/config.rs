@@ -72,24 +72,35 @@ impl std::fmt::Debug for CatalogRef {
 #[derive(Clone, Debug, Default)]
 pub struct Sources(pub Vec<(PathBuf, SourceMap)>);
 
+/// A run configuration (`--config FILE`, possibly `extends:` layers): which backend serves each
+/// model role, how much runs at once, which plugins load, and graph param overrides. Nothing in
+/// it enters a cache key except through what it selects (backend config, overrides).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// Backend section (`vlm`, `segment`, `match`, ...) -> `{ backend: NAME, ... }`, checked by
+    /// the backend registry, not here.
     #[serde(default)]
     pub backends: BTreeMap<String, serde_json::Value>,
+    /// Concurrency bounds per resource class.
     #[serde(default)]
     pub resources: Resources,
+    /// How `map` scopes fan out over objects and what a failed object does.
     #[serde(default)]
     pub objects: ObjectPolicy,
+    /// Plugin libraries to load (relative paths resolve against the config file's folder).
     #[serde(default)]
     pub plugins: Vec<PathBuf>,
+    /// Param overrides, as `--set` takes them (`name` or `node.param`).
     #[serde(default)]
     pub set: BTreeMap<String, serde_json::Value>,
     /// The folder relative paths resolve against (the config file's folder; not read from YAML).
     #[serde(skip)]
     pub base_dir: PathBuf,
+    /// The catalog [`Config::validate`] checked this config against (not read from YAML).
     #[serde(skip)]
     pub catalog: CatalogRef,
+    /// Where each key came from, so errors name `file:line` (not read from YAML).
     #[serde(skip)]
     pub sources: Sources,
 }
@@ -109,6 +120,7 @@ impl Default for Config {
     }
 }
 
+/// How many node runs of each resource class may run at once (the executor's semaphores).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Resources {
@@ -152,6 +164,7 @@ pub struct ObjectPolicy {
     /// Elements processed at once by one `map` (a graph may override with `concurrency:`).
     #[serde(default = "four")]
     pub concurrency: usize,
+    /// What a failed element does to its map (default: [`OnFailure::Continue`]).
     #[serde(default)]
     pub on_failure: OnFailure,
 }
@@ -165,6 +178,7 @@ impl Default for ObjectPolicy {
     }
 }
 
+/// What a `map` does when one element's body fails.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OnFailure {
@@ -176,21 +190,35 @@ pub enum OnFailure {
     Abort,
 }
 
+/// Why a config could not be loaded; every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file (or one it extends) could not be read.
     #[error("cannot read config {path}: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// The operating system's error.
         source: std::io::Error,
     },
+    /// The YAML does not parse.
     #[error("config {path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
     /// A key of the config is wrong: `file:line: where: what`.
     #[error("{}:{line}: {place}: {message}", file.display())]
     Invalid {
+        /// The layer that set the key.
         file: PathBuf,
+        /// 1-based line of the key in that file.
         line: usize,
+        /// The key's dotted path (`resources.gpu`).
         place: String,
+        /// What is wrong with it.
         message: String,
     },
 }
@@ -297,6 +325,10 @@ fn load_layers(
 }
 
 impl Config {
+    /// Reads a config and the layers it `extends`, merged (the most derived wins key by key),
+    /// into typed fields; an unknown or mistyped key is an error naming its file and line.
+    /// Relative paths later resolve against this file's folder (`base_dir`). Backend sections
+    /// are checked separately by [`Config::validate`], against a catalog.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let mut chain = std::fs::canonicalize(path).into_iter().collect();
         let (json, layers) = load_layers(path, &mut chain)?;

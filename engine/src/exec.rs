@@ -42,11 +42,13 @@ pub use key::{cache_key, StaticParts};
 /// outside the body reads them.
 #[derive(Clone, Debug)]
 pub struct Resolved {
+    /// The value, shared by every reader.
     pub value: Arc<Value>,
     hash: Arc<OnceLock<Digest>>,
 }
 
 impl Resolved {
+    /// A freshly computed value; its hash is computed only if a cache key asks for it.
     pub fn new(value: Value) -> Resolved {
         Resolved {
             value: Arc::new(value),
@@ -86,8 +88,11 @@ impl Resolved {
 /// Why a node produced nothing.
 #[derive(Clone, Debug)]
 pub struct Failure {
+    /// Path of the node that failed (itself, or the first failure upstream of it).
     pub node: String,
+    /// The map element's object id, inside a `map`.
     pub object: Option<String>,
+    /// The error as the node reported it.
     pub message: String,
 }
 
@@ -174,6 +179,7 @@ pub trait RunProgress: Send + Sync {
 
 /// Options of one run.
 pub struct RunOptions {
+    /// The run's config: resource bounds, backend sections, object policy.
     pub config: Config,
     /// `None` disables the cache (`--no-cache`): everything computes, nothing is stored.
     pub cache: Option<Arc<Cache>>,
@@ -206,11 +212,15 @@ struct Inner {
 
 /// The outcome of a run: graph outputs that were produced, and the report.
 pub struct RunResult {
+    /// Graph output name -> value, for the outputs that were produced (a failed one is absent).
     pub outputs: BTreeMap<String, Arc<Value>>,
+    /// What every node run did (`run.json`).
     pub report: RunReport,
 }
 
 impl Executor {
+    /// Builds the CPU pool and the cpu/gpu/net semaphores from `opts.config.resources` (each
+    /// at least 1). Fails only if the thread pool cannot be created.
     pub fn new(opts: RunOptions) -> Result<Executor, std::io::Error> {
         let r = &opts.config.resources;
         let cpu_pool = rayon::ThreadPoolBuilder::new()
@@ -257,6 +267,10 @@ impl Executor {
         self.inner.records.lock().expect("records lock").clone()
     }
 
+    /// Runs a validated plan with its graph inputs bound: every node whose inputs are ready
+    /// starts (bounded by its resource class), cache hits skip computation, and a failure
+    /// skips what reads it. Returns an error only for inputs that do not match the plan;
+    /// node failures are in the report.
     pub async fn run(
         &self,
         plan: &Plan,
@@ -330,14 +344,25 @@ impl Executor {
     }
 }
 
+/// Why a run could not start: its graph inputs do not match the plan (nothing has run).
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// A graph input the plan declares was not bound.
     #[error("graph input `{name}` ({ty}) was not given (pass --input {name}=PATH)")]
-    MissingInput { name: String, ty: PortType },
+    MissingInput {
+        /// The graph input.
+        name: String,
+        /// Its declared type.
+        ty: PortType,
+    },
+    /// A graph input was bound to a value of another type.
     #[error("graph input `{name}` expects {expected}, got {found}")]
     InputType {
+        /// The graph input.
         name: String,
+        /// Its declared type.
         expected: PortType,
+        /// The type of the value given.
         found: PortType,
     },
 }

@@ -17,6 +17,7 @@ use ras_plugin_api::Value;
 pub struct Digest(pub [u8; 32]);
 
 impl Digest {
+    /// Lowercase hex, 64 characters: the name of cache objects and actions.
     pub fn to_hex(&self) -> String {
         let mut s = String::with_capacity(64);
         for b in self.0 {
@@ -25,6 +26,7 @@ impl Digest {
         s
     }
 
+    /// The inverse of [`Digest::to_hex`]; `None` unless exactly 64 hex digits.
     pub fn from_hex(s: &str) -> Option<Digest> {
         if s.len() != 64 {
             return None;
@@ -36,6 +38,7 @@ impl Digest {
         Some(Digest(out))
     }
 
+    /// The first 12 hex digits, for messages (`ras graph check` prints graph hashes this way).
     pub fn short(&self) -> String {
         self.to_hex()[..12].to_string()
     }
@@ -60,6 +63,7 @@ pub fn hash_value(v: &Value) -> Digest {
     Digest(*h.finalize().as_bytes())
 }
 
+/// BLAKE3 of `b`, the hash of every cache object.
 pub fn hash_bytes(b: &[u8]) -> Digest {
     Digest(*blake3::hash(b).as_bytes())
 }
@@ -250,10 +254,12 @@ impl Default for KeyBuilder {
 }
 
 impl KeyBuilder {
+    /// An empty key; add fields in a fixed order, since the order is part of the key.
     pub fn new() -> Self {
         KeyBuilder(blake3::Hasher::new())
     }
 
+    /// Adds one named field; name and bytes are both length-prefixed.
     pub fn field(&mut self, name: &str, bytes: &[u8]) -> &mut Self {
         self.0.update(&(name.len() as u64).to_le_bytes());
         self.0.update(name.as_bytes());
@@ -262,6 +268,7 @@ impl KeyBuilder {
         self
     }
 
+    /// The key so far (the builder can keep growing afterwards).
     pub fn finish(&self) -> Digest {
         Digest(*self.0.finalize().as_bytes())
     }

@@ -14,8 +14,12 @@ use crate::params::Params;
 /// A node type. Implementations are stateless (or internally synchronised): the scheduler calls
 /// `run` from many worker threads at once, for different objects.
 pub trait Node: Send + Sync + 'static {
+    /// Type name, ports, params and version; validation checks graphs against it and the
+    /// version enters every cache key of the type.
     fn manifest(&self) -> &NodeManifest;
 
+    /// One run on one set of inputs. Must be deterministic in its inputs, params and model
+    /// files (that is what makes cached results valid), and must not keep state between runs.
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError>;
 
     /// Files whose contents determine the node's behaviour beyond its params (model weights).
@@ -28,18 +32,37 @@ pub trait Node: Send + Sync + 'static {
 /// Why a node run failed. The engine adds the node id, object id and graph file when reporting.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
+    /// An input value is not what the port promises (wrong variant, bad contents).
     #[error("input port `{port}`: {message}")]
-    Input { port: String, message: String },
-    #[error("param `{param}`: {message}")]
-    Param { param: String, message: String },
-    #[error("backend `{backend}`{}: {message}", file.as_ref().map(|f| format!(" (file {})", f.display())).unwrap_or_default())]
-    Backend {
-        backend: String,
-        file: Option<PathBuf>,
+    Input {
+        /// The input port.
+        port: String,
+        /// What is wrong with its value.
         message: String,
     },
+    /// A param value the node cannot use (validation checks kinds and ranges; this is for
+    /// what only the node can judge).
+    #[error("param `{param}`: {message}")]
+    Param {
+        /// The param.
+        param: String,
+        /// Why it cannot be used.
+        message: String,
+    },
+    /// A model backend failed: a missing model file, a service that did not answer.
+    #[error("backend `{backend}`{}: {message}", file.as_ref().map(|f| format!(" (file {})", f.display())).unwrap_or_default())]
+    Backend {
+        /// The backend's name (`onnx`, `openai`, ...).
+        backend: String,
+        /// The file involved, if any (a model that will not load).
+        file: Option<PathBuf>,
+        /// The backend's message.
+        message: String,
+    },
+    /// Any other failure, in words.
     #[error("{0}")]
     Failed(String),
+    /// The run was stopped from outside (see [`NodeContext::check_cancelled`]).
     #[error("cancelled")]
     Cancelled,
 }
@@ -54,6 +77,7 @@ impl From<ras_plugin_api::PortError> for NodeError {
 }
 
 impl NodeError {
+    /// [`NodeError::Input`] for `port`.
     pub fn input(port: &str, message: impl Into<String>) -> Self {
         NodeError::Input {
             port: port.to_string(),
@@ -61,10 +85,12 @@ impl NodeError {
         }
     }
 
+    /// [`NodeError::Failed`].
     pub fn failed(message: impl Into<String>) -> Self {
         NodeError::Failed(message.into())
     }
 
+    /// [`NodeError::Backend`].
     pub fn backend(backend: &str, file: Option<PathBuf>, message: impl Into<String>) -> Self {
         NodeError::Backend {
             backend: backend.to_string(),
@@ -77,10 +103,12 @@ impl NodeError {
 /// The inputs of one run, by port name.
 #[derive(Clone, Debug, Default)]
 pub struct NodeInputs {
+    /// Port name -> value; shared (`Arc`) because one output feeds many readers.
     pub values: BTreeMap<String, Arc<Value>>,
 }
 
 impl NodeInputs {
+    /// A connected input; an [`NodeError::Input`] naming the port if it is not connected.
     pub fn get(&self, port: &str) -> Result<&Value, NodeError> {
         self.values
             .get(port)
@@ -88,6 +116,7 @@ impl NodeInputs {
             .ok_or_else(|| NodeError::input(port, "not connected"))
     }
 
+    /// An optional input: `None` when the graph leaves the port unconnected.
     pub fn get_opt(&self, port: &str) -> Option<&Value> {
         self.values.get(port).map(|v| v.as_ref())
     }
@@ -108,6 +137,7 @@ impl NodeInputs {
 /// The outputs of one run, by port name.
 #[derive(Clone, Debug, Default)]
 pub struct NodeOutputs {
+    /// Port name -> value; the executor checks every declared output is present and typed.
     pub values: BTreeMap<String, Value>,
     /// Set when the node fell back instead of computing its real result (for example a VLM
     /// query that failed and was answered with `none`). Degraded outputs are used by this run
@@ -116,15 +146,18 @@ pub struct NodeOutputs {
 }
 
 impl NodeOutputs {
+    /// No outputs yet (add them with [`NodeOutputs::with`] or [`NodeOutputs::set`]).
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// Builder form of [`NodeOutputs::set`].
     pub fn with(mut self, port: &str, v: Value) -> Self {
         self.values.insert(port.to_string(), v);
         self
     }
 
+    /// Sets the value of output `port` (a second call replaces the first).
     pub fn set(&mut self, port: &str, v: Value) {
         self.values.insert(port.to_string(), v);
     }
@@ -142,6 +175,7 @@ pub struct NodeContext<'a> {
     pub node_id: &'a str,
     /// The object id of the current fan-out element, if inside a `map`.
     pub object: Option<&'a str>,
+    /// This node's validated params, defaults filled in.
     pub params: &'a Params,
     /// `backends.<section>` of the config, for nodes whose manifest names a backend section.
     pub backend: Option<&'a serde_json::Value>,

@@ -14,6 +14,7 @@ use crate::node::NodeError;
 pub struct Params(pub Map<String, Json>);
 
 impl Params {
+    /// Params given in code (tests, benches), taken as already valid: no spec is checked.
     pub fn from_pairs(pairs: &[(&str, Json)]) -> Params {
         Params(
             pairs
@@ -23,6 +24,7 @@ impl Params {
         )
     }
 
+    /// The raw JSON value, if the param is set (optional params without a default are not).
     pub fn get(&self, name: &str) -> Option<&Json> {
         self.0.get(name)
     }
@@ -34,35 +36,42 @@ impl Params {
         })
     }
 
+    /// A number param; an error naming the param if it is missing or not a number.
     pub fn f64(&self, name: &str) -> Result<f64, NodeError> {
         self.need(name)?
             .as_f64()
             .ok_or_else(|| bad(name, "expected a number"))
     }
 
+    /// An integer param; an error naming the param if it is missing or not an integer.
     pub fn i64(&self, name: &str) -> Result<i64, NodeError> {
         self.need(name)?
             .as_i64()
             .ok_or_else(|| bad(name, "expected an integer"))
     }
 
+    /// A non-negative integer param (counts, sizes).
     pub fn usize(&self, name: &str) -> Result<usize, NodeError> {
         let v = self.i64(name)?;
         usize::try_from(v).map_err(|_| bad(name, "expected a non-negative integer"))
     }
 
+    /// A boolean param.
     pub fn bool(&self, name: &str) -> Result<bool, NodeError> {
         self.need(name)?
             .as_bool()
             .ok_or_else(|| bad(name, "expected true or false"))
     }
 
+    /// A string param.
     pub fn str(&self, name: &str) -> Result<&str, NodeError> {
         self.need(name)?
             .as_str()
             .ok_or_else(|| bad(name, "expected a string"))
     }
 
+    /// Sorted-key JSON of every param, defaults included: the form the cache key hashes, so two
+    /// spellings of the same params share entries.
     pub fn canonical_json(&self) -> String {
         serde_json::to_string(&Json::Object(self.0.clone())).expect("params serialise")
     }
@@ -78,12 +87,28 @@ fn bad(name: &str, msg: &str) -> NodeError {
 /// Why a param was refused at load time.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {
+    /// The node type has no param of this name (usually a typo).
     #[error("unknown param `{name}` (this node type takes: {known})")]
-    Unknown { name: String, known: String },
+    Unknown {
+        /// The name as written.
+        name: String,
+        /// The type's params, comma-separated, for the message.
+        known: String,
+    },
+    /// The value has the wrong kind or is out of the spec's range or choices.
     #[error("param `{name}`: {message}")]
-    Invalid { name: String, message: String },
+    Invalid {
+        /// The param.
+        name: String,
+        /// What the spec expected.
+        message: String,
+    },
+    /// A required param (no default) was not given.
     #[error("param `{name}` is required")]
-    Missing { name: String },
+    Missing {
+        /// The param.
+        name: String,
+    },
 }
 
 /// Checks `given` against `specs`, coercing where a user would expect it (`--set k=3` gives an

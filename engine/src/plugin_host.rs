@@ -17,36 +17,73 @@ use crate::hash::hash_path;
 use crate::node::{Node, NodeContext, NodeError, NodeInputs, NodeOutputs};
 use crate::registry::{DuplicateType, Origin, Registry};
 
+/// Why a plugin library was refused. Every variant names the library file; nothing of a refused
+/// library is registered.
 #[derive(Debug, thiserror::Error)]
 pub enum PluginError {
+    /// The dynamic loader could not open the library (missing file, unresolved symbols).
     #[error("plugin {path}: cannot load library: {message}")]
-    Load { path: PathBuf, message: String },
+    Load {
+        /// The library file.
+        path: PathBuf,
+        /// The loader's message.
+        message: String,
+    },
+    /// The library lacks an entry point that `declare_plugin!` exports.
     #[error("plugin {path}: missing symbol `{symbol}` (was it built with ras_plugin_api::declare_plugin!?)")]
-    Symbol { path: PathBuf, symbol: String },
+    Symbol {
+        /// The library file.
+        path: PathBuf,
+        /// The missing symbol.
+        symbol: String,
+    },
+    /// Built against another version of the C ABI; calling it would be undefined behaviour.
     #[error("plugin {path}: ABI version {found}, but this ras speaks ABI version {expected}; rebuild the plugin against the matching ras-plugin-api")]
     AbiMismatch {
+        /// The library file.
         path: PathBuf,
+        /// The ABI version the plugin reports.
         found: u32,
+        /// [`ras_plugin_api::abi::ABI_VERSION`] of this build.
         expected: u32,
     },
+    /// A node type declares a typed port layout (ras-types) other than this build's, so its
+    /// values would be misread.
     #[error("plugin {path}: node type `{node}` was built against port layout version {found} (ras-types), but this ras uses layout version {expected}; rebuild the plugin against the matching ras-types")]
     LayoutMismatch {
+        /// The library file.
         path: PathBuf,
+        /// The node type.
         node: String,
+        /// The layout version the node type declares.
         found: u32,
+        /// The registry's layout version.
         expected: u32,
     },
+    /// A node type declares a typed port layout, but the host registered none to compare.
     #[error("plugin {path}: node type `{node}` uses port layout version {found} (ras-types), but this ras registered no typed port layouts")]
     NoLayouts {
+        /// The library file.
         path: PathBuf,
+        /// The node type.
         node: String,
+        /// The layout version the node type declares.
         found: u32,
     },
+    /// The manifest JSON does not parse or is inconsistent.
     #[error("plugin {path}: bad manifest: {message}")]
-    Manifest { path: PathBuf, message: String },
+    Manifest {
+        /// The library file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A node type name is already registered (by a built-in or another plugin).
     #[error("plugin {path}: {source}")]
     Duplicate {
+        /// The library file.
         path: PathBuf,
+        /// Which name and which two origins.
         source: Box<DuplicateType>,
     },
 }

@@ -11,8 +11,15 @@ use crate::node::Node;
 /// Where a node type came from (shown by `ras plugins list`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Origin {
+    /// Compiled into the binary (`ras-nodes`, the engine's debug nodes).
     Builtin,
-    Plugin { path: PathBuf, plugin: String },
+    /// Loaded from a plugin library.
+    Plugin {
+        /// The library file.
+        path: PathBuf,
+        /// The plugin's name as its manifest gives it.
+        plugin: String,
+    },
 }
 
 impl std::fmt::Display for Origin {
@@ -29,19 +36,24 @@ impl std::fmt::Display for Origin {
 /// A registered node type with its implementation identity.
 #[derive(Clone)]
 pub struct Registered {
+    /// The implementation.
     pub node: Arc<dyn Node>,
     /// Part of every cache key: changes whenever the implementation's code could have changed
     /// (a hash of the sources for built-ins, of the library file for plugins).
     pub build_id: String,
+    /// Where the type came from.
     pub origin: Origin,
 }
 
 impl Registered {
+    /// The node type's manifest.
     pub fn manifest(&self) -> &NodeManifest {
         self.node.manifest()
     }
 }
 
+/// Type name -> node type: what validation resolves `type:` against and the executor runs.
+/// A name is registered once; a second registration is refused, never shadowing the first.
 #[derive(Clone, Default)]
 pub struct Registry {
     nodes: BTreeMap<String, Registered>,
@@ -54,16 +66,22 @@ pub struct Registry {
 #[derive(Debug, thiserror::Error)]
 #[error("node type `{type_name}` is registered twice ({first} and {second})")]
 pub struct DuplicateType {
+    /// The contested type name.
     pub type_name: String,
+    /// The registration that stays.
     pub first: Origin,
+    /// The registration refused.
     pub second: Origin,
 }
 
 impl Registry {
+    /// An empty registry (the binary adds the built-ins, then plugins).
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// Adds a node type under its manifest's type name; `build_id` enters the cache key of
+    /// every run of it. Refuses a name already taken.
     pub fn register(
         &mut self,
         node: Arc<dyn Node>,
@@ -106,18 +124,22 @@ impl Registry {
         self.layout_version
     }
 
+    /// The node type registered under `type_name`.
     pub fn get(&self, type_name: &str) -> Option<&Registered> {
         self.nodes.get(type_name)
     }
 
+    /// Every node type, by name (sorted).
     pub fn iter(&self) -> impl Iterator<Item = (&String, &Registered)> {
         self.nodes.iter()
     }
 
+    /// Number of registered types.
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
 
+    /// Whether no type is registered.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }

@@ -18,52 +18,77 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+/// How one node run ended (`status` in `run.json`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NodeStatus {
+    /// Ran and stored its outputs.
     Computed,
+    /// Its outputs came from the cache; nothing ran.
     Cached,
     /// Computed, but by a fallback: used by this run, not stored as a cache hit.
     Degraded,
+    /// Returned an error (the record's `error`).
     Failed,
+    /// Did not run because something it reads failed.
     Skipped,
 }
 
+/// One node run: a node outside maps runs once, one inside a `map` once per object.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct NodeRecord {
+    /// Node path (`objects/pose`).
     pub id: String,
+    /// The map element's object id, for runs inside a `map`.
     pub object: Option<String>,
+    /// Node type name.
     #[serde(rename = "type")]
     pub type_name: String,
+    /// How the run ended.
     pub status: NodeStatus,
+    /// Wall-clock seconds of the run (for a cache hit, of the lookup).
     pub seconds: f64,
+    /// For a cache hit: the seconds the original computation took.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub saved_seconds: Option<f64>,
+    /// The error message, for failed or degraded runs.
     #[serde(default)]
     pub error: Option<String>,
 }
 
+/// How the whole run ended (`status` in `run.json`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RunStatus {
+    /// Every node computed or cached.
     Ok,
     /// Every node ran, but at least one fell back (its record says why); rerun to retry.
     Degraded,
+    /// At least one node failed (under `on_failure: continue` the other objects still ran).
     Failed,
+    /// Stopped by Ctrl-C before every node ran.
     Interrupted,
 }
 
+/// Everything `run.json` holds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunReport {
+    /// Format tag, `ras.run/1`.
     pub schema: String,
+    /// The graph file, as given on the command line.
     pub graph: String,
+    /// The validated plan's hash (`ras graph check` prints its short form).
     pub graph_hash: String,
+    /// How the run ended.
     pub status: RunStatus,
+    /// Wall-clock seconds of the whole run.
     pub seconds: f64,
+    /// One record per node run.
     pub nodes: Vec<NodeRecord>,
 }
 
 impl RunReport {
+    /// Node runs that ended with `status`.
     pub fn count(&self, status: NodeStatus) -> usize {
         self.nodes.iter().filter(|n| n.status == status).count()
     }

@@ -6,6 +6,7 @@ use super::scalar;
 pub struct Add(NodeManifest);
 
 impl Add {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Add(NodeManifest::new("debug.add", "1", "Adds two scalars.")
             .input("a", PortType::Scalar, "first term")

@@ -6,6 +6,7 @@ use crate::{
 pub struct Constant(NodeManifest);
 
 impl Constant {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Constant(
             NodeManifest::new(

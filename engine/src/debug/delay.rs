@@ -11,6 +11,7 @@ use super::scalar;
 pub struct Delay(NodeManifest);
 
 impl Delay {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Delay(
             NodeManifest::new(

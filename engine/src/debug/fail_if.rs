@@ -9,6 +9,7 @@ use super::scalar;
 pub struct FailIf(NodeManifest);
 
 impl FailIf {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         FailIf(
             NodeManifest::new(

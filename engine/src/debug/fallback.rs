@@ -10,6 +10,7 @@ use super::scalar;
 pub struct Fallback(NodeManifest);
 
 impl Fallback {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Fallback(
             NodeManifest::new(

@@ -4,6 +4,7 @@ use crate::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs,
 pub struct Panic(NodeManifest);
 
 impl Panic {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Panic(
             NodeManifest::new("debug.panic", "1", "Panics (to test failure isolation).")

@@ -6,6 +6,7 @@ use crate::{
 pub struct Range(NodeManifest);
 
 impl Range {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Range(
             NodeManifest::new("debug.range", "1", "Emits the list of scalars 0..n.")

@@ -9,6 +9,7 @@ use super::scalar;
 pub struct Round(NodeManifest);
 
 impl Round {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Round(
             NodeManifest::new("debug.round", "1", "Rounds down to a multiple of `step`.")

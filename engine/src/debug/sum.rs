@@ -6,6 +6,7 @@ use super::scalar;
 pub struct Sum(NodeManifest);
 
 impl Sum {
+    /// The node type, with its manifest.
     pub fn new() -> Self {
         Sum(
             NodeManifest::new("debug.sum", "1", "Sums a list of scalars.")

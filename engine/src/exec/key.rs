@@ -18,6 +18,7 @@ use crate::CACHE_SCHEMA_VERSION;
 /// What of a task determines its outputs besides its inputs: the key's static part.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct StaticParts {
+    /// The node type name (`geometry.estimate`).
     pub type_name: String,
     /// The node type's declared version (bumped by its author when its behaviour changes).
     pub version: String,

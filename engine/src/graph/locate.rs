@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 
+/// Line numbers of a YAML text's mapping keys, by key path (`["nodes", "view", "inputs"]`).
 #[derive(Clone, Debug, Default)]
 pub struct SourceMap {
     /// Key path -> every line (1-based) where that path occurs (more than one means a duplicate).
@@ -14,6 +15,8 @@ pub struct SourceMap {
 }
 
 impl SourceMap {
+    /// One pass over `text`, recording every key's line; comments, blank lines and sequence
+    /// items hold no key and are passed over.
     pub fn scan(text: &str) -> SourceMap {
         let mut map = SourceMap::default();
         let mut stack: Vec<(usize, String)> = Vec::new();

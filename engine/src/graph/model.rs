@@ -1,12 +1,21 @@
 //! The YAML shape of a graph file, exactly as written (before validation).
+//!
+//! These structs are what serde reads; they check only shape (unknown keys are errors). Every
+//! meaning (types, references, params, ordering) is checked later by `validate`, which reports
+//! against the source lines. The doc comments here are also the descriptions of the JSON Schema
+//! that `ras graph schema` prints (`docs/graph.schema.json`), so they speak to graph authors.
 
 use indexmap::IndexMap;
 use serde::Deserialize;
 
+/// One graph file: a pipeline (`nodes`), or an overlay that `extends` a base graph and changes it
+/// with `replace`, `remove`, `rewire` and `add`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphFile {
+    /// Format version; this build reads version 1 only.
     pub version: u32,
+    /// What this pipeline does, for `ras graph show` and readers.
     #[serde(default)]
     pub description: String,
     /// Graph input name -> type name.
@@ -15,6 +24,8 @@ pub struct GraphFile {
     /// Graph params with their defaults.
     #[serde(default)]
     pub params: IndexMap<String, serde_json::Value>,
+    /// Node id -> declaration. Ids are letters, digits, `_` and `-`, starting with a letter or
+    /// `_`; order does not matter (validation sorts nodes by what they read).
     #[serde(default)]
     pub nodes: IndexMap<String, NodeDecl>,
     /// Graph output name -> reference.
@@ -42,23 +53,35 @@ pub struct GraphFile {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NodeDecl {
+    /// A registered node type (`geometry.estimate`); `ras plugins list` shows them all.
     #[serde(rename = "type")]
     pub ty: Option<String>,
+    /// Input port -> reference: `node.port` (an output in this scope or an enclosing one) or
+    /// `$name` (a graph input, a map element or an iterate state).
     #[serde(default)]
     pub inputs: IndexMap<String, String>,
+    /// Param name -> value, checked against the node type's param specs; a string `$name`
+    /// takes the graph param `name`.
     #[serde(default)]
     pub params: serde_json::Map<String, serde_json::Value>,
     /// `false` forces this node to run every time.
     pub cache: Option<bool>,
+    /// Free text for readers of the graph; ignored by validation and the cache.
     #[serde(default)]
     pub doc: String,
     /// `map` scopes only: the list to fan out over.
     pub map: Option<String>,
+    /// `map`: the name the element is bound to inside the body (`$name`); `iterate`: the
+    /// optional name of the iteration index (a Scalar from 0).
     #[serde(rename = "as")]
     pub as_name: Option<String>,
+    /// `map` and `iterate` scopes only: the body, node id -> declaration.
     pub nodes: Option<IndexMap<String, NodeDecl>>,
+    /// `map` scopes only: gathered output -> `node.port` of a body node; outside the map it is
+    /// a `List` of that port's type, one entry per element.
     #[serde(default)]
     pub outputs: IndexMap<String, String>,
+    /// `map` scopes only: at most this many elements in flight (default: unbounded).
     pub concurrency: Option<usize>,
     /// `iterate` scopes only: how many times, what to keep, when to stop.
     pub iterate: Option<IterateDecl>,

@@ -14,72 +14,114 @@ use crate::registry::Registered;
 /// up its environment chain without name lookups across scopes.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum Ref {
+    /// `$name` naming a graph input (bound by `ras run --input`).
     GraphInput(String),
+    /// `$name` naming a map element, an iterate state or an iterate index, `up` scopes out.
     Element {
+        /// Scopes between the reference and the one that binds the name.
         up: usize,
+        /// The bound name.
         name: String,
     },
+    /// `node.port`: an output of a node `up` scopes out.
     Node {
+        /// Scopes between the reference and the node's scope.
         up: usize,
+        /// The node's id in its scope.
         node: String,
+        /// Its output port.
         port: String,
     },
 }
 
+/// A validated graph: every type resolved, every reference typed, every param checked, each
+/// scope's nodes in an order where a node follows what it reads. Running it cannot fail
+/// validation-style errors; only nodes can fail.
 #[derive(Clone)]
 pub struct Plan {
+    /// The graph file it was loaded from (the most derived one, for overlays).
     pub file: PathBuf,
+    /// The graph's `description`.
     pub description: String,
+    /// Graph inputs and their types, in declaration order.
     pub inputs: Vec<(String, PortType)>,
+    /// The top-level scope.
     pub root: Scope,
+    /// Graph outputs and what produces them.
     pub outputs: Vec<PlanOutput>,
     /// Hash of the validated graph (types, params after overrides, wiring), for provenance.
     pub graph_hash: Digest,
 }
 
+/// One graph output.
 #[derive(Clone, Debug)]
 pub struct PlanOutput {
+    /// Its name under `outputs:`.
     pub name: String,
+    /// The root-scope reference it reads (`up` 0).
     pub source: Ref,
+    /// Its type.
     pub ty: PortType,
 }
 
 /// The nodes of one scope in a topological order.
 #[derive(Clone, Default)]
 pub struct Scope {
+    /// In dependency order (validation refused cycles).
     pub nodes: Vec<PlanNode>,
 }
 
+/// One node of a scope: a task, a `map` or an `iterate`, with its resolved wiring.
 #[derive(Clone)]
 pub struct PlanNode {
+    /// Id within its scope, as written.
     pub id: String,
     /// Slash-separated path from the root (`objects/pose`), unique in the plan.
     pub path: String,
+    /// Source line of its declaration, for run-time errors.
     pub line: Option<usize>,
+    /// What it is and runs.
     pub kind: PlanKind,
+    /// Input port -> where its value comes from (a map's list is input `map`).
     pub inputs: Vec<(String, Ref)>,
+    /// Output port -> type (for a map, `List` of the gathered type; for an iterate, the state).
     pub outputs: BTreeMap<String, PortType>,
 }
 
+/// What a plan node does.
 #[derive(Clone)]
 pub enum PlanKind {
+    /// A run of a registered node type.
     Task {
+        /// The node type name.
         type_name: String,
+        /// The registration (implementation, build id, origin).
         reg: Registered,
+        /// Validated params with defaults and overrides applied.
         params: Params,
+        /// Whether results are cached (`cache: false` in the graph, or a non-cacheable type, turns it
+        /// off).
         cache: bool,
     },
+    /// A body run once per element of a list, elements in parallel up to `concurrency`.
     Map {
+        /// The `List` it fans out over.
         over: Ref,
+        /// Name of the element inside the body (`$as_name`).
         as_name: String,
+        /// The body.
         scope: Scope,
+        /// Gathered output port -> body output it collects.
         gather: Vec<(String, Ref)>,
+        /// Elements in flight at once (`None`: the config's `objects.concurrency`).
         concurrency: Option<usize>,
     },
     /// A loop: the body runs `times` times in order; the node's inputs are the initial state
     /// (port = state name), its outputs each state's kept value and `<state>_history`.
     Iterate {
+        /// How many iterations at most (`stop` can end it earlier).
         times: usize,
+        /// Which state becomes the result.
         keep: Keep,
         /// A Scalar output of the body (`up` 0 = the body) that ends the loop when non-zero.
         stop: Option<Ref>,
@@ -89,7 +131,10 @@ pub enum PlanKind {
         state: Vec<(String, PortType)>,
         /// State name -> body output giving the next iteration's state.
         next: Vec<(String, Ref)>,
+        /// The body, run once per iteration.
         scope: Scope,
+        /// Whether every inner node run of every iteration is cached (default: only the scope's
+        /// result).
         cache_iterations: bool,
     },
 }
@@ -97,6 +142,7 @@ pub enum PlanKind {
 /// Which state of an `iterate` scope becomes its result.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum Keep {
+    /// The state after the last completed iteration.
     Last,
     /// The state with the largest value of this Scalar state (earliest on ties).
     BestBy(String),

@@ -11,49 +11,84 @@ use crate::params::ParamError;
 /// What went wrong, without the location (see [`ValidationError`]).
 #[derive(Clone, Debug, PartialEq)]
 pub enum ErrorKind {
+    /// The graph file (or a base it extends) could not be read.
     Read(String),
+    /// The YAML does not parse, or has a shape the format does not allow (an unknown key).
     Syntax(String),
+    /// `version:` is not 1.
     UnsupportedVersion(u32),
+    /// `type:` names no registered node type.
     UnknownNodeType {
+        /// The name as written.
         type_name: String,
+        /// Registered names close to it, for "did you mean".
         suggestions: Vec<String>,
     },
+    /// An input port the node type does not have.
     UnknownPort {
+        /// The port as written.
         port: String,
+        /// The type's input ports with their types.
         known: Vec<String>,
     },
+    /// A required input port left unconnected.
     MissingInput {
+        /// The port.
         port: String,
+        /// Its type.
         ty: PortType,
     },
+    /// A reference whose type differs from the port's (types match exactly; no coercion).
     TypeMismatch {
+        /// The port's type.
         expected: PortType,
+        /// The type of what the reference names.
         found: PortType,
+        /// The reference as written.
         source: String,
     },
+    /// Nodes of one scope that read each other in a loop (loops are `iterate` scopes).
     Cycle {
+        /// The node paths around the cycle, the first repeated at the end.
         nodes: Vec<String>,
     },
+    /// Two nodes of one scope with the same id.
     DuplicateNode,
+    /// A node param that its type's spec refuses.
     Param(ParamError),
+    /// A `$name` param value naming no graph param.
     UnknownGraphParam {
+        /// The name after `$`.
         name: String,
     },
+    /// A reference that names nothing in scope, or is not `node.port` / `$name`.
     BadReference {
+        /// The reference as written.
         reference: String,
+        /// What it failed to find.
         reason: String,
     },
+    /// A port type name that does not parse (under `inputs:`).
     BadType(String),
+    /// A node that is not a well-formed task or `map` (keys of the other kind, no body, ...).
     BadMap(String),
+    /// An `iterate` scope that is not well formed.
     BadIterate(String),
+    /// An overlay (`extends`, `replace`, `remove`, `rewire`, `add`) that does not apply to its
+    /// base.
     BadExtends(String),
+    /// A node id with characters other than letters, digits, `_` and `-`.
     BadNodeId,
+    /// A `--set` / config `set:` override naming no graph param or node.
     BadOverride {
+        /// The override key as given.
         key: String,
+        /// What it failed to find.
         reason: String,
     },
     /// A key written twice in one mapping (YAML parsers silently keep the last one).
     DuplicateKey {
+        /// `parent.key`.
         key: String,
     },
     /// The file is larger, or nested deeper, than any pipeline needs; refused before parsing
@@ -143,11 +178,15 @@ impl fmt::Display for ErrorKind {
 /// One validation error with everything a user needs to find it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ValidationError {
+    /// The file that holds the mistake (for an overlay, the base or the overlay).
     pub file: PathBuf,
+    /// 1-based line, when the locator can place it (else the nearest parent key's).
     pub line: Option<usize>,
     /// Node path (`objects/pose`).
     pub node: Option<String>,
+    /// The port or output involved, if any.
     pub port: Option<String>,
+    /// What is wrong.
     pub kind: ErrorKind,
 }
 
@@ -173,7 +212,10 @@ impl fmt::Display for ValidationError {
 
 /// Every error found in one graph (validation continues past the first one).
 #[derive(Clone, Debug)]
-pub struct ValidationErrors(pub Vec<ValidationError>);
+pub struct ValidationErrors(
+    /// At least one error.
+    pub Vec<ValidationError>,
+);
 
 impl fmt::Display for ValidationErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -190,6 +232,7 @@ impl fmt::Display for ValidationErrors {
 impl std::error::Error for ValidationErrors {}
 
 impl ValidationErrors {
+    /// The kinds alone, in order (what tests usually compare).
     pub fn kinds(&self) -> Vec<&ErrorKind> {
         self.0.iter().map(|e| &e.kind).collect()
     }

@@ -31,8 +31,13 @@ pub use errors::{ErrorKind, ValidationError, ValidationErrors};
 /// Param overrides from `--set` and config `set:`: `name` sets a graph param, `node.param`
 /// (or `map.node.param` inside maps) sets a node param.
 #[derive(Clone, Debug, Default)]
-pub struct Overrides(pub BTreeMap<String, Json>);
+pub struct Overrides(
+    /// Key (`name`, `node.param`, `map.node.param`) -> value.
+    pub BTreeMap<String, Json>,
+);
 
+/// Reads and validates the graph file at `path` (after a size check, so a huge file is not
+/// read); every error found is returned, each with its file, line, node and port.
 pub fn load_graph(
     path: &Path,
     registry: &Registry,
@@ -64,6 +69,8 @@ pub fn load_graph(
     load_graph_str(&text, path, registry, overrides)
 }
 
+/// [`load_graph`] on text already read; `file` names it in errors and anchors `extends:`
+/// paths.
 pub fn load_graph_str(
     text: &str,
     file: &Path,
