@@ -22,21 +22,30 @@ pub const ABI_VERSION: u32 = 1;
 
 /// Exported symbol names (NUL-terminated for `dlsym`).
 pub mod symbols {
+    /// `extern "C" fn() -> u32`: the plugin's [`ABI_VERSION`](super::ABI_VERSION), called first.
     pub const ABI_VERSION: &[u8] = b"ras_plugin_abi_version\0";
+    /// `extern "C" fn() -> RasBuffer`: the [`PluginManifest`](super::PluginManifest) as JSON.
     pub const MANIFEST: &[u8] = b"ras_plugin_manifest\0";
+    /// `extern "C" fn(req, len, out) -> i32`: one node run ([`RunFn`](super::RunFn)).
     pub const RUN: &[u8] = b"ras_plugin_run\0";
+    /// `extern "C" fn(RasBuffer)`: releases a buffer the plugin returned, with its own allocator.
     pub const FREE: &[u8] = b"ras_plugin_free\0";
 }
 
 /// A byte buffer owned by the plugin.
 #[repr(C)]
 pub struct RasBuffer {
+    /// Start of the bytes (dangling, never null, for an empty buffer).
     pub ptr: *mut u8,
+    /// Bytes in use.
     pub len: usize,
+    /// Allocated capacity, needed to rebuild the `Vec` for freeing.
     pub cap: usize,
 }
 
 impl RasBuffer {
+    /// Hands a `Vec`'s allocation over the boundary without copying; it must come back to
+    /// [`RasBuffer::into_vec`] in the same library to be freed.
     pub fn from_vec(v: Vec<u8>) -> RasBuffer {
         let mut v = std::mem::ManuallyDrop::new(v);
         RasBuffer {
@@ -46,6 +55,7 @@ impl RasBuffer {
         }
     }
 
+    /// An empty buffer (for replies that carry nothing).
     pub fn empty() -> RasBuffer {
         RasBuffer::from_vec(Vec::new())
     }
@@ -67,16 +77,21 @@ impl RasBuffer {
     }
 }
 
+/// Type of the `ras_plugin_abi_version` symbol.
 pub type AbiVersionFn = unsafe extern "C" fn() -> u32;
+/// Type of the `ras_plugin_manifest` symbol; the buffer holds manifest JSON.
 pub type ManifestFn = unsafe extern "C" fn() -> RasBuffer;
 /// Returns a [`RunStatus`] code; `out` receives the reply value (status 0) or a UTF-8 message.
 pub type RunFn = unsafe extern "C" fn(req: *const u8, req_len: usize, out: *mut RasBuffer) -> i32;
+/// Type of the `ras_plugin_free` symbol.
 pub type FreeFn = unsafe extern "C" fn(buf: RasBuffer);
 
 /// Status codes of `ras_plugin_run`.
 #[repr(i32)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RunStatus {
+    /// The reply buffer holds the output values (a wire-format `Json` value whose items are the
+    /// outputs, in the order its meta names them).
     Ok = 0,
     /// The node returned an error; the buffer holds its message.
     NodeError = 1,
@@ -103,21 +118,31 @@ pub enum ResourceClass {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum ParamKind {
+    /// An integer, optionally bounded (inclusive).
     Int {
+        /// Smallest value accepted.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         min: Option<i64>,
+        /// Largest value accepted.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         max: Option<i64>,
     },
+    /// A number (integers accepted), optionally bounded (inclusive).
     Float {
+        /// Smallest value accepted.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         min: Option<f64>,
+        /// Largest value accepted.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         max: Option<f64>,
     },
+    /// `true` or `false`.
     Bool,
+    /// Any string.
     String,
+    /// One string of a fixed set.
     Enum {
+        /// The accepted strings.
         choices: Vec<String>,
     },
     /// Any JSON (lists, maps).
@@ -127,12 +152,15 @@ pub enum ParamKind {
 /// One parameter of a node type.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParamSpec {
+    /// Name used under `params:` in graphs.
     pub name: String,
+    /// Kind and bounds, checked at graph load.
     #[serde(flatten)]
     pub kind: ParamKind,
     /// `None` makes the parameter required.
     #[serde(default)]
     pub default: Option<serde_json::Value>,
+    /// One line for `ras plugins list` and `ras graph show`.
     #[serde(default)]
     pub doc: String,
 }
@@ -140,12 +168,15 @@ pub struct ParamSpec {
 /// One input or output port.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PortSpec {
+    /// Port name used in graphs.
     pub name: String,
+    /// Exact type; references must match it (no coercion).
     #[serde(rename = "type")]
     pub ty: PortType,
     /// Inputs only: a missing required input is a validation error.
     #[serde(default = "yes")]
     pub required: bool,
+    /// One line for `ras plugins list`.
     #[serde(default)]
     pub doc: String,
 }
@@ -161,12 +192,17 @@ pub struct NodeManifest {
     pub type_name: String,
     /// Bump whenever the node's outputs could change for the same inputs.
     pub version: String,
+    /// What the node does, for `ras plugins list`.
     #[serde(default)]
     pub doc: String,
+    /// Input ports, in declaration order.
     pub inputs: Vec<PortSpec>,
+    /// Output ports; a run must produce every one.
     pub outputs: Vec<PortSpec>,
+    /// Params with kinds, bounds and defaults.
     #[serde(default)]
     pub params: Vec<ParamSpec>,
+    /// Which scheduler bound applies to its runs.
     #[serde(default)]
     pub resource: ResourceClass,
     /// `false` for nondeterministic nodes: they always run and never hit the cache.
@@ -183,6 +219,8 @@ pub struct NodeManifest {
 }
 
 impl NodeManifest {
+    /// A manifest with no ports or params, CPU-bound, cacheable; add the rest with the builder
+    /// methods.
     pub fn new(type_name: &str, version: &str, doc: &str) -> NodeManifest {
         NodeManifest {
             type_name: type_name.to_string(),
@@ -198,6 +236,7 @@ impl NodeManifest {
         }
     }
 
+    /// Adds a required input port.
     pub fn input(mut self, name: &str, ty: PortType, doc: &str) -> Self {
         self.inputs.push(PortSpec {
             name: name.into(),
@@ -208,6 +247,7 @@ impl NodeManifest {
         self
     }
 
+    /// Adds an input port the graph may leave unconnected.
     pub fn optional_input(mut self, name: &str, ty: PortType, doc: &str) -> Self {
         self.inputs.push(PortSpec {
             name: name.into(),
@@ -218,6 +258,7 @@ impl NodeManifest {
         self
     }
 
+    /// Adds an output port.
     pub fn output(mut self, name: &str, ty: PortType, doc: &str) -> Self {
         self.outputs.push(PortSpec {
             name: name.into(),
@@ -228,6 +269,7 @@ impl NodeManifest {
         self
     }
 
+    /// Adds a param; `default: None` makes it required.
     pub fn param(
         mut self,
         name: &str,
@@ -244,16 +286,20 @@ impl NodeManifest {
         self
     }
 
+    /// Sets the resource class (default CPU).
     pub fn resource(mut self, r: ResourceClass) -> Self {
         self.resource = r;
         self
     }
 
+    /// Marks the node nondeterministic: it always runs and is never cached.
     pub fn uncached(mut self) -> Self {
         self.cacheable = false;
         self
     }
 
+    /// Names the config section (`backends.<section>`) that picks this node's backend; its
+    /// contents and model digests then enter the node's cache key.
     pub fn backend(mut self, section: &str) -> Self {
         self.backend = Some(section.to_string());
         self
@@ -270,14 +316,19 @@ impl NodeManifest {
 /// The manifest a plugin library returns.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PluginManifest {
+    /// Plugin name, shown by `ras plugins list`.
     pub name: String,
+    /// Plugin version (informational; each node type carries its own version for the cache).
     pub version: String,
+    /// The ABI version the plugin was built with (must equal the host's).
     pub abi_version: u32,
+    /// Every node type the library provides.
     pub nodes: Vec<NodeManifest>,
 }
 
 /// What a plugin author implements for each node type.
 pub trait PluginNode: Send + Sync {
+    /// Type name, ports, params; read once at load.
     fn manifest(&self) -> NodeManifest;
     /// `params` are already validated and defaulted by the host.
     fn run(
@@ -309,11 +360,15 @@ pub fn encode_request(
 
 /// A decoded run request (plugin side).
 pub struct Request {
+    /// The node type to run (a library may provide several).
     pub node_type: String,
+    /// Validated params, defaults filled in.
     pub params: serde_json::Map<String, serde_json::Value>,
+    /// Input port -> value, connected ports only.
     pub inputs: BTreeMap<String, Value>,
 }
 
+/// Parses a run request (plugin side); the inverse of [`encode_request`].
 pub fn decode_request(bytes: &[u8]) -> Result<Request, String> {
     let v = Value::decode(bytes).map_err(|e| e.to_string())?;
     let node_type = v.meta["node_type"]

@@ -114,6 +114,7 @@ pub const NOMINAL_TYPES: &[&str] = &[
 ];
 
 impl PortType {
+    /// `List<inner>`.
     pub fn list_of(inner: PortType) -> PortType {
         PortType::List(Box::new(inner))
     }

@@ -20,26 +20,38 @@ use std::sync::Arc;
 
 use crate::PortType;
 
+/// First bytes of every encoded value (`RASV`), so a stray file is refused, not misread.
 pub const WIRE_MAGIC: &[u8; 4] = b"RASV";
+/// Wire format version; bumping it invalidates every cache entry (the bytes change).
 pub const WIRE_VERSION: u32 = 1;
 
 /// Data flowing along one edge.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Value {
+    /// Port type; decides how `meta` and `blobs` are read.
     pub ty: PortType,
+    /// Small structured data, canonical JSON (sorted keys).
     pub meta: serde_json::Value,
+    /// Bulk numeric arrays, raw little-endian bytes (shared: cloning a value copies no pixels).
     pub blobs: Vec<Arc<Vec<u8>>>,
+    /// Child values (the elements of a `List`).
     pub items: Vec<Value>,
 }
 
 /// Why bytes could not be read back as a [`Value`].
 #[derive(Debug)]
 pub enum DecodeError {
+    /// The first four bytes are not [`WIRE_MAGIC`].
     BadMagic,
+    /// Written by another wire format version.
     UnsupportedVersion(u32),
+    /// The bytes end inside the value.
     Truncated,
+    /// The type name does not parse as a [`PortType`].
     BadType(String),
+    /// The meta JSON does not parse.
     BadMeta(String),
+    /// Bytes left after a complete value.
     TrailingBytes(usize),
 }
 
@@ -68,11 +80,14 @@ impl std::error::Error for DecodeError {}
 /// input error of the node, naming the port.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PortError {
+    /// The port whose value was wrong.
     pub port: String,
+    /// What was wrong with it.
     pub message: String,
 }
 
 impl PortError {
+    /// A [`PortError`] for `port`.
     pub fn new(port: &str, message: impl Into<String>) -> PortError {
         PortError {
             port: port.to_string(),
@@ -110,14 +125,17 @@ impl Value {
         }
     }
 
+    /// A `Scalar` value (one number, in meta).
     pub fn scalar(x: f64) -> Value {
         Value::json(PortType::Scalar, serde_json::json!(x))
     }
 
+    /// A `Text` value.
     pub fn text(s: impl Into<String>) -> Value {
         Value::json(PortType::Text, serde_json::Value::String(s.into()))
     }
 
+    /// The number of a `Scalar` value (`None` if meta is not a number).
     pub fn as_scalar(&self) -> Option<f64> {
         self.meta.as_f64()
     }
@@ -143,6 +161,8 @@ impl Value {
         self.encode_body(w)
     }
 
+    /// Encodes to wire bytes (header included): what the cache hashes and stores, and what crosses
+    /// the plugin ABI.
     pub fn encode(&self) -> Vec<u8> {
         let mut out =
             Vec::with_capacity(64 + self.blobs.iter().map(|b| b.len() + 8).sum::<usize>());
@@ -170,6 +190,7 @@ impl Value {
         Ok(())
     }
 
+    /// Decodes wire bytes, refusing a wrong magic or version, truncation and trailing bytes.
     pub fn decode(bytes: &[u8]) -> Result<Value, DecodeError> {
         let mut r = Reader { bytes, pos: 0 };
         if r.take(4)? != WIRE_MAGIC {
