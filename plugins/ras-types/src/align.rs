@@ -73,11 +73,14 @@ fn decode_split<T: DeserializeOwned>(
 pub struct Parts {
     /// The real image (`AlignViews`) or the rendered colour (`Renders`).
     pub image: bool,
+    /// The depth maps (real or rendered).
     pub depth: bool,
+    /// The masks (real or rendered).
     pub mask: bool,
 }
 
 impl Parts {
+    /// Every part: the full decode.
     pub const ALL: Parts = Parts {
         image: true,
         depth: true,
@@ -132,8 +135,11 @@ pub struct AlignViewData {
     pub frame: usize,
     /// Index of the frame in the source video (what a model may know of it).
     pub source_frame: usize,
+    /// Intrinsics and world-to-camera pose of the frame.
     pub camera: Camera,
+    /// The real RGB frame.
     pub image: Image,
+    /// Estimated depth of the frame (camera-space z, in the reconstruction's units).
     pub depth: FloatMap,
     /// The real mask of the object in this frame.
     pub mask: Mask,
@@ -143,13 +149,17 @@ pub struct AlignViewData {
 /// matcher (the frame and mask the asset generator was shown).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AlignViews {
+    /// The object's instance id.
     pub object: usize,
     /// k*, as a decoded-video frame index, and its source-video index.
     pub view_frame: usize,
+    /// k* in the source video.
     pub view_source_frame: usize,
+    /// The object's real mask in k*, the view the asset was generated from.
     pub object_mask: Mask,
     /// Bounding-box diagonal of the asset's canonical mesh (RANSAC thresholds scale with it).
     pub mesh_diagonal: f64,
+    /// The views k*-r .. k*+r that exist, in frame order.
     pub views: Vec<AlignViewData>,
 }
 
@@ -204,14 +214,18 @@ impl AlignViews {
 pub struct RenderedView {
     /// Empty when the renders were made without colour.
     pub rgb: Image,
+    /// Rendered depth (camera-space z).
     pub depth: FloatMap,
+    /// Rendered silhouette.
     pub mask: Mask,
 }
 
 /// The object rendered at one pose in every alignment view, in view order.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Renders {
+    /// The pose rendered (object to world).
     pub pose: Sim3,
+    /// One render per alignment view, in [`AlignViews::views`] order.
     pub views: Vec<RenderedView>,
 }
 
@@ -277,7 +291,9 @@ impl PortData for ViewMatches {
 /// scene.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct PointPairs {
+    /// Points on the rendered asset, world frame.
     pub src: Vec<[f64; 3]>,
+    /// The matching points in the real scene (lifted from depth), same order and length.
     pub dst: Vec<[f64; 3]>,
 }
 

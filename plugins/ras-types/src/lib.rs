@@ -39,6 +39,7 @@ pub const LAYOUT_VERSION: u32 = 1;
 /// equal data, so cache keys are stable) and a small JSON `meta` summary that humans and
 /// `ras run` outputs can read; types with bulk arrays override the codec.
 pub trait PortData: Serialize + DeserializeOwned {
+    /// The port type this Rust type travels on; decoding checks the value's type against it.
     const TYPE: PortType;
 
     /// Small JSON summary stored beside the payload.
@@ -46,12 +47,15 @@ pub trait PortData: Serialize + DeserializeOwned {
         serde_json::Value::Null
     }
 
+    /// Encodes as a value of [`PortData::TYPE`]: the summary as meta, the payload as one blob.
     fn to_value(&self) -> Value {
         let mut v = Value::json(Self::TYPE, self.summary());
         v.push_blob(bincode::serialize(self).expect("port data serialises"));
         v
     }
 
+    /// Decodes a value from input `port`; a wrong type or malformed payload is a [`PortError`]
+    /// naming the port.
     fn from_value(v: &Value, port: &str) -> Result<Self, PortError> {
         check_type(v, &Self::TYPE, port)?;
         let blob = v
