@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use ras_plugin_api::abi::{NodeManifest, ParamKind, PluginNode};
 use ras_plugin_api::{declare_plugin, PortType, Value};
 
+/// `sample.scale`: `out = x * factor`, the smallest useful node (a Scalar in, a Scalar out).
 pub struct Scale;
 
 impl PluginNode for Scale {
@@ -50,6 +51,8 @@ impl PluginNode for Scale {
     }
 }
 
+/// `sample.panic`: panics on every run, so tests can check a plugin panic never unwinds into
+/// the host (it becomes a node error).
 pub struct Panics;
 
 impl PluginNode for Panics {
