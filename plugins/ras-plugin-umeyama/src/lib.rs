@@ -25,6 +25,8 @@ const LAYOUT: u32 = if cfg!(feature = "layout-mismatch-for-tests") {
     ras_types::LAYOUT_VERSION
 };
 
+/// `plugin.solve.umeyama`: T(i) = robust Umeyama similarity of the point pairs composed onto
+/// T(i-1); `stop` is 1 when too few pairs survive.
 pub struct Umeyama;
 
 impl PluginNode for Umeyama {
