@@ -38,11 +38,13 @@ pub enum GltfError {
 /// [`GltfScene::nodes`]); nodes that are nobody's child are the scene roots.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GltfNode {
+    /// glTF node name, shown by viewers (the exporter names objects by their file stem).
     pub name: String,
     /// Index into [`GltfScene::meshes`].
     pub mesh: Option<usize>,
     /// Local transform (parent <- node), column vectors.
     pub matrix: Matrix4<f64>,
+    /// Child nodes, transformed by this node's matrix.
     pub children: Vec<usize>,
     /// Free-form JSON attached to the node (glTF `extras`); `Value::Null` = none.
     pub extras: Value,
@@ -66,6 +68,7 @@ impl GltfNode {
 pub struct GltfScene {
     /// `(name, mesh)` pairs.
     pub meshes: Vec<(String, Mesh)>,
+    /// Every node; roots are the nodes no other node lists as a child.
     pub nodes: Vec<GltfNode>,
 }
 

@@ -29,6 +29,7 @@ pub const CANONICAL_AXES: &str = "y-up, +z front, +x right, origin at bottom-cen
 /// A triangle mesh with per-vertex attributes.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Mesh {
+    /// Vertex positions in the mesh's own frame (for assets, the canonical frame, y up).
     pub positions: Vec<[f32; 3]>,
     /// Per-vertex normals; empty means "compute flat normals when needed".
     pub normals: Vec<[f32; 3]>,
@@ -36,16 +37,19 @@ pub struct Mesh {
     pub colors: Vec<[f32; 3]>,
     /// Per-vertex texture coordinates; empty unless `texture` is set.
     pub uvs: Vec<[f32; 2]>,
+    /// Triangles as indices into `positions` (and the other per-vertex arrays).
     pub indices: Vec<[u32; 3]>,
     /// Optional base-colour texture (sRGB 8-bit).
     pub texture: Option<Image>,
 }
 
 impl Mesh {
+    /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
     }
 
+    /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.indices.len()
     }
@@ -145,11 +149,17 @@ fn v3(p: [f32; 3]) -> Vector3<f64> {
 /// Pinhole intrinsics in pixels (OpenCV convention, no distortion).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point x, pixels, continuous coordinates (pixel u spans [u, u + 1)).
     pub cx: f64,
+    /// Principal point y, pixels, continuous coordinates.
     pub cy: f64,
 }
 
@@ -167,6 +177,7 @@ impl Intrinsics {
         }
     }
 
+    /// The 3x3 calibration matrix K.
     pub fn matrix(&self) -> Matrix3<f64> {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
@@ -189,6 +200,7 @@ impl Intrinsics {
 /// A camera: intrinsics plus world-to-camera extrinsics (OpenCV).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Camera {
+    /// Pixel size and focal lengths.
     pub intrinsics: Intrinsics,
     /// World-to-camera rigid transform.
     pub world_to_camera: Isometry3<f64>,
@@ -215,6 +227,7 @@ impl Camera {
         }
     }
 
+    /// The camera centre in world coordinates.
     pub fn center(&self) -> Point3<f64> {
         self.world_to_camera.inverse() * Point3::origin()
     }
@@ -245,6 +258,8 @@ impl Camera {
         out
     }
 
+    /// The inverse of [`Camera::extrinsics_3x4`]: a camera from [R|t] rows (R re-orthonormalised
+    /// through a quaternion).
     pub fn from_extrinsics_3x4(intrinsics: Intrinsics, e: &[[f64; 4]; 3]) -> Self {
         let r = Matrix3::new(
             e[0][0], e[0][1], e[0][2], e[1][0], e[1][1], e[1][2], e[2][0], e[2][1], e[2][2],
@@ -263,8 +278,11 @@ impl Camera {
 /// A similarity transform x -> s R x + t (the paper's object pose T = (s, R, t)).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sim3 {
+    /// Uniform scale s (> 0).
     pub scale: f64,
+    /// Rotation R.
     pub rotation: UnitQuaternion<f64>,
+    /// Translation t, in the target frame's units.
     pub translation: Vector3<f64>,
 }
 
@@ -275,6 +293,7 @@ impl Default for Sim3 {
 }
 
 impl Sim3 {
+    /// x -> x.
     pub fn identity() -> Self {
         Sim3 {
             scale: 1.0,
@@ -283,6 +302,7 @@ impl Sim3 {
         }
     }
 
+    /// `s R x + t`.
     pub fn new(scale: f64, rotation: UnitQuaternion<f64>, translation: Vector3<f64>) -> Self {
         Sim3 {
             scale,
@@ -291,6 +311,7 @@ impl Sim3 {
         }
     }
 
+    /// `s R p + t`.
     pub fn apply(&self, p: &Point3<f64>) -> Point3<f64> {
         Point3::from(self.scale * (self.rotation * p.coords) + self.translation)
     }
@@ -304,6 +325,7 @@ impl Sim3 {
         }
     }
 
+    /// The inverse similarity, x -> s⁻¹ R⁻¹ (x - t).
     pub fn inverse(&self) -> Sim3 {
         let inv_r = self.rotation.inverse();
         let inv_s = 1.0 / self.scale;
@@ -314,6 +336,7 @@ impl Sim3 {
         }
     }
 
+    /// Homogeneous 4x4 `[sR t; 0 1]`.
     pub fn to_matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
         let r = self.rotation.to_rotation_matrix().into_inner() * self.scale;
@@ -326,13 +349,18 @@ impl Sim3 {
 /// An 8-bit sRGB image, row-major, `channels` interleaved (3 = RGB, 4 = RGBA, 1 = grey).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Image {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// Channels per pixel (1, 3 or 4).
     pub channels: u8,
+    /// `height * width * channels` bytes, row-major, channels interleaved.
     pub data: Vec<u8>,
 }
 
 impl Image {
+    /// An all-black (all-zero) image.
     pub fn new(width: u32, height: u32, channels: u8) -> Self {
         Image {
             width,
@@ -342,6 +370,7 @@ impl Image {
         }
     }
 
+    /// The `channels` bytes of pixel (x, y); panics outside the image.
     pub fn pixel(&self, x: u32, y: u32) -> &[u8] {
         let c = self.channels as usize;
         let i = (y as usize * self.width as usize + x as usize) * c;
@@ -352,12 +381,16 @@ impl Image {
 /// A dense single-channel f32 map (depth, confidence), row-major.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FloatMap {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// `height * width` values, row-major.
     pub data: Vec<f32>,
 }
 
 impl FloatMap {
+    /// A map of zeros.
     pub fn new(width: u32, height: u32) -> Self {
         FloatMap {
             width,
@@ -366,6 +399,7 @@ impl FloatMap {
         }
     }
 
+    /// The value at (x, y); panics outside the map.
     pub fn get(&self, x: u32, y: u32) -> f32 {
         self.data[y as usize * self.width as usize + x as usize]
     }
@@ -374,12 +408,16 @@ impl FloatMap {
 /// A binary mask, row-major, one byte per pixel (0 or 1).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Mask {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// `height * width` bytes, row-major, 0 or 1.
     pub data: Vec<u8>,
 }
 
 impl Mask {
+    /// An empty mask (all 0).
     pub fn new(width: u32, height: u32) -> Self {
         Mask {
             width,
@@ -388,10 +426,12 @@ impl Mask {
         }
     }
 
+    /// Whether pixel (x, y) is set; panics outside the mask.
     pub fn get(&self, x: u32, y: u32) -> bool {
         self.data[y as usize * self.width as usize + x as usize] != 0
     }
 
+    /// Pixels set.
     pub fn area(&self) -> usize {
         self.data.iter().filter(|&&v| v != 0).count()
     }

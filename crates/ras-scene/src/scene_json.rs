@@ -49,6 +49,7 @@ pub enum RelationKind {
 }
 
 impl RelationKind {
+    /// Every kind, in the order prompts and reports list them.
     pub const ALL: [RelationKind; 4] = [
         RelationKind::SupportedBy,
         RelationKind::AttachedTo,
@@ -56,6 +57,7 @@ impl RelationKind {
         RelationKind::None,
     ];
 
+    /// The `scene.json` / prompt spelling (`supported_by`, ...).
     pub fn as_str(self) -> &'static str {
         match self {
             RelationKind::SupportedBy => "supported_by",
@@ -107,7 +109,9 @@ impl FromStr for RelationKind {
 /// One edge of the scene graph: `object` is `relation` to `target`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Relation {
+    /// Id of the object the relation is about.
     pub object: usize,
+    /// What holds it in place.
     pub relation: RelationKind,
     /// Object id of the other party, when it is an object of the scene.
     #[serde(default)]
@@ -133,7 +137,9 @@ impl Relation {
 /// `normal . p >= offset`). Walls of the room frame are planes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plane {
+    /// Unit normal, pointing into the room.
     pub normal: [f64; 3],
+    /// Offset along the normal (room frame units).
     pub offset: f64,
 }
 
@@ -154,9 +160,13 @@ impl Plane {
 /// supply their own.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Room {
+    /// Geometry world -> room frame.
     pub world_to_room: Sim3,
+    /// The walls found, in the room frame.
     pub walls: Vec<Wall>,
+    /// Room units per world unit applied by `world_to_room` (1 when no scale source was used).
     pub metric_scale: f64,
+    /// Floor points that supported the floor plane (RANSAC inliers), a confidence signal.
     pub floor_inliers: usize,
 }
 
@@ -166,10 +176,13 @@ pub struct Room {
 /// components and ignore it, since the two could disagree in a hand-edited file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Uniform scale.
     pub scale: f64,
     /// Unit quaternion (x, y, z, w).
     pub rotation_xyzw: [f64; 4],
+    /// Translation, in the room frame.
     pub translation: [f64; 3],
+    /// Row-major 4x4 of the same transform, written for tools; ignored on read.
     #[serde(default)]
     pub matrix: [[f64; 4]; 4],
 }
@@ -215,10 +228,13 @@ impl Pose {
 /// One object of `scene.json`: its canonical mesh file and its canonical -> room pose.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SceneObject {
+    /// Object id, unique in the scene (the instance id through the pipeline).
     pub id: usize,
+    /// Category label (the canonical concept the VLM named).
     pub label: String,
     /// GLB of the canonical mesh, relative to the folder holding `scene.json`.
     pub file: String,
+    /// Canonical -> room pose.
     pub pose: Pose,
     /// The pose before alignment (the asset generator's layout estimate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -247,14 +263,18 @@ pub struct SceneJson {
     /// Human-readable statement of the frame conventions.
     #[serde(default)]
     pub frame: String,
+    /// The reconstructed objects.
     pub objects: Vec<SceneObject>,
+    /// Scene-graph edges used by refinement.
     #[serde(default)]
     pub relations: Vec<Relation>,
+    /// Room walls, room frame.
     #[serde(default)]
     pub walls: Vec<Wall>,
     /// Which refinement ran (`rules`, `none`, ...).
     #[serde(default)]
     pub refinement: String,
+    /// Geometry world -> room frame, when the room frame was estimated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_to_room: Option<Pose>,
     /// Graph hash, node versions and backends of the run that wrote it.
