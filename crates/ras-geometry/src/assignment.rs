@@ -11,7 +11,9 @@ use crate::error::{GeomError, Result};
 /// An optimal assignment: `min(rows, cols)` pairs `(row, col)` sorted by row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Assignment {
+    /// `(row, col)` pairs, one per row or column of the smaller side, sorted by row.
     pub pairs: Vec<(usize, usize)>,
+    /// Sum of the costs of the pairs.
     pub total_cost: f64,
 }
 

@@ -54,7 +54,9 @@ const PROBE_REACH: f32 = 4.0;
 /// A lifted track: its category label and its 3D points (world frame).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Fragment {
+    /// Category label; only fragments of one category are compared.
     pub category: String,
+    /// Lifted points of the track, world frame.
     pub points: Vec<Point3<f32>>,
 }
 
@@ -98,7 +100,9 @@ impl Default for DedupParams {
 /// Overlap of one examined same-category pair (`i < j`), for diagnostics.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairOverlap {
+    /// Index of the first fragment.
     pub i: usize,
+    /// Index of the second fragment (`i < j`).
     pub j: usize,
     /// `ov(i→j)`.
     pub ov_ij: f64,
@@ -116,6 +120,7 @@ pub struct DedupResult {
     /// Global instance id per fragment: dense `0..num_instances`, numbered in order of each
     /// instance's first fragment.
     pub instance_ids: Vec<usize>,
+    /// Number of distinct instances (`max(instance_ids) + 1`, 0 for no fragments).
     pub num_instances: usize,
     /// `r_i` per fragment (0 for fragments with fewer than 2 points).
     pub radii: Vec<f64>,

@@ -19,6 +19,7 @@ use crate::umeyama::umeyama;
 /// Error metric minimised at each iteration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum IcpMethod {
+    /// Minimises squared point distances.
     PointToPoint,
     /// Needs target normals.
     PointToPlane,
@@ -27,9 +28,11 @@ pub enum IcpMethod {
 /// Parameters of [`icp`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IcpParams {
+    /// The error metric.
     pub method: IcpMethod,
     /// Estimate a scale too (similarity ICP).
     pub with_scale: bool,
+    /// Iterations at most.
     pub max_iterations: usize,
     /// Stop when the RMSE changes by less than this fraction between iterations.
     pub tolerance: f64,
@@ -54,6 +57,7 @@ impl Default for IcpParams {
 pub struct IcpResult {
     /// Maps `src` onto `dst`.
     pub transform: Sim3,
+    /// Iterations run.
     pub iterations: usize,
     /// RMSE of the final correspondences (point-to-point distance).
     pub rmse: f64,

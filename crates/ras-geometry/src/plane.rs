@@ -17,9 +17,11 @@ use crate::error::{GeomError, Result};
 pub struct PlaneParams {
     /// Inlier distance to the plane (metres).
     pub threshold: f64,
+    /// RANSAC hypotheses at most.
     pub max_iterations: usize,
     /// Adaptive stopping confidence (1.0 disables early stopping).
     pub confidence: f64,
+    /// Seed of the sampling RNG (same seed, same fit).
     pub seed: u64,
 }
 
@@ -40,17 +42,21 @@ pub struct PlaneFit {
     /// Unit normal, oriented so its largest-magnitude component is positive (deterministic sign;
     /// for a floor in the z-up world frame that is +z).
     pub normal: Vector3<f64>,
+    /// `offset` in `normal · x + offset = 0` (world units).
     pub offset: f64,
+    /// `inliers[i]`: point `i` is within `threshold` of the plane.
     pub inliers: Vec<bool>,
     /// RMS point-to-plane distance of the inliers.
     pub rmse: f64,
 }
 
 impl PlaneFit {
+    /// Signed distance of `p` from the plane, positive on the normal's side.
     pub fn distance(&self, p: &Point3<f64>) -> f64 {
         self.normal.dot(&p.coords) + self.offset
     }
 
+    /// Points within the threshold.
     pub fn inlier_count(&self) -> usize {
         self.inliers.iter().filter(|&&b| b).count()
     }

@@ -49,6 +49,7 @@ impl Default for RobustParams {
 /// Result of [`robust_umeyama`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct RobustFit {
+    /// Maps `src` onto `dst` (the RANSAC winner refit on its inliers, then IRLS if asked).
     pub transform: Sim3,
     /// `inliers[i]` tells whether pair `i` is within the threshold of the final transform.
     pub inliers: Vec<bool>,
@@ -59,6 +60,7 @@ pub struct RobustFit {
 }
 
 impl RobustFit {
+    /// Pairs within the threshold.
     pub fn inlier_count(&self) -> usize {
         self.inliers.iter().filter(|&&b| b).count()
     }

@@ -40,11 +40,14 @@ struct Node {
 /// A neighbour returned by a query: index into the slice given to [`KdTree::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Neighbor {
+    /// Index into the points the tree was built from.
     pub index: usize,
+    /// Squared Euclidean distance to the query (squared, so queries never take a root).
     pub distance_sq: f32,
 }
 
 impl Neighbor {
+    /// Euclidean distance to the query.
     pub fn distance(&self) -> f32 {
         self.distance_sq.sqrt()
     }
@@ -106,10 +109,12 @@ impl KdTree {
         })
     }
 
+    /// Number of points indexed.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether the tree indexes no point.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

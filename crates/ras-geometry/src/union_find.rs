@@ -12,6 +12,7 @@ pub struct UnionFind {
 }
 
 impl UnionFind {
+    /// `n` singleton sets, `{0} .. {n - 1}`.
     pub fn new(n: usize) -> Self {
         UnionFind {
             parent: (0..n).collect(),
@@ -19,10 +20,12 @@ impl UnionFind {
         }
     }
 
+    /// Number of elements (not of sets).
     pub fn len(&self) -> usize {
         self.parent.len()
     }
 
+    /// Whether there are no elements.
     pub fn is_empty(&self) -> bool {
         self.parent.is_empty()
     }
@@ -58,6 +61,7 @@ impl UnionFind {
         true
     }
 
+    /// Whether `a` and `b` are in one set (false when either is out of range).
     pub fn connected(&mut self, a: usize, b: usize) -> bool {
         matches!((self.find(a), self.find(b)), (Some(x), Some(y)) if x == y)
     }

@@ -131,8 +131,11 @@ fn ratio_ok(a: f64, b: f64, c: f64, limit: f64) -> bool {
 /// One candidate view of an instance: its mask, the frame's depth map and intrinsics.
 #[derive(Clone, Copy, Debug)]
 pub struct ViewCandidate<'a> {
+    /// The instance's mask in this frame.
     pub mask: &'a Mask,
+    /// The frame's depth map (same size as the mask).
     pub depth: &'a FloatMap,
+    /// The frame's intrinsics.
     pub intrinsics: &'a Intrinsics,
 }
 
@@ -140,7 +143,11 @@ pub struct ViewCandidate<'a> {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum ViewCriterion {
     /// The paper's criterion: largest lifted surface area.
-    LiftedSurfaceArea { max_depth_ratio: f64 },
+    LiftedSurfaceArea {
+        /// A triangle of neighbouring pixels counts only when its depths are within
+        /// `1 + max_depth_ratio` of each other (not across a depth discontinuity).
+        max_depth_ratio: f64,
+    },
     /// Ablation: largest mask pixel count.
     PixelArea,
 }
@@ -156,7 +163,9 @@ impl Default for ViewCriterion {
 /// Winner of [`select_view`] and every candidate's score (for logging and ablations).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ViewSelection {
+    /// Index of the chosen candidate (ties: the earliest).
     pub index: usize,
+    /// Score per candidate, in input order.
     pub scores: Vec<f64>,
 }
 
