@@ -105,6 +105,8 @@ impl Renderer {
         Self::with_config(RendererConfig::default())
     }
 
+    /// [`Renderer::new`] with explicit settings (readback buffers, ...); a config that cannot
+    /// work (0 readback buffers) is an [`RenderError::InvalidRequest`].
     pub fn with_config(config: RendererConfig) -> Result<Renderer, RenderError> {
         if config.readback_buffers == 0 {
             return Err(RenderError::InvalidRequest(
@@ -267,6 +269,7 @@ impl Renderer {
         self.info.device_type == wgpu::DeviceType::Cpu
     }
 
+    /// The settings this renderer was opened with.
     pub fn config(&self) -> &RendererConfig {
         &self.config
     }

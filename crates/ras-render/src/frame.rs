@@ -157,10 +157,12 @@ impl std::fmt::Debug for FrameView<'_> {
 }
 
 impl<'a> FrameView<'a> {
+    /// Frame width, pixels.
     pub fn width(&self) -> u32 {
         self.width
     }
 
+    /// Frame height, pixels.
     pub fn height(&self) -> u32 {
         self.height
     }

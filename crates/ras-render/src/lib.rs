@@ -100,10 +100,20 @@ pub enum RenderError {
          Vulkan driver with `apt-get install mesa-vulkan-drivers libvulkan1`, or select a \
          backend with WGPU_BACKEND=vulkan|gl"
     )]
-    NoAdapter { backends: String, tried: String },
+    NoAdapter {
+        /// The backends searched (`WGPU_BACKEND` or all).
+        backends: String,
+        /// The adapters found and why each was passed over.
+        tried: String,
+    },
     /// Every adapter refused to open a device.
     #[error("could not open a device on {adapter}: {message}")]
-    RequestDevice { adapter: String, message: String },
+    RequestDevice {
+        /// The last adapter tried.
+        adapter: String,
+        /// wgpu's message.
+        message: String,
+    },
     /// The mesh's attributes are inconsistent.
     #[error("invalid mesh: {0}")]
     InvalidMesh(String),
@@ -121,6 +131,7 @@ pub enum RenderError {
 /// An object to draw: a mesh, its object-to-world similarity pose and its instance id.
 #[derive(Clone, Copy, Debug)]
 pub struct RenderObject<'a> {
+    /// The mesh, in its own (object) frame.
     pub mesh: &'a Mesh,
     /// Object -> world.
     pub pose: Sim3,
@@ -186,6 +197,7 @@ pub struct RenderOptions {
     pub height: u32,
     /// Background colour, linear RGB in [0, 1].
     pub background: [f32; 3],
+    /// Shading of the RGB output (depth and ids do not depend on it).
     pub light: Lighting,
     /// Read back RGB (skipping it saves a third of the readback when only depth/ids matter).
     pub want_rgb: bool,
@@ -220,10 +232,12 @@ pub struct RenderOutput {
 }
 
 impl RenderOutput {
+    /// Output width, pixels.
     pub fn width(&self) -> u32 {
         self.depth.width
     }
 
+    /// Output height, pixels.
     pub fn height(&self) -> u32 {
         self.depth.height
     }
@@ -303,6 +317,7 @@ impl std::fmt::Debug for MeshHandle {
 }
 
 impl MeshHandle {
+    /// Triangles uploaded for this mesh.
     pub fn triangle_count(&self) -> u32 {
         self.0.index_count / 3
     }
