@@ -63,12 +63,21 @@ pub const FRAME: &str = "frame";
 /// The alignment iterate timeline (0 = T0).
 pub const ITERATE: &str = "iterate";
 
+/// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// The `.rrd` file could not be created or written.
     #[error("{}: {message}", path.display())]
-    Io { path: PathBuf, message: String },
+    Io {
+        /// The recording file.
+        path: PathBuf,
+        /// The operating system's or SDK's message.
+        message: String,
+    },
+    /// The rerun SDK refused to start or flush the recording.
     #[error("rerun: {0}")]
     Rerun(String),
+    /// [`RrdWriter::finish`] was called twice.
     #[error("the recording was already finished")]
     Finished,
 }
@@ -76,12 +85,15 @@ pub enum Error {
 /// What [`RrdWriter::finish`] wrote.
 #[derive(Debug)]
 pub struct Finished {
+    /// The recording file.
     pub path: PathBuf,
+    /// Its size.
     pub bytes: u64,
     /// Artefacts received.
     pub artefacts: usize,
     /// Log calls rerun refused (each is also a warning in the run's log); 0 normally.
     pub log_errors: usize,
+    /// The first of those refusals, to show without the log.
     pub first_error: Option<String>,
 }
 
