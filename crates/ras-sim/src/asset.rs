@@ -45,6 +45,7 @@ pub struct SimAssetConfig {
     pub preset: String,
     /// Translation error, as a fraction of the object's bounding-box diagonal.
     pub translation_error: f64,
+    /// Standard deviation of the rotation error, degrees (about a random axis).
     pub rotation_error_deg: f64,
     /// Standard deviation of log(scale error).
     pub scale_error: f64,
@@ -158,7 +159,10 @@ pub(crate) fn register(reg: &mut BackendRegistry) {
     );
 }
 
+/// The simulated asset generator: the scene's ground-truth mesh and pose, perturbed by
+/// [`SimAssetConfig`]'s errors, seeded per object.
 pub struct SimAssetGenerator {
+    /// Its knobs.
     pub cfg: SimAssetConfig,
 }
 

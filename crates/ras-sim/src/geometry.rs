@@ -35,12 +35,14 @@ pub struct SimGeometryConfig {
     /// this project could not read; the values are assumptions (a feed-forward model's
     /// per-frame pose is good to a fraction of a degree on a smooth handheld video).
     pub rotation_noise_deg: f64,
+    /// See `rotation_noise_deg`.
     pub translation_noise: f64,
     /// Standard deviation of a per-frame relative depth scale error (the whole depth map of a
     /// frame is off by one factor, the camera is not): the inconsistency across frames that
     /// makes one object's fragments from different frames disagree in 3D. Realistic 0.01, an
     /// assumption (no published figure found).
     pub depth_scale_drift: f64,
+    /// Seed of every noise draw (same seed, same geometry).
     pub seed: u64,
 }
 
@@ -95,7 +97,11 @@ pub(crate) fn register(reg: &mut BackendRegistry) {
     );
 }
 
+/// The simulated geometry estimator: the scene's ground-truth depth and cameras, with
+/// [`SimGeometryConfig`]'s noise, in [`crate::model_world`] (the first camera's frame at unit
+/// median depth, as a feed-forward model reports it).
 pub struct SimGeometry {
+    /// Its knobs.
     pub cfg: SimGeometryConfig,
 }
 

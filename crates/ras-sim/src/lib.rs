@@ -57,6 +57,7 @@ pub trait Presets: Sized + Default + serde::Serialize + serde::de::DeserializeOw
     /// The `realistic` preset.
     fn realistic() -> Self;
 
+    /// The knobs of preset `name` (`easy` is `Default`), `None` for an unknown name.
     fn preset(name: &str) -> Option<Self> {
         match name {
             "easy" => Some(Self::default()),
@@ -211,10 +212,13 @@ pub fn model_world(scene: &LoadedScene) -> Sim3 {
     Sim3::new(s, cam0.rotation, cam0.translation.vector * s)
 }
 
+/// A deterministic RNG for one purpose: `seed` mixed with `salt`, so draws for different
+/// purposes (frames, objects) do not shift each other.
 pub fn rng(seed: u64, salt: &str) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(ras_backends::seed_with(seed, salt))
 }
 
+/// A standard normal sample (Box-Muller).
 pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     use rand::Rng;
     let u1: f64 = rng.random::<f64>().max(1e-12);
@@ -256,6 +260,7 @@ pub fn object_under(
         .max_by_key(|(id, n)| (*n, std::cmp::Reverse(*id))))
 }
 
+/// `[f32; 3]` as a `Point3<f64>`.
 pub fn point(p: [f32; 3]) -> Point3<f64> {
     Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)
 }

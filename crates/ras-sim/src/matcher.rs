@@ -74,7 +74,9 @@ pub(crate) fn register(reg: &mut BackendRegistry) {
     );
 }
 
+/// The simulated matcher: correspondences from the ground-truth pose, with noise and outliers.
 pub struct SimMatcher {
+    /// Its knobs.
     pub cfg: SimMatcherConfig,
 }
 
@@ -136,6 +138,9 @@ impl Matcher for SimMatcher {
     }
 }
 
+/// Matches for one view: every `stride`-th rendered pixel, moved by the true correction
+/// `truth ∘ current⁻¹`, kept where the real depth sees it (within `visibility_tolerance`), with
+/// pixel noise and a fraction of random outliers.
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     cfg: &SimMatcherConfig,

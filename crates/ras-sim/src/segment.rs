@@ -45,6 +45,7 @@ pub struct SimSegmentConfig {
     pub open_vocabulary: bool,
     /// Probability that a boundary pixel is dropped.
     pub boundary_noise: f64,
+    /// Seed of every draw (misses and boundary noise), mixed per frame.
     pub seed: u64,
 }
 
@@ -109,7 +110,10 @@ fn normalise(s: &str) -> String {
         .to_string()
 }
 
+/// The simulated segmenter: ground-truth instance masks for the prompted concepts, with
+/// boundary noise.
 pub struct SimSegmenter {
+    /// Its knobs.
     pub cfg: SimSegmentConfig,
 }
 

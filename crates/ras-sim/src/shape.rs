@@ -48,6 +48,7 @@ pub struct ShapeErrors {
 }
 
 impl ShapeErrors {
+    /// Whether every error is zero (the asset is the ground-truth shape).
     pub fn is_identity(&self) -> bool {
         *self == ShapeErrors::default()
     }

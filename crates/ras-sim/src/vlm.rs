@@ -71,6 +71,7 @@ pub struct SimVlmConfig {
     /// per answer, on top of `hallucination_rate`. Realistic 0.1: the paper's table reports
     /// recall and redundancy, not hallucination, so this is an assumption.
     pub distractor_rate: f64,
+    /// Seed of every error draw.
     pub seed: u64,
 }
 
@@ -223,6 +224,8 @@ fn served(c: SimVlmConfig) -> Result<Arc<dyn Vlm>, BackendError> {
 
 const HALLUCINATIONS: &[&str] = &["clock", "rug", "ceiling fan", "vase", "television"];
 
+/// The simulated VLM: answers each prompt from the scene's ground truth (which frame an image
+/// is, what is in it), with [`SimVlmConfig`]'s misses, hallucinations and errors.
 pub struct SimVlm {
     scene: Arc<LoadedScene>,
     cfg: SimVlmConfig,
@@ -252,6 +255,8 @@ fn image_key(img: &Image) -> [u8; 32] {
 }
 
 impl SimVlm {
+    /// Indexes the scene's frames so images in prompts can be recognised; fails if the scene's
+    /// frames cannot be read.
     pub fn new(scene: Arc<LoadedScene>, cfg: SimVlmConfig) -> Result<SimVlm, BackendError> {
         let mut frames = HashMap::new();
         let mut probes = Vec::new();

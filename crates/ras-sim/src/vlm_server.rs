@@ -26,6 +26,7 @@ use ras_backends::image_util;
 /// What the answerer sees of one request.
 #[derive(Clone, Debug)]
 pub struct SimRequest {
+    /// `model` of the request.
     pub model: String,
     /// The text parts of the last user message, joined by newlines.
     pub text: String,
@@ -33,13 +34,16 @@ pub struct SimRequest {
     pub images: Vec<Image>,
     /// The full `messages` array as sent (follow-up turns included).
     pub messages: Value,
+    /// `max_tokens` of the request, if given.
     pub max_tokens: Option<u64>,
+    /// `temperature` of the request, if given.
     pub temperature: Option<f64>,
 }
 
 /// Produces the assistant's content for a request. `Err` becomes an HTTP 500 with the message.
 /// Use [`crate::vlm_prompts::parse_prompt`] on `req.text` to know what is asked.
 pub trait SimAnswerer: Send + Sync {
+    /// The assistant message content for `req`.
     fn answer(&self, req: &SimRequest) -> Result<String, String>;
 }
 
@@ -73,6 +77,7 @@ pub struct SimFaults {
     pub status_500_first: usize,
     /// Corrupt the content of the first N successful completions.
     pub malformed_first: usize,
+    /// What the corrupted replies look like.
     pub malformed: Malformed,
     /// Sleep this long before answering each completion.
     pub delay: Duration,
@@ -85,9 +90,13 @@ pub struct SimFaults {
 /// Counters for tests and logs.
 #[derive(Debug, Default)]
 pub struct SimStats {
+    /// HTTP requests received (every route).
     pub requests: AtomicUsize,
+    /// Completions answered with 200.
     pub completions_ok: AtomicUsize,
+    /// Requests being served now.
     pub in_flight: AtomicUsize,
+    /// Most requests served at once (what concurrency tests check).
     pub max_in_flight: AtomicUsize,
 }
 
@@ -157,6 +166,7 @@ impl SimVlmServer {
         })
     }
 
+    /// The address the server listens on (the port the OS chose, for `127.0.0.1:0`).
     pub fn addr(&self) -> std::net::SocketAddr {
         self.addr
     }
@@ -166,6 +176,7 @@ impl SimVlmServer {
         format!("http://{}/v1", self.addr)
     }
 
+    /// The counters so far.
     pub fn stats(&self) -> &SimStats {
         &self.shared.stats
     }
