@@ -466,11 +466,14 @@ macro_rules! declare_plugin {
             NODES.get_or_init(|| vec![$(Box::new($node)),*])
         }
 
+        /// The ABI version this plugin was built with (the host checks it before anything else).
         #[unsafe(no_mangle)]
         pub extern "C" fn ras_plugin_abi_version() -> u32 {
             $crate::abi::ABI_VERSION
         }
 
+        /// The plugin manifest as JSON (empty if building it panicked); free with
+        /// `ras_plugin_free`.
         #[unsafe(no_mangle)]
         pub extern "C" fn ras_plugin_manifest() -> $crate::abi::RasBuffer {
             let r = std::panic::catch_unwind(|| {
@@ -485,6 +488,9 @@ macro_rules! declare_plugin {
             $crate::abi::RasBuffer::from_vec(r.unwrap_or_default())
         }
 
+        /// Runs one node on a wire-format request; returns a `RunStatus` code and writes the
+        /// reply (or a message) to `out`, to be freed with `ras_plugin_free`.
+        ///
         /// # Safety
         /// `req` must point to `req_len` readable bytes and `out` to a writable buffer slot.
         #[unsafe(no_mangle)]
@@ -500,6 +506,8 @@ macro_rules! declare_plugin {
             status as i32
         }
 
+        /// Frees a buffer this library returned, with this library's allocator.
+        ///
         /// # Safety
         /// `buf` must come from this library.
         #[unsafe(no_mangle)]
