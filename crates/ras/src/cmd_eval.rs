@@ -49,10 +49,10 @@ pub struct MetricArgs {
     /// Fewer samples and views (quick look; figures are noisier).
     #[arg(long)]
     pub fast: bool,
-    /// LPIPS ONNX export (inputs in0/in1 [N,3,H,W] in [-1,1], output distance).
+    /// LPIPS ONNX export (inputs in0/in1: N×3×H×W, values -1..1; output distance).
     #[arg(long, value_name = "FILE")]
     pub lpips_onnx: Option<PathBuf>,
-    /// MUSIQ ONNX export (input image [N,3,H,W] in [0,1], output score).
+    /// MUSIQ ONNX export (input image: N×3×H×W, values 0..1; output score).
     #[arg(long, value_name = "FILE")]
     pub musiq_onnx: Option<PathBuf>,
     /// Also render the prediction before alignment and report psnr_unaligned/ssim_unaligned
