@@ -12,7 +12,7 @@
 //! Which object: the one whose ground-truth instance ids the mask mostly covers in the view's
 //! frame (the frame index and the mask are what a real generator is given too).
 //!
-//! The `realistic` preset ([`SimAssetConfig::realistic`]) also makes the mesh itself differ
+//! The `realistic` preset ([`Presets::realistic`](crate::Presets::realistic)) also makes the mesh itself differ
 //! from the ground truth, as a real generator's does ([`crate::shape`]): thin parts lost,
 //! remeshed at the generator's resolution, smoothed, proportions a few per cent off, canonical
 //! axes a few degrees off. The `easy` preset (the default) returns the ground-truth mesh up to

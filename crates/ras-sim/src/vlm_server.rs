@@ -38,7 +38,7 @@ pub struct SimRequest {
 }
 
 /// Produces the assistant's content for a request. `Err` becomes an HTTP 500 with the message.
-/// Use [`crate::vlm_prompts::parse_prompt`] on `req.text` to know what is asked.
+/// Use [`ras_backends::vlm_prompts::parse_prompt`] on `req.text` to know what is asked.
 pub trait SimAnswerer: Send + Sync {
     fn answer(&self, req: &SimRequest) -> Result<String, String>;
 }
