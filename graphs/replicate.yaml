@@ -13,7 +13,8 @@ nodes:
   frames:     { type: io.load_frames, inputs: { source: $video } }
   geometry:   { type: geometry.estimate, inputs: { frames: frames.frames } }
   keyframes:  { type: frames.space_aware_sample, inputs: { geometry: geometry.geometry }, params: { k: $keyframes } }
-  categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices } }
+  closeups:   { type: frames.close_views, inputs: { geometry: geometry.geometry, keyframes: keyframes.indices } }   # + frames that see surfaces much closer (small objects)
+  categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: closeups.indices } }
   tracks:     { type: segment.track, inputs: { frames: frames.frames, categories: categories.categories } }
   instances:  { type: dedup.spatial, inputs: { tracks: tracks.tracks, geometry: geometry.geometry }, params: { tau_scale: 3.0, overlap: 0.5 } }
   labels:     { type: dedup.canonical_labels, inputs: { instances: instances.instances, frames: frames.frames } }   # one VLM-voted label per instance

@@ -4,4 +4,4 @@ version: 1
 extends: ../replicate.yaml
 description: "Stage 1 ablation: all keyframes in one VLM query"
 replace:
-  categories: { type: discovery.global, inputs: { frames: frames.frames, keyframes: keyframes.indices } }
+  categories: { type: discovery.global, inputs: { frames: frames.frames, keyframes: closeups.indices } }

@@ -4,4 +4,4 @@ version: 1
 extends: ../replicate.yaml
 description: "Stage 1 ablation: query each keyframe independently and union the answers"
 replace:
-  categories: { type: discovery.single_frame, inputs: { frames: frames.frames, keyframes: keyframes.indices } }
+  categories: { type: discovery.single_frame, inputs: { frames: frames.frames, keyframes: closeups.indices } }

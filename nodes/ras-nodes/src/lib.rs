@@ -3,7 +3,7 @@
 //! | stage | node types |
 //! | --- | --- |
 //! | input | `io.load_frames` |
-//! | geometry | `geometry.estimate`, `frames.space_aware_sample` |
+//! | geometry | `geometry.estimate`, `frames.space_aware_sample`, `frames.close_views` |
 //! | 1 discovery | `discovery.progressive` (ablations: `discovery.single_frame`, `discovery.global`) |
 //! | 2 deduplication | `segment.track`, `dedup.spatial` (ablation: `dedup.none`), `dedup.canonical_labels` |
 //! | 3 generation | `view.select` (ablation: `view.max_pixels`), `asset.generate` |
@@ -61,6 +61,7 @@ pub fn register_all(reg: &mut Registry, backends: Arc<BackendRegistry>) {
     reg.builtin(io::load_frames::LoadFrames::new(), id);
     reg.builtin(geometry::estimate::Estimate::new(b()), id);
     reg.builtin(frames::space_aware_sample::SpaceAwareSample::new(), id);
+    reg.builtin(frames::close_views::CloseViews::new(), id);
     reg.builtin(discovery::progressive::Progressive::new(b()), id);
     reg.builtin(discovery::single_frame::SingleFrame::new(b()), id);
     reg.builtin(discovery::global::Global::new(b()), id);
