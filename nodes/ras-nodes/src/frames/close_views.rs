@@ -26,10 +26,12 @@ use crate::io::load_frames::select;
 /// A voxel of the scene's grid.
 pub type Voxel = (i64, i64, i64);
 
-/// `frames.close_views`.
+/// `frames.close_views`: the frames that see surfaces much closer than any keyframe, added to
+/// discovery's queries so that objects too small to name from afar are seen up close.
 pub struct CloseViews(NodeManifest);
 
 impl CloseViews {
+    /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         let int = |min| ParamKind::Int {
             min: Some(min),
