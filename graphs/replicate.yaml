@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/graph.schema.json
 # The full ReplicateAnyScene method (paper Section 3): casual video in, compositional scene out.
 # Every model-backed node takes its backend from the config (configs/*.yaml), so swapping a
 # foundation model never touches this file. Ablations (graphs/ablations/) are rewirings of it:

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `global-video` (paper Stage 1): all keyframes in one VLM query, by the node type
 # `discovery.global` in place of progressive discovery.
 version: 1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `icp-align` (paper Stage 4): the full method with the iteration scope's solver replaced
 # by ICP from the same T0. ICP registers the asset to the instance's lifted points and iterates to
 # convergence by itself, so it solves in iteration 0 and stops the scope after it (T0 and the ICP

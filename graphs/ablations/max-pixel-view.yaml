@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `max-pixel-view` (paper Stage 3): the view with the largest mask, by the node type
 # `view.max_pixels` in place of the lifted-surface-area criterion.
 version: 1

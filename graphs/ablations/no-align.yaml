@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `no-align` (paper Stage 4): the full method without the iteration scope; the object
 # keeps the asset generator's T0 (scored once, for the report).
 version: 1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `no-dedup` (paper Stage 2): every 2D track is its own instance, by the node type
 # `dedup.none` in place of spatial deduplication. The label vote after it still renames and
 # drops, but must not merge instances again (that would be deduplication by another door), so

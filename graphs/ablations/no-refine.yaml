@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `no-refine` (paper Stage 5): no relation rules. The rule refiner is removed and the
 # exports read the assembled scene (objects in the room frame, the scene graph resolved).
 version: 1

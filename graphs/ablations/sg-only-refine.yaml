@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `sg-only-refine` (paper Stage 5, SimRecon-style): scene-graph-only placement, by the
 # node type `refine.scene_graph` in place of the rule refiner: relations set contacts, rotations
 # stay as aligned.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Ablation `single-frame-merge` (paper Stage 1): each keyframe queried independently and the
 # answers unioned, by the node type `discovery.single_frame` in place of progressive discovery.
 version: 1

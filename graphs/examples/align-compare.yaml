@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # Stage 4 twice in one run, for `ras bench stages`: the full method's iteration scope of node
 # types (render.views, match.correspondences, geometry.lift, solve.umeyama, score.mask_iou) and,
 # beside it on the same objects, the coarse `align.render_match_optimize` node that runs the same

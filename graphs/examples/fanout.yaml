@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 version: 1
 description: Engine demo — a fan-out over a list, a slow node per element, and a sum.
 params: { n: 5, offset: 10 }

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # The full method with Stage 4's solver served by an external plugin: `plugin.solve.umeyama`
 # from `plugins/ras-plugin-umeyama` (a cdylib built against ras-types), wired exactly where the built-in
 # `solve.umeyama` sits in the iteration scope. Same algorithm, same port data: the outputs are

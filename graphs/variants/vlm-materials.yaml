@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/graph.schema.json
 # The full method, plus a VLM query for each object's material (wood, metal, glass, ...), which
 # export.sim then uses for mass, friction and restitution instead of the category's material.
 # Not an ablation: an option for sim-ready scenes where a category says too little (a metal

@@ -43,6 +43,17 @@ pub enum GraphCmd {
         #[command(flatten)]
         plugins: PluginArgs,
     },
+    /// Print the JSON Schema of graph files (what `docs/graph.schema.json` holds).
+    ///
+    /// The schema describes the shape of a graph file: its keys, which are required, and what
+    /// each holds, with the format's own descriptions. Editors use it to complete and check
+    /// graphs as you type: with the YAML language server (VS Code's YAML extension, and others),
+    /// a first line `# yaml-language-server: $schema=PATH/TO/graph.schema.json` in a graph file
+    /// selects it. It checks shape only; node types, ports, types, references and params are
+    /// checked by `ras graph check`, which knows the registered nodes.
+    ///
+    /// Example: `ras graph schema > docs/graph.schema.json` (after changing the graph format).
+    Schema,
 }
 
 pub fn run(cmd: GraphCmd) -> Result<ExitCode> {
@@ -114,6 +125,14 @@ pub fn run(cmd: GraphCmd) -> Result<ExitCode> {
             for l in &lines {
                 println!("{l}");
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        GraphCmd::Schema => {
+            let schema = ras_engine::graph::json_schema();
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&schema).expect("a schema serialises")
+            );
             Ok(ExitCode::SUCCESS)
         }
     }

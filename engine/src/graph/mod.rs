@@ -46,7 +46,7 @@ mod plan;
 mod validate;
 
 pub use locate::SourceMap;
-pub use model::{GraphFile, IterateDecl, NodeDecl};
+pub use model::{json_schema, GraphFile, IterateDecl, NodeDecl};
 pub use plan::{Keep, Plan, PlanKind, PlanNode, PlanOutput, Ref, Scope};
 pub use validate::{
     load_graph, load_graph_str, ErrorKind, Overrides, ValidationError, ValidationErrors,

@@ -6,11 +6,12 @@
 //! that `ras graph schema` prints (`docs/graph.schema.json`), so they speak to graph authors.
 
 use indexmap::IndexMap;
+use schemars::JsonSchema;
 use serde::Deserialize;
 
 /// One graph file: a pipeline (`nodes`), or an overlay that `extends` a base graph and changes it
 /// with `replace`, `remove`, `rewire` and `add`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GraphFile {
     /// Format version; this build reads version 1 only.
@@ -48,9 +49,10 @@ pub struct GraphFile {
     pub add: IndexMap<String, NodeDecl>,
 }
 
-/// A node, a `map` scope or an `iterate` scope. Both shapes share one struct (rather than an untagged enum) so that
-/// serde's errors keep naming the offending field and line.
-#[derive(Clone, Debug, Deserialize)]
+/// A node: a task of a registered type (`type`), a `map` scope or an `iterate` scope.
+// All three shapes share one struct (rather than an untagged enum) so that serde's errors keep
+// naming the offending field and line; validation checks that a node uses one shape's keys.
+#[derive(Clone, Debug, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NodeDecl {
     /// A registered node type (`geometry.estimate`); `ras plugins list` shows them all.
@@ -81,7 +83,8 @@ pub struct NodeDecl {
     /// a `List` of that port's type, one entry per element.
     #[serde(default)]
     pub outputs: IndexMap<String, String>,
-    /// `map` scopes only: at most this many elements in flight (default: unbounded).
+    /// `map` scopes only: at most this many elements in flight (default: the config's
+    /// `objects.concurrency`).
     pub concurrency: Option<usize>,
     /// `iterate` scopes only: how many times, what to keep, when to stop.
     pub iterate: Option<IterateDecl>,
@@ -94,7 +97,7 @@ pub struct NodeDecl {
 }
 
 /// `iterate: { times: K, keep: best_by(iou), stop: solve.stop, cache_iterations: false }`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct IterateDecl {
     /// An integer or `$graph_param`.
@@ -107,4 +110,19 @@ pub struct IterateDecl {
     pub stop: Option<String>,
     /// Cache every inner node of every iteration (default: only the scope's result is cached).
     pub cache_iterations: Option<bool>,
+}
+
+/// The JSON Schema (draft 2020-12) of graph files, from these structs and their serde
+/// attributes, so it accepts what the parser accepts: the same keys, `deny_unknown_fields` as
+/// `additionalProperties: false`, `default`ed keys optional, `null` wherever an `Option` is.
+/// It checks shape only; types, references and params are checked by `ras graph check`.
+/// `ras graph schema` prints it; `docs/graph.schema.json` is its checked-in copy, which a test
+/// keeps equal to it.
+pub fn json_schema() -> serde_json::Value {
+    let mut schema = schemars::schema_for!(GraphFile);
+    schema.insert(
+        "title".into(),
+        "ReplicateAnyScene graph file (version 1)".into(),
+    );
+    serde_json::to_value(&schema).expect("a schema serialises")
 }
