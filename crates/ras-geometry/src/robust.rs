@@ -1,4 +1,4 @@
-//! RANSAC + reweighting wrapper around [`umeyama`](crate::umeyama::umeyama).
+//! RANSAC + reweighting wrapper around [`umeyama`].
 //!
 //! Dense matches between real and rendered views (Stage 4) contain many gross outliers: wrong
 //! matches, depth bleeding at silhouettes, occluders. A plain least-squares fit is dragged by
