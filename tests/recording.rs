@@ -217,9 +217,18 @@ fn a_recording_of_the_small_scene_has_every_stage() {
     let queries = rasv_meta(&out.join("discovered.rasv"))["queries"]
         .as_u64()
         .unwrap();
-    assert_eq!(queries, 20, "progressive discovery asks once per keyframe");
+    // Once per keyframe, and once per close view (`frames.close_views`: at most 20 more).
+    assert!(
+        (20..=40).contains(&queries),
+        "progressive discovery asks once per keyframe and close view: {queries}"
+    );
     assert_eq!(rows("/stage1/discovery", "TextLog"), queries);
-    assert_eq!(times("/stage1/discovery", "TextLog", "frame"), sorted);
+    let asked = times("/stage1/discovery", "TextLog", "frame");
+    assert_eq!(asked.len() as u64, queries, "one query per frame asked");
+    assert!(
+        sorted.iter().all(|k| asked.contains(k)),
+        "every keyframe is asked: {asked:?} vs {sorted:?}"
+    );
     assert_eq!(rows("/stage1/categories", "TextDocument"), 1);
 
     // Stage 2: one entity per track with its label and a mask per observation; the fragments.
