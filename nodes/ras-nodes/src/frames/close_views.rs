@@ -23,8 +23,8 @@ use ras_engine::{
 use crate::data::{input, Geometry, Indices, PortData};
 use crate::io::load_frames::select;
 
-/// A voxel of the scene's grid.
-pub type Voxel = (i64, i64, i64);
+use super::SurfaceGrid;
+pub use super::Voxel;
 
 /// `frames.close_views`: the frames that see surfaces much closer than any keyframe, added to
 /// discovery's queries so that objects too small to name from afar are seen up close.
@@ -135,54 +135,20 @@ impl Node for CloseViews {
         }
         slots.retain(|s| !key_slots.contains(s));
         let all: Vec<usize> = key_slots.iter().copied().chain(slots).collect();
-        let stride = ctx.params.usize("pixel_stride")?;
-        let mut per_frame: Vec<Vec<([f64; 3], f32, f32)>> = Vec::new();
-        let mut confs = Vec::new();
-        for &s in &all {
-            ctx.check_cancelled()?;
-            let (w, h) = (g.depth[s].width, g.depth[s].height);
-            let mut pts = Vec::new();
-            for y in (0..h).step_by(stride) {
-                for x in (0..w).step_by(stride) {
-                    if let Some(p) = g.lift(s, x, y) {
-                        let c = g.confidence[s].get(x, y);
-                        pts.push(([p.x, p.y, p.z], g.depth[s].get(x, y), c));
-                        confs.push(c);
-                    }
-                }
-            }
-            per_frame.push(pts);
-        }
-        if confs.is_empty() {
-            return Err(NodeError::input("geometry", "no valid depth in any frame"));
-        }
         // The same trusted points and grid as space-aware sampling.
-        confs.sort_by(f32::total_cmp);
-        let median = confs[confs.len() / 2];
-        let keep = |c: f32| c >= median && c > 0.1;
-        let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
-        for (p, _, c) in per_frame.iter().flatten() {
-            if keep(*c) {
-                for k in 0..3 {
-                    lo[k] = lo[k].min(p[k]);
-                    hi[k] = hi[k].max(p[k]);
-                }
-            }
-        }
-        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(f64::MAX, f64::min);
-        let voxel = (extent / ctx.params.f64("voxel_divisions")?).max(1e-9);
-        let depths: Vec<HashMap<Voxel, f32>> = per_frame
-            .iter()
-            .map(|pts| {
+        let grid = SurfaceGrid::lift(
+            ctx,
+            &g,
+            &all,
+            ctx.params.usize("pixel_stride")?,
+            ctx.params.f64("voxel_divisions")?,
+        )?;
+        let depths: Vec<HashMap<Voxel, f32>> = (0..grid.frames())
+            .map(|i| {
                 let mut m: HashMap<Voxel, f32> = HashMap::new();
-                for (p, d, _) in pts.iter().filter(|(_, _, c)| keep(*c)) {
-                    let v = (
-                        ((p[0] - lo[0]) / voxel) as i64,
-                        ((p[1] - lo[1]) / voxel) as i64,
-                        ((p[2] - lo[2]) / voxel) as i64,
-                    );
+                for (v, d) in grid.voxels(i) {
                     let e = m.entry(v).or_insert(f32::INFINITY);
-                    *e = e.min(*d);
+                    *e = e.min(d);
                 }
                 m
             })

@@ -11,6 +11,7 @@ use ras_engine::{
     Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
 };
 
+use super::{SurfaceGrid, Voxel};
 use crate::data::{input, Geometry, Indices, PortData};
 use crate::io::load_frames::select;
 
@@ -112,54 +113,15 @@ impl Node for SpaceAwareSample {
     fn run(&self, ctx: &NodeContext<'_>, inputs: &NodeInputs) -> Result<NodeOutputs, NodeError> {
         let g: Geometry = input(inputs, "geometry")?;
         let slots = select(g.frames.len(), 1, ctx.params.usize("candidates")?);
-        let stride = ctx.params.usize("pixel_stride")? as u32;
-        let mut per_frame: Vec<Vec<([f64; 3], f32)>> = Vec::new();
-        let mut confs = Vec::new();
-        for &s in &slots {
-            let (w, h) = (g.depth[s].width, g.depth[s].height);
-            let mut pts = Vec::new();
-            for y in (0..h).step_by(stride as usize) {
-                for x in (0..w).step_by(stride as usize) {
-                    if let Some(p) = g.lift(s, x, y) {
-                        let c = g.confidence[s].get(x, y);
-                        pts.push(([p.x, p.y, p.z], c));
-                        confs.push(c);
-                    }
-                }
-            }
-            per_frame.push(pts);
-        }
-        if confs.is_empty() {
-            return Err(NodeError::input("geometry", "no valid depth in any frame"));
-        }
-        confs.sort_by(f32::total_cmp);
-        let median = confs[confs.len() / 2];
-        let keep = |c: f32| c >= median && c > 0.1;
-        let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
-        for (p, c) in per_frame.iter().flatten() {
-            if keep(*c) {
-                for k in 0..3 {
-                    lo[k] = lo[k].min(p[k]);
-                    hi[k] = hi[k].max(p[k]);
-                }
-            }
-        }
-        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(f64::MAX, f64::min);
-        let voxel = (extent / ctx.params.f64("voxel_divisions")?).max(1e-9);
-        let sets: Vec<HashSet<(i64, i64, i64)>> = per_frame
-            .iter()
-            .map(|pts| {
-                pts.iter()
-                    .filter(|(_, c)| keep(*c))
-                    .map(|(p, _)| {
-                        (
-                            ((p[0] - lo[0]) / voxel) as i64,
-                            ((p[1] - lo[1]) / voxel) as i64,
-                            ((p[2] - lo[2]) / voxel) as i64,
-                        )
-                    })
-                    .collect()
-            })
+        let grid = SurfaceGrid::lift(
+            ctx,
+            &g,
+            &slots,
+            ctx.params.usize("pixel_stride")?,
+            ctx.params.f64("voxel_divisions")?,
+        )?;
+        let sets: Vec<HashSet<Voxel>> = (0..grid.frames())
+            .map(|i| grid.voxels(i).map(|(v, _)| v).collect())
             .collect();
         let chosen = greedy_cover(&sets, ctx.params.usize("k")?);
         let indices: Vec<usize> = chosen.iter().map(|&i| g.frames[slots[i]]).collect();
