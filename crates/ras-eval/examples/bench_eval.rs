@@ -19,13 +19,11 @@
 //! times the whole `ras eval` path on a real prediction folder (with the MuJoCo settle test of
 //! its `sim/` export and of the ground truth's), cold and then warm twice.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::Mutex;
 use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
-use ras_eval::gt_figures::{ground_truth_digest, FigureStore};
+use ras_eval::gt_figures::{ground_truth_digest, FigureStore, MemoryFigureStore};
 use ras_eval::prediction::{PredObject, Prediction};
 use ras_eval::{evaluate_loaded_with, evaluate_with, EvalOptions};
 use ras_scene::Sim3;
@@ -104,25 +102,12 @@ fn cpu_seconds() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
-/// An in-memory reference store (what the binary keeps in the run cache).
-#[derive(Default)]
-struct Memory(Mutex<HashMap<[u8; 32], Vec<u8>>>);
-
-impl FigureStore for Memory {
-    fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
-        self.0.lock().unwrap().get(key).cloned()
-    }
-    fn save(&self, key: &[u8; 32], bytes: &[u8], _: f64) {
-        self.0.lock().unwrap().insert(*key, bytes.to_vec());
-    }
-}
-
 /// Evaluates `s` against its perturbed self through `store`; returns (report, wall seconds,
 /// CPU seconds). The digest is inside the timing, as `ras eval` computes it per evaluation.
 fn timed(
     s: &LoadedScene,
     opts: &EvalOptions,
-    store: &Memory,
+    store: &MemoryFigureStore,
 ) -> (ras_eval::EvalReport, f64, Option<f64>) {
     let p = prediction(s);
     let c0 = cpu_seconds();
@@ -145,7 +130,7 @@ fn children_cpu_seconds() -> Option<f64> {
 
 /// The whole `ras eval` path on a prediction folder: cold, then warm twice.
 fn folder(pred: &std::path::Path, gt: &std::path::Path, opts: &EvalOptions) {
-    let store = Memory::default();
+    let store = MemoryFigureStore::default();
     println!(
         "\n`ras eval` path on {} against {}:\n",
         pred.display(),
@@ -168,13 +153,17 @@ fn folder(pred: &std::path::Path, gt: &std::path::Path, opts: &EvalOptions) {
             r.visual.ground_truth_cached,
             r.geometric.scene.sampling_floor.cached
         );
-        let st: Vec<String> = r
-            .eval_stage_seconds
-            .iter()
-            .map(|s| format!("{} {:.2}", s.stage, s.seconds))
-            .collect();
-        eprintln!("  {run}: {}", st.join(", "));
+        eprintln!("  {run}: {}", stage_list(&r.eval_stage_seconds, 2));
     }
+}
+
+/// `stage seconds, stage seconds, ...` with `decimals` digits.
+fn stage_list(stages: &[ras_eval::report::StageTime], decimals: usize) -> String {
+    let cols: Vec<String> = stages
+        .iter()
+        .map(|s| format!("{} {:.*}", s.stage, decimals, s.seconds))
+        .collect();
+    cols.join(", ")
 }
 
 fn fmt_cpu(c: Option<f64>) -> String {
@@ -245,7 +234,7 @@ fn main() {
             );
         }
         let scene = ras_synth::load_scene(&dir).expect("load the scene");
-        let store = Memory::default();
+        let store = MemoryFigureStore::default();
         for run in ["cold", "warm"] {
             let (r, wall, cpu) = timed(&scene, &opts, &store);
             println!(
@@ -265,11 +254,7 @@ fn main() {
     }
     println!("\nstages (wall s):");
     for (name, st) in &stages {
-        let cols: Vec<String> = st
-            .iter()
-            .map(|s| format!("{} {:.3}", s.stage, s.seconds))
-            .collect();
-        println!("  {name}: {}", cols.join(", "));
+        println!("  {name}: {}", stage_list(st, 3));
     }
     let Some(scene) = last else { return };
     let width = scene.gt.room.width.max(scene.gt.room.depth) + 2.0;
@@ -281,7 +266,7 @@ fn main() {
     for &k in &tiles {
         let s = tiled(&scene, k, width);
         // Cold: a tiled scene is new content.
-        let (r, wall, cpu) = timed(&s, &opts, &Memory::default());
+        let (r, wall, cpu) = timed(&s, &opts, &MemoryFigureStore::default());
         let n = s.gt.objects.len() as f64;
         println!(
             "| {k} | {} | {wall:.2} | {} | {:.1} | {} | {} | {:.3} | {:.4} |",
@@ -293,11 +278,9 @@ fn main() {
             r.textual.instances.f1,
             r.geometric.scene.aligned.chamfer
         );
-        let st: Vec<String> = r
-            .eval_stage_seconds
-            .iter()
-            .map(|s| format!("{} {:.2}", s.stage, s.seconds))
-            .collect();
-        eprintln!("  {k} copies, stages: {}", st.join(", "));
+        eprintln!(
+            "  {k} copies, stages: {}",
+            stage_list(&r.eval_stage_seconds, 2)
+        );
     }
 }

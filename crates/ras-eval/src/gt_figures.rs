@@ -28,6 +28,40 @@ pub trait FigureStore: Sync {
     fn save(&self, key: &[u8; 32], bytes: &[u8], seconds: f64);
 }
 
+/// A [`FigureStore`] in memory: for callers that evaluate many predictions against the same
+/// ground truths within one process (benches, tests), with no cache folder.
+#[derive(Default)]
+pub struct MemoryFigureStore(std::sync::Mutex<std::collections::HashMap<[u8; 32], Vec<u8>>>);
+
+impl MemoryFigureStore {
+    /// Entries kept so far.
+    pub fn len(&self) -> usize {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    /// Whether nothing was kept yet.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl FigureStore for MemoryFigureStore {
+    fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(key)
+            .cloned()
+    }
+
+    fn save(&self, key: &[u8; 32], bytes: &[u8], _seconds: f64) {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(*key, bytes.to_vec());
+    }
+}
+
 /// Digest of everything in a loaded ground truth an evaluation can read: the scene file
 /// (objects, poses, labels, mounts, relations, room), the cameras and each canonical mesh's
 /// buffers (positions, normals, colours, texture coordinates, triangles, texture).
@@ -178,24 +212,10 @@ pub fn save_images(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::collections::HashMap;
-    use std::sync::Mutex;
-
-    #[derive(Default)]
-    struct Memory(Mutex<HashMap<[u8; 32], Vec<u8>>>);
-
-    impl FigureStore for Memory {
-        fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
-            self.0.lock().unwrap().get(key).cloned()
-        }
-        fn save(&self, key: &[u8; 32], bytes: &[u8], _: f64) {
-            self.0.lock().unwrap().insert(*key, bytes.to_vec());
-        }
-    }
 
     #[test]
     fn images_come_back_bit_identical_and_a_truncated_entry_misses() {
-        let store = Memory::default();
+        let store = MemoryFigureStore::default();
         let key = KeyHasher::new("test").finish();
         let mut a = Image::new(7, 5, 3);
         for (i, v) in a.data.iter_mut().enumerate() {

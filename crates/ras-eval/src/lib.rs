@@ -374,7 +374,7 @@ pub fn evaluate_loaded_with(
         },
         threshold: opts.fscore_threshold,
     };
-    stage.lap("scene geometry");
+    stage.lap("scene geometry: unaligned");
     // Per-object samples (room frame), shared by per-object geometry and plausibility.
     let obj_samples: Vec<Samples> = pred_room
         .par_iter()

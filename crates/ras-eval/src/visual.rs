@@ -229,10 +229,10 @@ fn render_rgb(
     Ok(out)
 }
 
-/// The overview's bird's-eye camera over the ground truth's objects, at the size of the
-/// first view; `None` without objects or views.
-fn bird_camera(gt: &[(&Mesh, Sim3)], views: &[Image]) -> Option<Camera> {
-    match (ras_render::preview::posed_bounds(gt), views.first()) {
+/// The overview's bird's-eye camera over the ground truth's objects (`gt_bounds`, from
+/// `posed_bounds`), at the size of the first view; `None` without objects or views.
+fn bird_camera(gt_bounds: Option<([f64; 3], [f64; 3])>, views: &[Image]) -> Option<Camera> {
+    match (gt_bounds, views.first()) {
         (Some((lo, hi)), Some(v)) => {
             Some(ras_render::preview::birds_eye(lo, hi, v.width, v.height))
         }
@@ -341,7 +341,8 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
             });
             let store = inp.reference.map(|(s, _)| s);
             // Cached: the views, then the bird's-eye view when the ground truth has bounds.
-            let has_bird = ras_render::preview::posed_bounds(inp.gt).is_some();
+            let gt_bounds = ras_render::preview::posed_bounds(inp.gt);
+            let has_bird = gt_bounds.is_some();
             let cached = key
                 .and_then(|k| load_images(store, &k))
                 .filter(|imgs| imgs.len() == cams.len() + usize::from(has_bird));
@@ -355,11 +356,9 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
                     let started = std::time::Instant::now();
                     let gt = upload(&renderer, inp.gt.iter().map(|(m, _)| *m))?;
                     let g = render_rgb(&renderer, &gt, &gt_poses, &cams, &opts)?;
-                    let gb = match (bird_camera(inp.gt, &g), has_bird) {
-                        (Some(cam), true) => {
-                            render_rgb(&renderer, &gt, &gt_poses, &[cam], &opts)?.pop()
-                        }
-                        _ => None,
+                    let gb = match bird_camera(gt_bounds, &g) {
+                        Some(cam) => render_rgb(&renderer, &gt, &gt_poses, &[cam], &opts)?.pop(),
+                        None => None,
                     };
                     if let Some(k) = key {
                         let mut all = g.clone();
@@ -369,7 +368,7 @@ pub fn evaluate_visual(inp: &VisualInputs<'_>) -> VisualReport {
                     (g, gb)
                 }
             };
-            let bird = bird_camera(inp.gt, &g);
+            let bird = bird_camera(gt_bounds, &g);
             // The prediction's meshes are uploaded once for all of its renders.
             let pred = upload(&renderer, inp.pred.iter().map(|(m, _)| *m))?;
             let a = render_rgb(&renderer, &pred, &aligned, &cams, &opts)?;

@@ -10,6 +10,17 @@ use ras_scene::gltf::{write_glb, GltfNode, GltfScene};
 use ras_scene::Sim3;
 use ras_synth::{run_synth, Preset, SynthOptions};
 
+/// Fast evaluation options sized for the 96×72 scenes of [`synth_scene_seeded`]: every fourth
+/// camera rendered at the frames' own size.
+pub fn small_opts() -> ras_eval::EvalOptions {
+    ras_eval::EvalOptions {
+        view_stride: 4,
+        render_width: 96,
+        render_height: 72,
+        ..ras_eval::EvalOptions::fast()
+    }
+}
+
 /// Writes scene 0 (small preset, 12 tiny frames) into `dir`.
 pub fn synth_scene(dir: &Path) {
     synth_scene_seeded(dir, 0, Preset::Small);

@@ -4,41 +4,14 @@
 
 mod common;
 
-use std::collections::HashMap;
-use std::sync::Mutex;
+use common::small_opts as opts;
+
 use std::time::Instant;
 
 use common::{write_prediction, PredSpec};
-use ras_eval::gt_figures::{ground_truth_digest, FigureStore};
+use ras_eval::gt_figures::{ground_truth_digest, FigureStore, MemoryFigureStore};
 use ras_eval::{evaluate_loaded_with, evaluate_with, EvalOptions, EvalReport};
 use ras_synth::Preset;
-
-#[derive(Default)]
-struct Memory(Mutex<HashMap<[u8; 32], Vec<u8>>>);
-
-impl FigureStore for Memory {
-    fn load(&self, key: &[u8; 32]) -> Option<Vec<u8>> {
-        self.0.lock().unwrap().get(key).cloned()
-    }
-    fn save(&self, key: &[u8; 32], bytes: &[u8], _: f64) {
-        self.0.lock().unwrap().insert(*key, bytes.to_vec());
-    }
-}
-
-impl Memory {
-    fn len(&self) -> usize {
-        self.0.lock().unwrap().len()
-    }
-}
-
-fn opts() -> EvalOptions {
-    EvalOptions {
-        view_stride: 4,
-        render_width: 96,
-        render_height: 72,
-        ..EvalOptions::fast()
-    }
-}
 
 /// The report as JSON without what may differ between a cold and a warm run: timings and the
 /// flags saying where the reference figures came from.
@@ -68,7 +41,7 @@ fn a_warm_evaluation_reports_exactly_what_a_cold_one_does() {
     let (gt, pred) = (tmp.path().join("gt"), tmp.path().join("pred"));
     common::synth_scene_seeded(&gt, 2, Preset::Small);
     write_prediction(&gt, &pred, &PredSpec::default());
-    let store = Memory::default();
+    let store = MemoryFigureStore::default();
     let cold = evaluate_with(&pred, &gt, &opts(), Some(&store)).unwrap();
     assert!(!cold.geometric.scene.sampling_floor.cached);
     assert!(!cold.visual.ground_truth_cached);
@@ -100,7 +73,7 @@ fn changing_the_ground_truth_or_the_settings_misses() {
     write_prediction(&gt_dir, &pred_dir, &PredSpec::default());
     let gt = ras_synth::load_scene(&gt_dir).unwrap();
     let pred = ras_eval::prediction::load_prediction(&pred_dir).unwrap();
-    let store = Memory::default();
+    let store = MemoryFigureStore::default();
     let store: &dyn FigureStore = &store;
     let run = |gt: &ras_synth::loader::LoadedScene, o: &EvalOptions| {
         let d = ground_truth_digest(gt);

@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::small_opts as opts;
+
 use common::{write_prediction, PredSpec};
 use nalgebra::Vector3;
 use ras_eval::{evaluate, EvalOptions, EvalReport};
@@ -67,15 +69,6 @@ fn imperfect(yaw: f64) -> PredSpec {
             (3, Vector3::new(0.03, 0.03, 0.02)),
         ],
         ..PredSpec::default()
-    }
-}
-
-fn opts() -> EvalOptions {
-    EvalOptions {
-        view_stride: 4,
-        render_width: 96,
-        render_height: 72,
-        ..EvalOptions::fast()
     }
 }
 
