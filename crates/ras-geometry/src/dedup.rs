@@ -26,6 +26,11 @@
 //!   ([`KdTree::count_with_neighbor_within`]): parts of `P_i` far from `P_j` are discarded a
 //!   subtree at a time, and the rest scan only the nearby leaves of `P_j`.
 //! - `ov(j→i)` is skipped when `ov(i→j)` alone already merges the pair (reported as `None`).
+//! - A pair whose fragments are already joined through other merges is skipped: the merge
+//!   relation's components are the instances wherever no two of their fragments are linked
+//!   [`Link::Distinct`], whatever the order of merges; only components holding such a link
+//!   have every pair evaluated, for the strongest-first merge that splits them. On the hard
+//!   scene above, 64 000 of the 100 000 pairs merge, nearly all inside the 31 instances.
 //! - Trees, radii and pairs are processed in parallel with rayon.
 //!
 //! Categories are compared as exact strings: synonym folding (sofa/couch) belongs to the
@@ -50,6 +55,11 @@ use crate::union_find::UnionFind;
 /// Radius (in units of tau) of the bounded search used for points that miss: large enough
 /// that the resulting lower bound lets several following points skip their search.
 const PROBE_REACH: f32 = 4.0;
+
+/// Pairs evaluated together (in parallel) before the merge components are updated: small
+/// enough that most pairs inside an object's component are skipped, large enough to keep
+/// the threads busy.
+const OVERLAP_CHUNK: usize = 64;
 
 /// A lifted track: its category label and its 3D points (world frame).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -126,11 +136,30 @@ pub struct DedupResult {
     pub radii: Vec<f64>,
     /// `tau_i` per fragment.
     pub taus: Vec<f64>,
-    /// Every same-category pair whose inflated bounding boxes intersect, sorted by `(i, j)`.
-    /// Pairs not listed have zero overlap.
+    /// The same-category pairs whose inflated bounding boxes intersect and whose overlap was
+    /// needed, sorted by `(i, j)`: a pair whose fragments were already joined through other
+    /// merges is skipped unless its component holds two fragments linked
+    /// [`Link::Distinct`]. So every pair that ends in two different instances is listed, and
+    /// a pair not listed either has zero overlap or lies inside one instance.
     pub overlaps: Vec<PairOverlap>,
     /// Merges refused because they would join fragments linked [`Link::Distinct`].
     pub refused: Vec<(usize, usize)>,
+    /// How much of the pair work was done (where deduplication's time went).
+    pub stats: DedupStats,
+}
+
+/// Pair counts of one [`deduplicate_linked`] run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DedupStats {
+    /// Same-category pairs whose inflated bounding boxes intersect.
+    pub candidate_pairs: usize,
+    /// Of those, pairs evaluated while finding the merge components (the rest were already
+    /// joined through other pairs).
+    pub joining_pairs: usize,
+    /// Pairs evaluated afterwards inside components holding a [`Link::Distinct`] pair.
+    pub conflict_pairs: usize,
+    /// Components holding a [`Link::Distinct`] pair (split by the strongest-first merge).
+    pub conflicted_components: usize,
 }
 
 /// Image evidence about a pair of fragments (see the module docs).
@@ -205,40 +234,91 @@ pub fn deduplicate_linked(
             }
         }
     }
-    let ovs: Vec<(f64, Option<f64>)> = pairs
-        .par_iter()
-        .map(|&(i, j)| {
-            let pair = taus[i].max(taus[j]);
-            let ov = |a: usize, b: usize| {
-                let tau = if params.pair_tau { pair } else { taus[a] };
-                directed_overlap(&trees[a], &trees[b], tau as f32, params.overlap_samples)
-            };
-            let ov_ij = ov(i, j);
-            (ov_ij, (ov_ij <= params.overlap).then(|| ov(j, i)))
-        })
-        .collect();
-
-    let overlaps: Vec<PairOverlap> = pairs
-        .iter()
-        .zip(ovs)
-        .map(|(&(i, j), (ov_ij, ov_ji))| PairOverlap {
+    let pair_overlap = |i: usize, j: usize| -> PairOverlap {
+        let pair = taus[i].max(taus[j]);
+        let ov = |a: usize, b: usize| {
+            let tau = if params.pair_tau { pair } else { taus[a] };
+            directed_overlap(&trees[a], &trees[b], tau as f32, params.overlap_samples)
+        };
+        let ov_ij = ov(i, j);
+        let ov_ji = (ov_ij <= params.overlap).then(|| ov(j, i));
+        PairOverlap {
             i,
             j,
             ov_ij,
             ov_ji,
             merged: ov_ij > params.overlap || ov_ji.is_some_and(|o| o > params.overlap),
-        })
-        .collect();
+        }
+    };
     let n = fragments.len();
+    let same_links = || {
+        links
+            .iter()
+            .filter(|l| l.2 == Link::Same && l.0 < n && l.1 < n)
+    };
+    // Phase 1, the components of the merge relation: a pair whose fragments are already
+    // joined through others cannot change them, so it is skipped. Pairs go in chunks (in
+    // parallel within one), each chunk skipping what the chunks before it joined.
+    let mut reach = UnionFind::new(n);
+    for l in same_links() {
+        reach.union(l.0, l.1);
+    }
+    let mut evaluated: Vec<Option<PairOverlap>> = vec![None; pairs.len()];
+    for (c, chunk) in pairs.chunks(OVERLAP_CHUNK).enumerate() {
+        let todo: Vec<usize> = (0..chunk.len())
+            .filter(|&k| !reach.connected(chunk[k].0, chunk[k].1))
+            .collect();
+        let done: Vec<(usize, PairOverlap)> = todo
+            .par_iter()
+            .map(|&k| (k, pair_overlap(chunk[k].0, chunk[k].1)))
+            .collect();
+        for (k, p) in done {
+            if p.merged {
+                reach.union(p.i, p.j);
+            }
+            evaluated[c * OVERLAP_CHUNK + k] = Some(p);
+        }
+    }
+    let joining = evaluated.iter().filter(|e| e.is_some()).count();
+    // Phase 2: a component holding two fragments the images call distinct is split by the
+    // strongest-first merge below, which needs every pair in it; elsewhere the component is
+    // the instance whatever the order, so the pairs phase 1 skipped there are not needed.
+    let mut conflicted = vec![false; n];
+    for l in links
+        .iter()
+        .filter(|l| l.2 == Link::Distinct && l.0 < n && l.1 < n && l.0 != l.1)
+    {
+        if let (Some(a), Some(b)) = (reach.find(l.0), reach.find(l.1)) {
+            if a == b {
+                conflicted[a] = true;
+            }
+        }
+    }
+    let rest: Vec<usize> = (0..pairs.len())
+        .filter(|&k| evaluated[k].is_none())
+        .filter(|&k| reach.find(pairs[k].0).is_some_and(|r| conflicted[r]))
+        .collect();
+    let done: Vec<(usize, PairOverlap)> = rest
+        .par_iter()
+        .map(|&k| (k, pair_overlap(pairs[k].0, pairs[k].1)))
+        .collect();
+    for (k, p) in done {
+        evaluated[k] = Some(p);
+    }
+    let stats = DedupStats {
+        candidate_pairs: pairs.len(),
+        joining_pairs: joining,
+        conflict_pairs: rest.len(),
+        conflicted_components: conflicted.iter().filter(|c| **c).count(),
+    };
+    let overlaps: Vec<PairOverlap> = evaluated.into_iter().flatten().collect();
     let distinct: std::collections::HashSet<(usize, usize)> = links
         .iter()
         .filter(|l| l.2 == Link::Distinct && l.0 < n && l.1 < n && l.0 != l.1)
         .map(|l| (l.0.min(l.1), l.0.max(l.1)))
         .collect();
     // Strongest evidence first: image links, then overlaps by their larger direction.
-    let mut order: Vec<(f64, usize, usize)> = links
-        .iter()
-        .filter(|l| l.2 == Link::Same && l.0 < n && l.1 < n)
+    let mut order: Vec<(f64, usize, usize)> = same_links()
         .map(|l| (f64::INFINITY, l.0, l.1))
         .chain(
             overlaps
@@ -282,6 +362,7 @@ pub fn deduplicate_linked(
         taus,
         overlaps,
         refused,
+        stats,
     })
 }
 
@@ -575,6 +656,146 @@ mod tests {
         let res =
             deduplicate_linked(&frags, &DedupParams::default(), &[(0, 9, Link::Distinct)]).unwrap();
         assert_eq!(res.instance_ids, chained.instance_ids);
+    }
+
+    /// The paper's rule spelled out: every same-category pair's overlap, then strongest-first
+    /// merges that never join two `Distinct` fragments (what `deduplicate_linked` must equal,
+    /// however many pairs it skips).
+    fn every_pair_reference(
+        frags: &[Fragment],
+        p: &DedupParams,
+        links: &[(usize, usize, Link)],
+    ) -> Vec<usize> {
+        let trees: Vec<KdTree> = frags
+            .iter()
+            .map(|f| KdTree::new(&f.points).unwrap())
+            .collect();
+        let taus: Vec<f64> = trees
+            .iter()
+            .map(|t| p.tau_scale * mean_nn_distance(t, p.radius_samples))
+            .collect();
+        let mut order: Vec<(f64, usize, usize)> = links
+            .iter()
+            .filter(|l| l.2 == Link::Same)
+            .map(|l| (f64::INFINITY, l.0, l.1))
+            .collect();
+        for i in 0..frags.len() {
+            for j in i + 1..frags.len() {
+                if frags[i].category != frags[j].category {
+                    continue;
+                }
+                let tau = |a: usize| {
+                    if p.pair_tau {
+                        taus[i].max(taus[j])
+                    } else {
+                        taus[a]
+                    }
+                };
+                let a = directed_overlap(&trees[i], &trees[j], tau(i) as f32, 0);
+                let b = directed_overlap(&trees[j], &trees[i], tau(j) as f32, 0);
+                if a.max(b) > p.overlap {
+                    // The same weight the implementation sorts by: ov(j→i) only when needed.
+                    let w = if a > p.overlap { a } else { a.max(b) };
+                    order.push((w, i, j));
+                }
+            }
+        }
+        order.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+        let distinct: Vec<(usize, usize)> = links
+            .iter()
+            .filter(|l| l.2 == Link::Distinct)
+            .map(|l| (l.0, l.1))
+            .collect();
+        let mut set: Vec<usize> = (0..frags.len()).collect();
+        for (_, i, j) in order {
+            let (si, sj) = (set[i], set[j]);
+            if si == sj {
+                continue;
+            }
+            let blocked = distinct
+                .iter()
+                .any(|&(a, b)| (set[a] == si && set[b] == sj) || (set[a] == sj && set[b] == si));
+            if !blocked {
+                for s in set.iter_mut() {
+                    if *s == sj {
+                        *s = si;
+                    }
+                }
+            }
+        }
+        let mut label = std::collections::HashMap::new();
+        set.iter()
+            .map(|s| {
+                let next = label.len();
+                *label.entry(*s).or_insert(next)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn skipping_joined_pairs_changes_no_instance() {
+        // Four chairs, two of them 30 cm apart (their fragments chain across), each seen as 40
+        // overlapping arcs, and a lamp: 161 fragments, thousands of pairs, most inside one
+        // chair. Links: the touching chairs seen apart in a frame (a conflict to resolve in
+        // the strongest-first order), two arcs of one chair seen as one mask.
+        let mut frags = Vec::new();
+        let mut owner = Vec::new();
+        for (c, centre) in [
+            [0.0, 0.0, 0.0],
+            [0.3, 0.0, 0.0],
+            [6.0, 0.0, 0.0],
+            [0.0, 6.0, 0.0],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            for k in 0..40 {
+                let a0 = (k * 37 % 360) as f32;
+                frags.push(sphere_arc(
+                    k as u64 + 100 * c as u64,
+                    "chair",
+                    centre,
+                    a0,
+                    a0 + 120.0,
+                    300,
+                ));
+                owner.push(c);
+            }
+        }
+        frags.push(sphere_arc(7, "lamp", [0.0, 0.0, 0.0], 0.0, 360.0, 500));
+        owner.push(9);
+        let links = vec![
+            (3, 45, Link::Distinct),
+            (0, 39, Link::Same),
+            (80, 121, Link::Distinct),
+        ];
+        for pair_tau in [false, true] {
+            let p = DedupParams {
+                pair_tau,
+                ..DedupParams::default()
+            };
+            for l in [&[][..], &links[..]] {
+                let got = deduplicate_linked(&frags, &p, l).unwrap();
+                assert_eq!(
+                    got.instance_ids,
+                    every_pair_reference(&frags, &p, l),
+                    "pair_tau {pair_tau}"
+                );
+                // The Distinct link between the two near chairs had to be resolved.
+                assert_eq!(got.refused.is_empty(), l.is_empty(), "{:?}", got.refused);
+                // The skip is real: far fewer pairs than the 12 720 same-category ones.
+                assert!(got.overlaps.len() < 6000, "{}", got.overlaps.len());
+            }
+        }
+        // Far-apart chairs never merge; arcs of one chair always do.
+        let got = deduplicate_linked(&frags, &DedupParams::default(), &links).unwrap();
+        for a in 0..frags.len() {
+            for b in 0..frags.len() {
+                if owner[a] >= 2 && owner[b] != owner[a] {
+                    assert_ne!(got.instance_ids[a], got.instance_ids[b]);
+                }
+            }
+        }
     }
 
     #[test]

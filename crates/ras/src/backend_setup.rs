@@ -67,17 +67,21 @@ pub fn prepare(
         let Ok(entry) = backends.entry_for(role, value) else {
             continue;
         };
-        let used = needed.iter().any(|(s, _)| s == section);
-        if !entry.simulated || !used || value.get("ground_truth").is_some() {
+        if !entry.simulated || value.get("ground_truth").is_some() {
             continue;
         }
+        // Sections no node of this graph uses are filled too (a partial graph, e.g. one
+        // that stops before the assets, still validates the whole config) but not announced.
+        let used = needed.iter().any(|(s, _)| s == section);
         if let [(name, scene)] = scenes.as_slice() {
             if let Some(m) = value.as_object_mut() {
                 m.insert(
                     "ground_truth".into(),
                     serde_json::Value::String(scene.display().to_string()),
                 );
-                filled.push((section.clone(), name.clone(), scene.clone()));
+                if used {
+                    filled.push((section.clone(), name.clone(), scene.clone()));
+                }
             }
         }
     }

@@ -47,7 +47,7 @@ impl CanonicalLabels {
     /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         CanonicalLabels(
-            NodeManifest::new("dedup.canonical_labels", "1", "The VLM names each instance in several views; the majority name becomes its label, instances it calls no object are dropped, and instances that now share a name and overlap in 3D merge (Stage 2).")
+            NodeManifest::new("dedup.canonical_labels", "2", "The VLM names each instance in several views; the majority name becomes its label, instances it calls no object are dropped, and instances that now share a name and overlap in 3D merge (Stage 2).")
                 .input("instances", PortType::list_of(PortType::Instance), "deduplicated instances")
                 .input("frames", PortType::Frames, "the video")
                 .output("instances", PortType::list_of(PortType::Instance), "instances with voted labels, merged again")

@@ -32,7 +32,7 @@ impl Spatial {
         Spatial(
             NodeManifest::new(
                 "dedup.spatial",
-                "2",
+                "3",
                 "Lifts tracks to 3D and merges fragments of one object (Stage 2).",
             )
             .input("tracks", PortType::Tracks, "2D tracks")
@@ -350,6 +350,15 @@ pub fn merge_fragments(
         items.iter().map(|i| i.observations.as_slice()).collect();
     let links = image_links(&obs, &cats);
     let result = deduplicate_linked(&fragments, &dedup, &links)?;
+    tracing::debug!(
+        fragments = fragments.len(),
+        links = links.len(),
+        candidate_pairs = result.stats.candidate_pairs,
+        joining_pairs = result.stats.joining_pairs,
+        conflict_pairs = result.stats.conflict_pairs,
+        conflicted_components = result.stats.conflicted_components,
+        "spatial merge"
+    );
     log_near_misses(&items, &fragments, &result);
     let ids = result.instance_ids;
     Ok(group(items, &ids, params.max_points))
