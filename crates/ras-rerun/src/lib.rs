@@ -1053,6 +1053,7 @@ mod tests {
                 relation: RelationKind::SupportedBy,
                 target_object: None,
                 target: "floor".into(),
+                reason: String::new(),
             }],
             world_to_room: Sim3::identity(),
             walls: vec![Plane {

@@ -119,6 +119,10 @@ pub struct Relation {
     /// `floor`, `wall`, an object label, or empty (for `none`).
     #[serde(default)]
     pub target: String,
+    /// Why the refiner gave the object this edge when the VLM did not (geometry's evidence:
+    /// a wall mount, a support under the footprint); empty for the VLM's own answers.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub reason: String,
 }
 
 impl Relation {
@@ -129,6 +133,7 @@ impl Relation {
             relation: RelationKind::None,
             target_object: None,
             target: String::new(),
+            reason: String::new(),
         }
     }
 }

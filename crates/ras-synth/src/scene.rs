@@ -74,6 +74,7 @@ impl Relation {
             relation: self.kind(),
             target_object,
             target,
+            reason: String::new(),
         }
     }
 }

@@ -7,8 +7,11 @@
 //!   height above it, onto the named supporter's mesh; where that supporter has no surface
 //!   under the footprint, the highest surface of any other object under it within the object's
 //!   height (or 15 cm), else the floor when that close, else the supporter's highest point.
-//!   Floor objects rest at z = 0. An object on a supporter that is no object, with nothing
-//!   under it, stays where alignment put it.
+//!   Floor objects rest at z = 0.
+//! - no usable support (no relation, a supporter that is no object, or a named supporter with no
+//!   surface under the footprint), and not on a wall: the edge is inferred from geometry first
+//!   ([`infer_supports`]): `supported_by` the highest object surface under the footprint at any
+//!   depth, else the floor, with a `reason` in the relation; then the rule above applies.
 //! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
 //!   the wall; `embedded_in` wall: the same, centred on the wall plane.
 //!
@@ -48,7 +51,7 @@ impl ApplyRules {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "6", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "7", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -132,9 +135,10 @@ fn top_under(sup: &Object, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
 /// Resolves `supported_by` relations whose supporter the VLM named by a label no object has:
 /// the supporter is the object right under this one (its xy footprint holds this object's
 /// centre) whose top is nearest this object's bottom, within the object's height. When there
-/// is none, the relation keeps the label it was given, is reported, and the object stays where
-/// alignment put it: guessing "floor" would drop a book on an unreconstructed table to the
-/// ground, far worse than leaving it.
+/// is none, the relation keeps the label it was given and is reported; `refine.apply_rules`
+/// then infers the support from the geometry in the room frame ([`infer_supports`]: the highest
+/// surface under the footprint at any depth, else the floor; left in mid-air, the object would
+/// fall that far in any simulator anyway).
 pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
     for r in &mut relations.0 {
         if r.relation != RelationKind::SupportedBy
@@ -247,7 +251,127 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
             relation,
             target_object: None,
             target: "wall".into(),
+            reason: format!(
+                "no relation from the VLM; thin along the nearest wall ({thickness:.3} m) and \
+                 {back:.3} m from it, off the floor: {relation} the wall by geometry"
+            ),
         });
+    }
+}
+
+/// Gives every object that has no usable support a `supported_by` edge from geometry: the
+/// highest surface under its footprint among the other objects' meshes (vertical rays from
+/// its bottom, as [`super::contact::support_under`] casts them, at any depth below it), else
+/// the floor. "No usable support" is: no relation (or `none`), a supporter the VLM named that
+/// no object is and that [`resolve_supporters`] found none for, a supporter that is itself, or
+/// a named supporter with no surface under the object's footprint. Wall mounts (with walls to
+/// mount on) and supports that are there keep their edge: the VLM saw the image.
+///
+/// Why: the rules used to leave such an object where alignment put it, and the simulator,
+/// which sees a free body, drops it (measured on a hard synthetic scene: a book with no
+/// relation and nothing within reach under it left floating 68 cm, which the settle test
+/// threw that far). A supporter is never one that rests, by the edges so far, on the object
+/// itself (no cycles), nor an object of the same concept beside it (two lamps side by side
+/// are not a stack; see [`beside`]). The edge carries a `reason` so `scene.json` says why.
+pub fn infer_supports(
+    objects: &[Object],
+    relations: &mut Relations,
+    walls: &[Plane],
+    settings: &Settings,
+) {
+    let index: HashMap<usize, usize> = objects.iter().enumerate().map(|(i, o)| (o.id, i)).collect();
+    let posed: Vec<Posed> = objects
+        .iter()
+        .map(|o| Posed::new(&o.mesh, &o.pose))
+        .collect();
+    // Whether `j` rests, through the edges so far, on `i`.
+    let rests_on_edges = |relations: &Relations, mut j: usize, i: usize| {
+        for _ in 0..objects.len().min(16) {
+            let next = relations
+                .0
+                .iter()
+                .find(|r| r.object == objects[j].id && r.relation == RelationKind::SupportedBy)
+                .and_then(|r| r.target_object)
+                .and_then(|t| index.get(&t).copied());
+            match next {
+                Some(s) if s == i => return true,
+                Some(s) => j = s,
+                None => return false,
+            }
+        }
+        false
+    };
+    for i in 0..objects.len() {
+        let o = &objects[i];
+        let me = &posed[i];
+        let reach = (settings.reach * me.height().max(0.01)).max(0.01);
+        let why = match relations.0.iter().find(|r| r.object == o.id) {
+            None => "no relation from the VLM".to_string(),
+            Some(r) => match r.relation {
+                RelationKind::None => "no relation from the VLM".to_string(),
+                k if k.is_wall_mount() && !walls.is_empty() => continue,
+                k if k.is_wall_mount() => format!("{k} a wall, but no wall was found"),
+                _ => match r.target_object.and_then(|t| index.get(&t).copied()) {
+                    None if matches!(r.target.as_str(), "floor" | "") => continue,
+                    None => format!(
+                        "supporter `{}` is not a reconstructed object and none lies right under it",
+                        r.target
+                    ),
+                    Some(s) if s == i => "named itself as its supporter".to_string(),
+                    Some(s) => {
+                        if support_under(me, &[&posed[s]], reach, f64::INFINITY).is_some() {
+                            continue;
+                        }
+                        format!(
+                            "the named supporter {} ({}) has no surface under its footprint",
+                            objects[s].id, objects[s].label
+                        )
+                    }
+                },
+            },
+        };
+        let cands: Vec<usize> = (0..objects.len())
+            .filter(|&j| {
+                j != i
+                    && !rests_on_edges(relations, j, i)
+                    && !beside(&o.label, me, &objects[j].label, &posed[j])
+            })
+            .collect();
+        let refs: Vec<&Posed> = cands.iter().map(|&j| &posed[j]).collect();
+        let found = support_under(me, &refs, reach, f64::INFINITY);
+        let edge = match found {
+            Some(b) => {
+                let s = &objects[cands[b.candidate]];
+                crate::data::Relation {
+                    object: o.id,
+                    relation: RelationKind::SupportedBy,
+                    target_object: Some(s.id),
+                    target: s.label.clone(),
+                    reason: format!(
+                        "{why}; rests on the highest surface under its footprint, {} ({}) at \
+                         z = {:.3} ({:.3} m below its bottom)",
+                        s.id,
+                        s.label,
+                        b.z,
+                        me.lo[2] - b.z
+                    ),
+                }
+            }
+            None => crate::data::Relation {
+                object: o.id,
+                relation: RelationKind::SupportedBy,
+                target_object: None,
+                target: "floor".into(),
+                reason: format!(
+                    "{why}; no object's surface under its footprint: rests on the floor \
+                     (its bottom was {:.3} m above it)",
+                    me.lo[2]
+                ),
+            },
+        };
+        tracing::info!(object = o.id, label = %o.label, "{}", edge.reason);
+        relations.0.retain(|r| r.object != o.id);
+        relations.0.push(edge);
     }
 }
 
@@ -355,6 +479,7 @@ pub fn refine(objects: &mut [Object], relations: &Relations, walls: &[Plane], se
         relation: RelationKind::None,
         target_object: None,
         target: String::new(),
+        reason: String::new(),
     };
     for &i in &order {
         let r = rel.get(&objects[i].id).copied().unwrap_or(&no_relation);
@@ -692,6 +817,7 @@ impl Node for ApplyRules {
 pub(super) fn refine_scene(mut scene: Scene, settings: &Settings) -> Scene {
     let mut relations = Relations(std::mem::take(&mut scene.relations));
     infer_wall_mounts(&scene.objects, &mut relations, &scene.walls);
+    infer_supports(&scene.objects, &mut relations, &scene.walls, settings);
     refine(&mut scene.objects, &relations, &scene.walls, settings);
     scene.relations = relations.0;
     scene.refinement = if settings.align_axes {
@@ -745,6 +871,7 @@ mod tests {
             relation: relation.parse().expect("a canonical relation name"),
             target_object,
             target: target.into(),
+            reason: String::new(),
         }
     }
 
@@ -777,10 +904,59 @@ mod tests {
             relations.0[2].target, "shelf",
             "not silently turned into floor"
         );
-        // The stray stays at its height, not dropped to the floor.
+        // `refine` alone leaves the stray at its height; `infer_supports` (run before it by the
+        // node) gives it the floor, with the reason (see the test below).
         let mut moved = objs.clone();
         refine(&mut moved, &relations, &[], &settings(false, true));
         assert_eq!(moved[2].pose.translation.z, objs[2].pose.translation.z);
+    }
+
+    #[test]
+    fn objects_with_no_usable_support_rest_on_the_surface_under_them_or_the_floor() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A 1 m table on the floor and a 0.4 m stool at x = 3. A book with no relation 60 cm
+        // over the table top (far beyond the reach of the old rules); a box with no relation
+        // 1 m up over nothing; a cup whose supporter, the table, is not under it (it is over
+        // the stool); a vase on a "shelf" no object is, over nothing.
+        let book = || cuboid([-0.1, 0.0, -0.15], [0.1, 0.03, 0.15]);
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            object(2, book(), at(0.1, 1.6)),
+            object(3, cube(0.2), at(-3.0, 1.0)),
+            object(4, cube(0.1), at(3.05, 0.9)),
+            object(5, cube(0.2), at(6.0, 0.7)),
+            object(6, cube(0.4), at(3.0, 0.0)),
+        ];
+        let mut relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "none", None, ""),
+            rel(4, "supported_by", Some(1), "table"),
+            rel(5, "supported_by", None, "shelf"),
+            rel(6, "supported_by", None, "floor"),
+        ]);
+        infer_supports(&objs, &mut relations, &[], &Settings::default());
+        let edge = |id: usize| relations.0.iter().find(|r| r.object == id).unwrap().clone();
+        assert_eq!(edge(2).target_object, Some(1), "{:?}", edge(2));
+        assert_eq!(edge(3).target, "floor", "{:?}", edge(3));
+        assert_eq!(edge(4).target_object, Some(6), "{:?}", edge(4));
+        assert_eq!(edge(5).target, "floor", "{:?}", edge(5));
+        for id in [2, 3, 4, 5] {
+            assert_eq!(edge(id).relation, RelationKind::SupportedBy);
+            assert!(!edge(id).reason.is_empty(), "{id} has no reason");
+        }
+        assert!(edge(5).reason.contains("shelf"), "{}", edge(5).reason);
+        for id in [1, 6] {
+            assert!(edge(id).reason.is_empty(), "the VLM's own edge of {id} is kept");
+        }
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let bottom = |id: usize| {
+            let o = objs.iter().find(|o| o.id == id).unwrap();
+            posed_bounds(&o.mesh, &o.pose).0[2]
+        };
+        assert!((bottom(2) - 1.0).abs() < 1e-6, "the book rests at {}", bottom(2));
+        assert!(bottom(3).abs() < 1e-6, "the box rests at {}", bottom(3));
+        assert!((bottom(4) - 0.4).abs() < 1e-6, "the cup rests at {}", bottom(4));
+        assert!(bottom(5).abs() < 1e-6, "the vase rests at {}", bottom(5));
     }
 
     #[test]

@@ -122,6 +122,7 @@ impl Node for InferRelations {
                 relation: ans.relation,
                 target_object,
                 target,
+                reason: String::new(),
             });
         }
         let outputs = NodeOutputs::new().with("relations", Relations(out).to_value());
