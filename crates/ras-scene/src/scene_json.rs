@@ -120,8 +120,9 @@ pub struct Relation {
     #[serde(default)]
     pub target: String,
     /// Why the refiner gave the object this edge when the VLM did not (geometry's evidence:
-    /// a wall mount, a support under the footprint); empty for the VLM's own answers.
-    #[serde(default, skip_serializing_if = "String::is_empty")]
+    /// a wall mount, a support under the footprint); empty for the VLM's own answers. Always
+    /// written (port values are bincode, which cannot skip a field); absent reads as empty.
+    #[serde(default)]
     pub reason: String,
 }
 

@@ -40,7 +40,8 @@ use ras_engine::{
 use ras_scene::{Mesh, Sim3};
 
 use super::contact::{
-    convex_hull_2d, horizontal_separation, level_base, shift_over, support_under, Posed, Samples,
+    convex_hull_2d, horizontal_separation, inside_exit, level_base, shift_over, support_under,
+    Posed, Samples,
 };
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
@@ -200,63 +201,75 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
             .0
             .iter()
             .any(|r| r.object == o.id && r.relation != RelationKind::None);
-        if known || walls.is_empty() {
+        if known {
             continue;
         }
         let posed = Posed::new(&o.mesh, &o.pose);
-        let (lo, hi) = (posed.lo, posed.hi);
-        if lo[2] < 0.2 {
-            continue;
-        }
-        let height = hi[2] - lo[2];
-        let nearest = walls
-            .iter()
-            .map(|w| {
-                let n = Vector3::from(w.normal);
-                let (mn, mx) = posed.extent_along(&n);
-                (n, mn - w.offset, mx - w.offset)
-            })
-            .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
-        let Some((n, back, front)) = nearest else {
+        let Some((relation, back, thickness)) =
+            against_wall(&posed, walls, MAX_WALL_ITEM_THICKNESS)
+        else {
             continue;
         };
-        let thickness = front - back;
-        let (a, b) = posed.extent_along(&Vector3::new(-n.y, n.x, 0.0));
-        let face = height.max(b - a);
-        // Alignment error pushes wall items through their wall as often as off it (measured:
-        // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
-        // normal only has to come within reach of the wall plane, from either side.
-        if thickness > MAX_WALL_ITEM_THICKNESS
-            || thickness > face / 3.0
-            || back > WALL_MOUNT_REACH
-            || front < -WALL_MOUNT_REACH
-        {
-            continue;
-        }
-        // Where the wall plane (distance 0) falls across the object's thickness, 0 = its back.
-        let through = -back / thickness.max(1e-6);
-        let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
-            RelationKind::EmbeddedIn
-        } else {
-            RelationKind::AttachedTo
-        };
-        tracing::info!(
-            object = o.id,
-            label = %o.label,
-            "no relation from the VLM; {relation} the wall by geometry (back {back:.3} m from it, {thickness:.3} m thick)"
+        let reason = format!(
+            "no relation from the VLM; thin along the nearest wall ({thickness:.3} m) and \
+             {back:.3} m from it, off the floor: {relation} the wall by geometry"
         );
+        tracing::info!(object = o.id, label = %o.label, "{reason}");
         relations.0.retain(|r| r.object != o.id);
         relations.0.push(crate::data::Relation {
             object: o.id,
             relation,
             target_object: None,
             target: "wall".into(),
-            reason: format!(
-                "no relation from the VLM; thin along the nearest wall ({thickness:.3} m) and \
-                 {back:.3} m from it, off the floor: {relation} the wall by geometry"
-            ),
+            reason,
         });
     }
+}
+
+/// The wall mount geometry suggests for `posed`: its bottom well off the floor (20 cm), thin
+/// along the nearest wall's normal (under `max_thickness` and a third of its larger face
+/// side) and within [`WALL_MOUNT_REACH`] of that wall from either side. `embedded_in` when the
+/// wall plane runs through its middle third, else `attached_to`; with the distance of its
+/// back from the wall and its thickness.
+fn against_wall(
+    posed: &Posed,
+    walls: &[Plane],
+    max_thickness: f64,
+) -> Option<(RelationKind, f64, f64)> {
+    let (lo, hi) = (posed.lo, posed.hi);
+    if lo[2] < 0.2 {
+        return None;
+    }
+    let height = hi[2] - lo[2];
+    let (n, back, front) = walls
+        .iter()
+        .map(|w| {
+            let n = Vector3::from(w.normal);
+            let (mn, mx) = posed.extent_along(&n);
+            (n, mn - w.offset, mx - w.offset)
+        })
+        .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
+    let thickness = front - back;
+    let (a, b) = posed.extent_along(&Vector3::new(-n.y, n.x, 0.0));
+    let face = height.max(b - a);
+    // Alignment error pushes wall items through their wall as often as off it (measured:
+    // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
+    // normal only has to come within reach of the wall plane, from either side.
+    if thickness > max_thickness
+        || thickness > face / 3.0
+        || back > WALL_MOUNT_REACH
+        || front < -WALL_MOUNT_REACH
+    {
+        return None;
+    }
+    // Where the wall plane (distance 0) falls across the object's thickness, 0 = its back.
+    let through = -back / thickness.max(1e-6);
+    let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
+        RelationKind::EmbeddedIn
+    } else {
+        RelationKind::AttachedTo
+    };
+    Some((relation, back, thickness))
 }
 
 /// Gives every object that has no usable support a `supported_by` edge from geometry: the
@@ -339,8 +352,15 @@ pub fn infer_supports(
             .collect();
         let refs: Vec<&Posed> = cands.iter().map(|&j| &posed[j]).collect();
         let found = support_under(me, &refs, reach, f64::INFINITY);
-        let edge = match found {
-            Some(b) => {
+        // Nothing under it, but flat against a wall and off the floor (a painting whose
+        // generated back is deeper than a wall item's, 30 cm on a hard synthetic scene): the
+        // wall holds it where it is, rather than the floor far below.
+        let on_wall = found
+            .is_none()
+            .then(|| against_wall(me, walls, f64::INFINITY))
+            .flatten();
+        let edge = match (found, on_wall) {
+            (Some(b), _) => {
                 let s = &objects[cands[b.candidate]];
                 crate::data::Relation {
                     object: o.id,
@@ -357,7 +377,18 @@ pub fn infer_supports(
                     ),
                 }
             }
-            None => crate::data::Relation {
+            (None, Some((relation, back, thickness))) => crate::data::Relation {
+                object: o.id,
+                relation,
+                target_object: None,
+                target: "wall".into(),
+                reason: format!(
+                    "{why}; no object's surface under its footprint, off the floor and flat \
+                     against the nearest wall ({thickness:.3} m thick, {back:.3} m from it): \
+                     {relation} the wall by geometry"
+                ),
+            },
+            (None, None) => crate::data::Relation {
                 object: o.id,
                 relation: RelationKind::SupportedBy,
                 target_object: None,
@@ -631,10 +662,20 @@ fn rest(
             })
             .collect()
     };
+    let cand = if held[i] == Held::Floor || held[i] == Held::Wall {
+        Vec::new()
+    } else {
+        others()
+    };
     let under_others = || {
-        let cand = others();
         let refs: Vec<&Posed> = cand.iter().map(|(_, p)| p).collect();
-        support_under(&me, &refs, reach, near)
+        support_under(&me, &refs, reach, near).map(|b| (cand[b.candidate].1.clone(), b))
+    };
+    // Resting on a surface of `on` that is inside its closed solid (a ray cast down from inside
+    // meets the solid's own bottom), the object rests on the way out instead (`inside_exit`).
+    let out_of = |on: &Posed, b: super::contact::Support| match inside_exit(&me, on, b.z) {
+        Some((z, touching)) => (Some(z), Some(touching)),
+        None => (Some(b.z), Some(b.touching)),
     };
     let (top, touching) = match held[i] {
         Held::Floor => (Some(0.0), None),
@@ -642,19 +683,19 @@ fn rest(
             // The named supporter at any depth, and what else lies between it and the object
             // (a tray on the table): the highest surface under the footprint.
             let sup = Posed::new(&objects[s].mesh, &objects[s].pose);
-            let named = support_under(&me, &[&sup], reach, f64::INFINITY);
+            let named = support_under(&me, &[&sup], reach, f64::INFINITY).map(|b| (sup, b));
             let best = match (named, under_others()) {
-                (Some(a), Some(b)) => Some(if b.z > a.z { b } else { a }),
+                (Some(a), Some(b)) => Some(if b.1.z > a.1.z { b } else { a }),
                 (a, b) => a.or(b),
             };
             match best {
-                Some(b) => (Some(b.z), Some(b.touching)),
+                Some((on, b)) => out_of(&on, b),
                 None if me.lo[2] <= near => (Some(0.0), None),
                 None => (Some(top_under(&objects[s], &me.lo, &me.hi)), None),
             }
         }
         Held::Unresolved | Held::Free => match under_others() {
-            Some(b) => (Some(b.z), Some(b.touching)),
+            Some((on, b)) => out_of(&on, b),
             None => ((me.lo[2] <= reach).then_some(0.0), None),
         },
         Held::Wall => (None, None),
@@ -946,17 +987,87 @@ mod tests {
         }
         assert!(edge(5).reason.contains("shelf"), "{}", edge(5).reason);
         for id in [1, 6] {
-            assert!(edge(id).reason.is_empty(), "the VLM's own edge of {id} is kept");
+            assert!(
+                edge(id).reason.is_empty(),
+                "the VLM's own edge of {id} is kept"
+            );
         }
         refine(&mut objs, &relations, &[], &settings(true, true));
         let bottom = |id: usize| {
             let o = objs.iter().find(|o| o.id == id).unwrap();
             posed_bounds(&o.mesh, &o.pose).0[2]
         };
-        assert!((bottom(2) - 1.0).abs() < 1e-6, "the book rests at {}", bottom(2));
+        assert!(
+            (bottom(2) - 1.0).abs() < 1e-6,
+            "the book rests at {}",
+            bottom(2)
+        );
         assert!(bottom(3).abs() < 1e-6, "the box rests at {}", bottom(3));
-        assert!((bottom(4) - 0.4).abs() < 1e-6, "the cup rests at {}", bottom(4));
+        assert!(
+            (bottom(4) - 0.4).abs() < 1e-6,
+            "the cup rests at {}",
+            bottom(4)
+        );
         assert!(bottom(5).abs() < 1e-6, "the vase rests at {}", bottom(5));
+    }
+
+    #[test]
+    fn a_deep_painting_with_nothing_under_it_hangs_on_its_wall_not_on_the_floor() {
+        // Wall x = -2 (inward normal +x); a painting 1 m wide whose generated back makes it
+        // 30 cm deep (beyond a wall item's 25 cm), 1.3 m up, no relation, nothing under it.
+        let walls = [Plane {
+            normal: [1.0, 0.0, 0.0],
+            offset: -2.0,
+        }];
+        let facing_x =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2)
+                * y_up_to_z_up();
+        let painting = cuboid([-0.5, 0.0, 0.0], [0.5, 0.6, 0.3]);
+        let objs = vec![object(
+            1,
+            painting,
+            Sim3::new(1.0, facing_x, Vector3::new(-1.98, 0.0, 1.3)),
+        )];
+        let mut relations = Relations(vec![rel(1, "none", None, "")]);
+        infer_wall_mounts(&objs, &mut relations, &walls);
+        assert_eq!(relations.0[0].relation, RelationKind::None, "too deep");
+        infer_supports(&objs, &mut relations, &walls, &Settings::default());
+        assert_eq!(relations.0[0].relation, RelationKind::AttachedTo);
+        assert!(
+            relations.0[0].reason.contains("wall"),
+            "{:?}",
+            relations.0[0]
+        );
+    }
+
+    #[test]
+    fn an_object_inside_its_closed_supporter_rests_on_its_top_not_its_bottom() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A closed 1 m cabinet; a book the alignment put 5 cm above its bottom, inside it (a
+        // ray down from the book meets the cabinet's bottom face, from inside); a book on a
+        // shelf's middle board, sunk 1 cm into it, still rests on that board.
+        let book = || cuboid([-0.1, 0.0, -0.15], [0.1, 0.03, 0.15]);
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            object(2, book(), at(0.1, 0.05)),
+            object(3, shelf(), at(3.0, 0.0)),
+            object(4, book(), at(3.1, 0.41)),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "cabinet"),
+            rel(3, "supported_by", None, "floor"),
+            rel(4, "supported_by", Some(3), "shelf"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let (lo, _) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!((lo[2] - 1.0).abs() < 1e-6, "the book rests at {}", lo[2]);
+        let (lo, _) = posed_bounds(&objs[3].mesh, &objs[3].pose);
+        assert!(
+            (lo[2] - 0.42).abs() < 1e-6,
+            "the shelf's book rests at {}",
+            lo[2]
+        );
     }
 
     #[test]

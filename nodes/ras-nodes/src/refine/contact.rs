@@ -100,6 +100,45 @@ impl Posed {
         best
     }
 
+    /// The lowest triangle an upward vertical ray from `(x, y, from)` meets above `from`: its
+    /// height and whether it faces up (outward normal with a positive z, counter-clockwise
+    /// winding). A ray that leaves through an upward face started inside the solid.
+    pub fn ray_up(&self, x: f64, y: f64, from: f64) -> Option<(f64, bool)> {
+        if x < self.lo[0] || x > self.hi[0] || y < self.lo[1] || y > self.hi[1] || self.hi[2] < from
+        {
+            return None;
+        }
+        let mut best: Option<(f64, bool)> = None;
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| self.vertices[i as usize]);
+            if x < a.x.min(b.x).min(c.x)
+                || x > a.x.max(b.x).max(c.x)
+                || y < a.y.min(b.y).min(c.y)
+                || y > a.y.max(b.y).max(c.y)
+            {
+                continue;
+            }
+            let d = (b.y - c.y) * (a.x - c.x) + (c.x - b.x) * (a.y - c.y);
+            if d.abs() < 1e-14 {
+                continue;
+            }
+            let l1 = ((b.y - c.y) * (x - c.x) + (c.x - b.x) * (y - c.y)) / d;
+            let l2 = ((c.y - a.y) * (x - c.x) + (a.x - c.x) * (y - c.y)) / d;
+            let l3 = 1.0 - l1 - l2;
+            let eps = -1e-9;
+            if l1 < eps || l2 < eps || l3 < eps {
+                continue;
+            }
+            let z = l1 * a.z + l2 * b.z + l3 * c.z;
+            // z of the (unnormalised) normal (b - a) x (c - a).
+            let nz = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+            if z > from && best.is_none_or(|(bz, _)| z < bz) {
+                best = Some((z, nz > 0.0));
+            }
+        }
+        best
+    }
+
     /// Up to `max` points of the object's bottom (vertices within `band` of its lowest point),
     /// spread over the list, in xy; the box's bottom corners and centre when there are none.
     pub fn footprint(&self, band: f64, max: usize) -> Vec<[f64; 2]> {
@@ -186,6 +225,38 @@ pub fn support_under(
         }
     }
     best
+}
+
+/// Where `object`, its bottom at height `z`, is inside the closed solid of `support` (the
+/// upward ray from more than half of its footprint points leaves `support` through an upward
+/// face), the height of the lowest way out over all those points: the surface it must rest on
+/// to be out of the solid, with the footprint points that touch it. `None` when it is not
+/// inside. Why: a ray cast down from inside a closed mesh meets the solid's own bottom (or an
+/// inner face), so the support rule set such objects down inside their supporter (measured on
+/// hard synthetic scenes: a book 60 mm deep in a cabinet resting on the cabinet's bottom face,
+/// a cardboard box 19 cm deep in a desk; both belong on the top, and the simulator pushed the
+/// supporter away, throwing what stood on it up to 1.2 m).
+pub fn inside_exit(object: &Posed, support: &Posed, z: f64) -> Option<(f64, Vec<[f64; 2]>)> {
+    let band = (0.05 * object.height()).clamp(0.005, 0.03);
+    let feet = object.footprint(band, 64);
+    let from = z + 1e-3;
+    let exits: Vec<([f64; 2], f64)> = feet
+        .iter()
+        .filter_map(|f| match support.ray_up(f[0], f[1], from) {
+            Some((h, true)) => Some((*f, h)),
+            _ => None,
+        })
+        .collect();
+    if 2 * exits.len() <= feet.len() {
+        return None;
+    }
+    let top = exits.iter().map(|e| e.1).fold(f64::MIN, f64::max);
+    let touching = exits
+        .iter()
+        .filter(|e| e.1 >= top - TOUCH)
+        .map(|e| e.0)
+        .collect();
+    Some((top, touching))
 }
 
 /// The small rotation that sets an upright object down on its base: the face of the convex

@@ -32,7 +32,7 @@ impl InferRelations {
     /// The node type; its VLM is built from the run's `backends.vlm` section through `backends`.
     pub fn new(backends: Arc<BackendRegistry>) -> Self {
         InferRelations(
-            NodeManifest::new("refine.infer_relations", "1", "Asks the VLM for each object's relation (supported by / attached to / embedded in) and builds the scene graph.")
+            NodeManifest::new("refine.infer_relations", "2", "Asks the VLM for each object's relation (supported by / attached to / embedded in) and builds the scene graph.")
                 .input("objects", PortType::list_of(PortType::Object), "aligned objects")
                 .input("instances", PortType::list_of(PortType::Instance), "instances (their masks)")
                 .input("frames", PortType::Frames, "the video")

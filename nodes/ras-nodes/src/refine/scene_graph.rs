@@ -17,7 +17,7 @@ impl SceneGraphOnly {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         SceneGraphOnly(
-            NodeManifest::new("refine.scene_graph", "2", "Places objects by their relations only, keeping their aligned rotations (Stage 5 ablation).")
+            NodeManifest::new("refine.scene_graph", "3", "Places objects by their relations only, keeping their aligned rotations (Stage 5 ablation).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the placed scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (as `refine.apply_rules` does, with its default settings)"),

@@ -17,7 +17,7 @@ impl Assemble {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Assemble(
-            NodeManifest::new("scene.assemble", "1", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
+            NodeManifest::new("scene.assemble", "2", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
                 .input("objects", PortType::list_of(PortType::Object), "aligned objects (world frame)")
                 .input("relations", PortType::Relations, "the scene graph")
                 .input("room", PortType::Json, "the room frame")
