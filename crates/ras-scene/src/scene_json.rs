@@ -119,6 +119,11 @@ pub struct Relation {
     /// `floor`, `wall`, an object label, or empty (for `none`).
     #[serde(default)]
     pub target: String,
+    /// Why the refiner gave the object this edge when the VLM did not (geometry's evidence:
+    /// a wall mount, a support under the footprint); empty for the VLM's own answers. Always
+    /// written (port values are bincode, which cannot skip a field); absent reads as empty.
+    #[serde(default)]
+    pub reason: String,
 }
 
 impl Relation {
@@ -129,6 +134,7 @@ impl Relation {
             relation: RelationKind::None,
             target_object: None,
             target: String::new(),
+            reason: String::new(),
         }
     }
 }

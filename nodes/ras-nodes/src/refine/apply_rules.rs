@@ -7,8 +7,11 @@
 //!   height above it, onto the named supporter's mesh; where that supporter has no surface
 //!   under the footprint, the highest surface of any other object under it within the object's
 //!   height (or 15 cm), else the floor when that close, else the supporter's highest point.
-//!   Floor objects rest at z = 0. An object on a supporter that is no object, with nothing
-//!   under it, stays where alignment put it.
+//!   Floor objects rest at z = 0.
+//! - no usable support (no relation, a supporter that is no object, or a named supporter with no
+//!   surface under the footprint), and not on a wall: the edge is inferred from geometry first
+//!   ([`infer_supports`]): `supported_by` the highest object surface under the footprint at any
+//!   depth, else the floor, with a `reason` in the relation; then the rule above applies.
 //! - `attached_to` wall: upright, front along the nearest wall's inward normal, back flush with
 //!   the wall; `embedded_in` wall: the same, centred on the wall plane.
 //!
@@ -37,7 +40,8 @@ use ras_engine::{
 use ras_scene::{Mesh, Sim3};
 
 use super::contact::{
-    convex_hull_2d, horizontal_separation, level_base, shift_over, support_under, Posed, Samples,
+    convex_hull_2d, horizontal_separation, inside_exit, level_base, shift_over, support_under,
+    Posed, Samples,
 };
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
@@ -48,7 +52,7 @@ impl ApplyRules {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "6", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "7", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -132,9 +136,10 @@ fn top_under(sup: &Object, lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
 /// Resolves `supported_by` relations whose supporter the VLM named by a label no object has:
 /// the supporter is the object right under this one (its xy footprint holds this object's
 /// centre) whose top is nearest this object's bottom, within the object's height. When there
-/// is none, the relation keeps the label it was given, is reported, and the object stays where
-/// alignment put it: guessing "floor" would drop a book on an unreconstructed table to the
-/// ground, far worse than leaving it.
+/// is none, the relation keeps the label it was given and is reported; `refine.apply_rules`
+/// then infers the support from the geometry in the room frame ([`infer_supports`]: the highest
+/// surface under the footprint at any depth, else the floor; left in mid-air, the object would
+/// fall that far in any simulator anyway).
 pub fn resolve_supporters(objects: &[Object], relations: &mut Relations) {
     for r in &mut relations.0 {
         if r.relation != RelationKind::SupportedBy
@@ -196,58 +201,208 @@ pub fn infer_wall_mounts(objects: &[Object], relations: &mut Relations, walls: &
             .0
             .iter()
             .any(|r| r.object == o.id && r.relation != RelationKind::None);
-        if known || walls.is_empty() {
+        if known {
             continue;
         }
         let posed = Posed::new(&o.mesh, &o.pose);
-        let (lo, hi) = (posed.lo, posed.hi);
-        if lo[2] < 0.2 {
-            continue;
-        }
-        let height = hi[2] - lo[2];
-        let nearest = walls
-            .iter()
-            .map(|w| {
-                let n = Vector3::from(w.normal);
-                let (mn, mx) = posed.extent_along(&n);
-                (n, mn - w.offset, mx - w.offset)
-            })
-            .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
-        let Some((n, back, front)) = nearest else {
+        let Some((relation, back, thickness)) =
+            against_wall(&posed, walls, MAX_WALL_ITEM_THICKNESS)
+        else {
             continue;
         };
-        let thickness = front - back;
-        let (a, b) = posed.extent_along(&Vector3::new(-n.y, n.x, 0.0));
-        let face = height.max(b - a);
-        // Alignment error pushes wall items through their wall as often as off it (measured:
-        // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
-        // normal only has to come within reach of the wall plane, from either side.
-        if thickness > MAX_WALL_ITEM_THICKNESS
-            || thickness > face / 3.0
-            || back > WALL_MOUNT_REACH
-            || front < -WALL_MOUNT_REACH
-        {
-            continue;
-        }
-        // Where the wall plane (distance 0) falls across the object's thickness, 0 = its back.
-        let through = -back / thickness.max(1e-6);
-        let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
-            RelationKind::EmbeddedIn
-        } else {
-            RelationKind::AttachedTo
-        };
-        tracing::info!(
-            object = o.id,
-            label = %o.label,
-            "no relation from the VLM; {relation} the wall by geometry (back {back:.3} m from it, {thickness:.3} m thick)"
+        let reason = format!(
+            "no relation from the VLM; thin along the nearest wall ({thickness:.3} m) and \
+             {back:.3} m from it, off the floor: {relation} the wall by geometry"
         );
+        tracing::info!(object = o.id, label = %o.label, "{reason}");
         relations.0.retain(|r| r.object != o.id);
         relations.0.push(crate::data::Relation {
             object: o.id,
             relation,
             target_object: None,
             target: "wall".into(),
+            reason,
         });
+    }
+}
+
+/// The wall mount geometry suggests for `posed`: its bottom well off the floor (20 cm), thin
+/// along the nearest wall's normal (under `max_thickness` and a third of its larger face
+/// side) and within [`WALL_MOUNT_REACH`] of that wall from either side. `embedded_in` when the
+/// wall plane runs through its middle third, else `attached_to`; with the distance of its
+/// back from the wall and its thickness.
+fn against_wall(
+    posed: &Posed,
+    walls: &[Plane],
+    max_thickness: f64,
+) -> Option<(RelationKind, f64, f64)> {
+    let (lo, hi) = (posed.lo, posed.hi);
+    if lo[2] < 0.2 {
+        return None;
+    }
+    let height = hi[2] - lo[2];
+    let (n, back, front) = walls
+        .iter()
+        .map(|w| {
+            let n = Vector3::from(w.normal);
+            let (mn, mx) = posed.extent_along(&n);
+            (n, mn - w.offset, mx - w.offset)
+        })
+        .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
+    let thickness = front - back;
+    let (a, b) = posed.extent_along(&Vector3::new(-n.y, n.x, 0.0));
+    let face = height.max(b - a);
+    // Alignment error pushes wall items through their wall as often as off it (measured:
+    // a painting and a windowpane 15 cm behind theirs), so the object's slab along the
+    // normal only has to come within reach of the wall plane, from either side.
+    if thickness > max_thickness
+        || thickness > face / 3.0
+        || back > WALL_MOUNT_REACH
+        || front < -WALL_MOUNT_REACH
+    {
+        return None;
+    }
+    // Where the wall plane (distance 0) falls across the object's thickness, 0 = its back.
+    let through = -back / thickness.max(1e-6);
+    let relation = if (1.0 / 3.0..=2.0 / 3.0).contains(&through) {
+        RelationKind::EmbeddedIn
+    } else {
+        RelationKind::AttachedTo
+    };
+    Some((relation, back, thickness))
+}
+
+/// Gives every object that has no usable support a `supported_by` edge from geometry: the
+/// highest surface under its footprint among the other objects' meshes (vertical rays from
+/// its bottom, as [`super::contact::support_under`] casts them, at any depth below it), else
+/// the floor. "No usable support" is: no relation (or `none`), a supporter the VLM named that
+/// no object is and that [`resolve_supporters`] found none for, a supporter that is itself, or
+/// a named supporter with no surface under the object's footprint. Wall mounts (with walls to
+/// mount on) and supports that are there keep their edge: the VLM saw the image.
+///
+/// Why: the rules used to leave such an object where alignment put it, and the simulator,
+/// which sees a free body, drops it (measured on a hard synthetic scene: a book with no
+/// relation and nothing within reach under it left floating 68 cm, which the settle test
+/// threw that far). A supporter is never one that rests, by the edges so far, on the object
+/// itself (no cycles), nor an object of the same concept beside it (two lamps side by side
+/// are not a stack; see [`beside`]). The edge carries a `reason` so `scene.json` says why.
+pub fn infer_supports(
+    objects: &[Object],
+    relations: &mut Relations,
+    walls: &[Plane],
+    settings: &Settings,
+) {
+    let index: HashMap<usize, usize> = objects.iter().enumerate().map(|(i, o)| (o.id, i)).collect();
+    let posed: Vec<Posed> = objects
+        .iter()
+        .map(|o| Posed::new(&o.mesh, &o.pose))
+        .collect();
+    // Whether `j` rests, through the edges so far, on `i`.
+    let rests_on_edges = |relations: &Relations, mut j: usize, i: usize| {
+        for _ in 0..objects.len().min(16) {
+            let next = relations
+                .0
+                .iter()
+                .find(|r| r.object == objects[j].id && r.relation == RelationKind::SupportedBy)
+                .and_then(|r| r.target_object)
+                .and_then(|t| index.get(&t).copied());
+            match next {
+                Some(s) if s == i => return true,
+                Some(s) => j = s,
+                None => return false,
+            }
+        }
+        false
+    };
+    for i in 0..objects.len() {
+        let o = &objects[i];
+        let me = &posed[i];
+        let reach = (settings.reach * me.height().max(0.01)).max(0.01);
+        let why = match relations.0.iter().find(|r| r.object == o.id) {
+            None => "no relation from the VLM".to_string(),
+            Some(r) => match r.relation {
+                RelationKind::None => "no relation from the VLM".to_string(),
+                k if k.is_wall_mount() && !walls.is_empty() => continue,
+                k if k.is_wall_mount() => format!("{k} a wall, but no wall was found"),
+                _ => match r.target_object.and_then(|t| index.get(&t).copied()) {
+                    None if matches!(r.target.as_str(), "floor" | "") => continue,
+                    None => format!(
+                        "supporter `{}` is not a reconstructed object and none lies right under it",
+                        r.target
+                    ),
+                    Some(s) if s == i => "named itself as its supporter".to_string(),
+                    Some(s) => {
+                        if support_under(me, &[&posed[s]], reach, f64::INFINITY).is_some() {
+                            continue;
+                        }
+                        format!(
+                            "the named supporter {} ({}) has no surface under its footprint",
+                            objects[s].id, objects[s].label
+                        )
+                    }
+                },
+            },
+        };
+        let cands: Vec<usize> = (0..objects.len())
+            .filter(|&j| {
+                j != i
+                    && !rests_on_edges(relations, j, i)
+                    && !beside(&o.label, me, &objects[j].label, &posed[j])
+            })
+            .collect();
+        let refs: Vec<&Posed> = cands.iter().map(|&j| &posed[j]).collect();
+        let found = support_under(me, &refs, reach, f64::INFINITY);
+        // Nothing under it, but flat against a wall and off the floor (a painting whose
+        // generated back is deeper than a wall item's, 30 cm on a hard synthetic scene): the
+        // wall holds it where it is, rather than the floor far below.
+        let on_wall = found
+            .is_none()
+            .then(|| against_wall(me, walls, f64::INFINITY))
+            .flatten();
+        let edge = match (found, on_wall) {
+            (Some(b), _) => {
+                let s = &objects[cands[b.candidate]];
+                crate::data::Relation {
+                    object: o.id,
+                    relation: RelationKind::SupportedBy,
+                    target_object: Some(s.id),
+                    target: s.label.clone(),
+                    reason: format!(
+                        "{why}; rests on the highest surface under its footprint, {} ({}) at \
+                         z = {:.3} ({:.3} m below its bottom)",
+                        s.id,
+                        s.label,
+                        b.z,
+                        me.lo[2] - b.z
+                    ),
+                }
+            }
+            (None, Some((relation, back, thickness))) => crate::data::Relation {
+                object: o.id,
+                relation,
+                target_object: None,
+                target: "wall".into(),
+                reason: format!(
+                    "{why}; no object's surface under its footprint, off the floor and flat \
+                     against the nearest wall ({thickness:.3} m thick, {back:.3} m from it): \
+                     {relation} the wall by geometry"
+                ),
+            },
+            (None, None) => crate::data::Relation {
+                object: o.id,
+                relation: RelationKind::SupportedBy,
+                target_object: None,
+                target: "floor".into(),
+                reason: format!(
+                    "{why}; no object's surface under its footprint: rests on the floor \
+                     (its bottom was {:.3} m above it)",
+                    me.lo[2]
+                ),
+            },
+        };
+        tracing::info!(object = o.id, label = %o.label, "{}", edge.reason);
+        relations.0.retain(|r| r.object != o.id);
+        relations.0.push(edge);
     }
 }
 
@@ -355,6 +510,7 @@ pub fn refine(objects: &mut [Object], relations: &Relations, walls: &[Plane], se
         relation: RelationKind::None,
         target_object: None,
         target: String::new(),
+        reason: String::new(),
     };
     for &i in &order {
         let r = rel.get(&objects[i].id).copied().unwrap_or(&no_relation);
@@ -506,10 +662,20 @@ fn rest(
             })
             .collect()
     };
+    let cand = if held[i] == Held::Floor || held[i] == Held::Wall {
+        Vec::new()
+    } else {
+        others()
+    };
     let under_others = || {
-        let cand = others();
         let refs: Vec<&Posed> = cand.iter().map(|(_, p)| p).collect();
-        support_under(&me, &refs, reach, near)
+        support_under(&me, &refs, reach, near).map(|b| (cand[b.candidate].1.clone(), b))
+    };
+    // Resting on a surface of `on` that is inside its closed solid (a ray cast down from inside
+    // meets the solid's own bottom), the object rests on the way out instead (`inside_exit`).
+    let out_of = |on: &Posed, b: super::contact::Support| match inside_exit(&me, on, b.z) {
+        Some((z, touching)) => (Some(z), Some(touching)),
+        None => (Some(b.z), Some(b.touching)),
     };
     let (top, touching) = match held[i] {
         Held::Floor => (Some(0.0), None),
@@ -517,19 +683,19 @@ fn rest(
             // The named supporter at any depth, and what else lies between it and the object
             // (a tray on the table): the highest surface under the footprint.
             let sup = Posed::new(&objects[s].mesh, &objects[s].pose);
-            let named = support_under(&me, &[&sup], reach, f64::INFINITY);
+            let named = support_under(&me, &[&sup], reach, f64::INFINITY).map(|b| (sup, b));
             let best = match (named, under_others()) {
-                (Some(a), Some(b)) => Some(if b.z > a.z { b } else { a }),
+                (Some(a), Some(b)) => Some(if b.1.z > a.1.z { b } else { a }),
                 (a, b) => a.or(b),
             };
             match best {
-                Some(b) => (Some(b.z), Some(b.touching)),
+                Some((on, b)) => out_of(&on, b),
                 None if me.lo[2] <= near => (Some(0.0), None),
                 None => (Some(top_under(&objects[s], &me.lo, &me.hi)), None),
             }
         }
         Held::Unresolved | Held::Free => match under_others() {
-            Some(b) => (Some(b.z), Some(b.touching)),
+            Some((on, b)) => out_of(&on, b),
             None => ((me.lo[2] <= reach).then_some(0.0), None),
         },
         Held::Wall => (None, None),
@@ -692,6 +858,7 @@ impl Node for ApplyRules {
 pub(super) fn refine_scene(mut scene: Scene, settings: &Settings) -> Scene {
     let mut relations = Relations(std::mem::take(&mut scene.relations));
     infer_wall_mounts(&scene.objects, &mut relations, &scene.walls);
+    infer_supports(&scene.objects, &mut relations, &scene.walls, settings);
     refine(&mut scene.objects, &relations, &scene.walls, settings);
     scene.relations = relations.0;
     scene.refinement = if settings.align_axes {
@@ -745,6 +912,7 @@ mod tests {
             relation: relation.parse().expect("a canonical relation name"),
             target_object,
             target: target.into(),
+            reason: String::new(),
         }
     }
 
@@ -777,10 +945,129 @@ mod tests {
             relations.0[2].target, "shelf",
             "not silently turned into floor"
         );
-        // The stray stays at its height, not dropped to the floor.
+        // `refine` alone leaves the stray at its height; `infer_supports` (run before it by the
+        // node) gives it the floor, with the reason (see the test below).
         let mut moved = objs.clone();
         refine(&mut moved, &relations, &[], &settings(false, true));
         assert_eq!(moved[2].pose.translation.z, objs[2].pose.translation.z);
+    }
+
+    #[test]
+    fn objects_with_no_usable_support_rest_on_the_surface_under_them_or_the_floor() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A 1 m table on the floor and a 0.4 m stool at x = 3. A book with no relation 60 cm
+        // over the table top (far beyond the reach of the old rules); a box with no relation
+        // 1 m up over nothing; a cup whose supporter, the table, is not under it (it is over
+        // the stool); a vase on a "shelf" no object is, over nothing.
+        let book = || cuboid([-0.1, 0.0, -0.15], [0.1, 0.03, 0.15]);
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            object(2, book(), at(0.1, 1.6)),
+            object(3, cube(0.2), at(-3.0, 1.0)),
+            object(4, cube(0.1), at(3.05, 0.9)),
+            object(5, cube(0.2), at(6.0, 0.7)),
+            object(6, cube(0.4), at(3.0, 0.0)),
+        ];
+        let mut relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "none", None, ""),
+            rel(4, "supported_by", Some(1), "table"),
+            rel(5, "supported_by", None, "shelf"),
+            rel(6, "supported_by", None, "floor"),
+        ]);
+        infer_supports(&objs, &mut relations, &[], &Settings::default());
+        let edge = |id: usize| relations.0.iter().find(|r| r.object == id).unwrap().clone();
+        assert_eq!(edge(2).target_object, Some(1), "{:?}", edge(2));
+        assert_eq!(edge(3).target, "floor", "{:?}", edge(3));
+        assert_eq!(edge(4).target_object, Some(6), "{:?}", edge(4));
+        assert_eq!(edge(5).target, "floor", "{:?}", edge(5));
+        for id in [2, 3, 4, 5] {
+            assert_eq!(edge(id).relation, RelationKind::SupportedBy);
+            assert!(!edge(id).reason.is_empty(), "{id} has no reason");
+        }
+        assert!(edge(5).reason.contains("shelf"), "{}", edge(5).reason);
+        for id in [1, 6] {
+            assert!(
+                edge(id).reason.is_empty(),
+                "the VLM's own edge of {id} is kept"
+            );
+        }
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let bottom = |id: usize| {
+            let o = objs.iter().find(|o| o.id == id).unwrap();
+            posed_bounds(&o.mesh, &o.pose).0[2]
+        };
+        assert!(
+            (bottom(2) - 1.0).abs() < 1e-6,
+            "the book rests at {}",
+            bottom(2)
+        );
+        assert!(bottom(3).abs() < 1e-6, "the box rests at {}", bottom(3));
+        assert!(
+            (bottom(4) - 0.4).abs() < 1e-6,
+            "the cup rests at {}",
+            bottom(4)
+        );
+        assert!(bottom(5).abs() < 1e-6, "the vase rests at {}", bottom(5));
+    }
+
+    #[test]
+    fn a_deep_painting_with_nothing_under_it_hangs_on_its_wall_not_on_the_floor() {
+        // Wall x = -2 (inward normal +x); a painting 1 m wide whose generated back makes it
+        // 30 cm deep (beyond a wall item's 25 cm), 1.3 m up, no relation, nothing under it.
+        let walls = [Plane {
+            normal: [1.0, 0.0, 0.0],
+            offset: -2.0,
+        }];
+        let facing_x =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2)
+                * y_up_to_z_up();
+        let painting = cuboid([-0.5, 0.0, 0.0], [0.5, 0.6, 0.3]);
+        let objs = vec![object(
+            1,
+            painting,
+            Sim3::new(1.0, facing_x, Vector3::new(-1.98, 0.0, 1.3)),
+        )];
+        let mut relations = Relations(vec![rel(1, "none", None, "")]);
+        infer_wall_mounts(&objs, &mut relations, &walls);
+        assert_eq!(relations.0[0].relation, RelationKind::None, "too deep");
+        infer_supports(&objs, &mut relations, &walls, &Settings::default());
+        assert_eq!(relations.0[0].relation, RelationKind::AttachedTo);
+        assert!(
+            relations.0[0].reason.contains("wall"),
+            "{:?}",
+            relations.0[0]
+        );
+    }
+
+    #[test]
+    fn an_object_inside_its_closed_supporter_rests_on_its_top_not_its_bottom() {
+        let at = |x: f64, z: f64| Sim3::new(1.0, y_up_to_z_up(), Vector3::new(x, 0.0, z));
+        // A closed 1 m cabinet; a book the alignment put 5 cm above its bottom, inside it (a
+        // ray down from the book meets the cabinet's bottom face, from inside); a book on a
+        // shelf's middle board, sunk 1 cm into it, still rests on that board.
+        let book = || cuboid([-0.1, 0.0, -0.15], [0.1, 0.03, 0.15]);
+        let mut objs = vec![
+            object(1, cube(1.0), at(0.0, 0.0)),
+            object(2, book(), at(0.1, 0.05)),
+            object(3, shelf(), at(3.0, 0.0)),
+            object(4, book(), at(3.1, 0.41)),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "cabinet"),
+            rel(3, "supported_by", None, "floor"),
+            rel(4, "supported_by", Some(3), "shelf"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let (lo, _) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!((lo[2] - 1.0).abs() < 1e-6, "the book rests at {}", lo[2]);
+        let (lo, _) = posed_bounds(&objs[3].mesh, &objs[3].pose);
+        assert!(
+            (lo[2] - 0.42).abs() < 1e-6,
+            "the shelf's book rests at {}",
+            lo[2]
+        );
     }
 
     #[test]
