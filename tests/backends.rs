@@ -145,6 +145,41 @@ fn bad_configs_are_refused_before_any_node_runs_with_file_and_line() {
     );
 }
 
+/// A graph that uses only some backends (here: stops after the tracks) runs on the simulated
+/// config: the sections no node uses get the scene's ground truth too, so the whole config
+/// still validates, and the note names only the sections used.
+#[test]
+fn a_partial_graph_runs_on_the_simulated_config() {
+    let t = tempfile::tempdir().unwrap();
+    let scene = synth(t.path());
+    let graph = t.path().join("partial.yaml");
+    std::fs::write(
+        &graph,
+        "version: 1\ninputs: { video: Path }\nnodes:\n  frames: { type: io.load_frames, inputs: { source: $video } }\n  geometry: { type: geometry.estimate, inputs: { frames: frames.frames } }\n  keyframes: { type: frames.space_aware_sample, inputs: { geometry: geometry.geometry }, params: { k: 4 } }\n  categories: { type: discovery.progressive, inputs: { frames: frames.frames, keyframes: keyframes.indices } }\n  tracks: { type: segment.track, inputs: { frames: frames.frames, categories: categories.categories } }\noutputs: { tracks: tracks.tracks }\n",
+    )
+    .unwrap();
+    let o = ok(ras()
+        .arg("run")
+        .arg(&graph)
+        .arg("-i")
+        .arg(format!("video={}", scene.display()))
+        .arg("-o")
+        .arg(t.path().join("out"))
+        .arg("--config")
+        .arg(root().join("configs/synthetic.yaml"))
+        .arg("--cache-dir")
+        .arg(t.path().join("cache"))
+        .output()
+        .unwrap());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("simulated backends (geometry, segment, vlm)"),
+        "only the used sections are named: {err}"
+    );
+    let r = run_json(&t.path().join("out"));
+    assert_eq!(statuses(&r, "segment.track"), vec!["computed"], "{r}");
+}
+
 /// The matcher's model file is one of the files its backend declares, so replacing it in
 /// place (same path, new bytes) recomputes the alignment and nothing upstream of it.
 /// The simulated backends' ground truth is declared the same way and enters keys by content:

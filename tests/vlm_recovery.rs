@@ -37,12 +37,18 @@ fn statuses(run: &serde_json::Value) -> Vec<(String, String)> {
         .collect()
 }
 
-fn relation_kinds(out: &Path) -> Vec<String> {
-    relations(out).into_iter().map(|(kind, _)| kind).collect()
+/// Relation of every edge the VLM itself gave (no `reason`: the refiner inferred none of it).
+fn vlm_relation_kinds(out: &Path) -> Vec<String> {
+    relations(out)
+        .into_iter()
+        .filter(|(_, _, reason)| reason.is_empty())
+        .map(|(kind, _, _)| kind)
+        .collect()
 }
 
-/// `(relation, target)` of every edge of the exported scene graph.
-fn relations(out: &Path) -> Vec<(String, String)> {
+/// `(relation, target, reason)` of every edge of the exported scene graph; `reason` is
+/// non-empty where the refiner inferred the edge from geometry.
+fn relations(out: &Path) -> Vec<(String, String, String)> {
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
     s["relations"]
@@ -53,6 +59,7 @@ fn relations(out: &Path) -> Vec<(String, String)> {
             (
                 r["relation"].as_str().unwrap().to_string(),
                 r["target"].as_str().unwrap_or("").to_string(),
+                r["reason"].as_str().unwrap_or("").to_string(),
             )
         })
         .collect()
@@ -138,15 +145,17 @@ fn a_vlm_outage_degrades_the_run_and_the_next_run_recovers_only_what_it_lost() {
         .map(|(id, _)| id.as_str())
         .collect();
     assert_eq!(degraded, BTreeSet::from(["relations"]), "{s1:?}");
-    // No answer from the VLM: every edge is `none`, except the wall mounts the refiner infers
-    // by geometry for thin objects flat against a wall (`refine.apply_rules`).
+    // No answer from the VLM: every edge is the refiner's, inferred from geometry
+    // (`refine.apply_rules`: wall mounts for thin objects flat against a wall, the surface
+    // under the footprint or the floor for the rest), and says why.
     let rels1 = relations(&out1);
+    assert!(!rels1.is_empty());
     assert!(
-        rels1.iter().all(|(k, t)| k == "none"
-            || (matches!(k.as_str(), "attached_to" | "embedded_in") && t == "wall")),
+        rels1
+            .iter()
+            .all(|(k, _, reason)| k != "none" && !reason.is_empty()),
         "{rels1:?}"
     );
-    assert!(rels1.iter().any(|(k, _)| k == "none"), "{rels1:?}");
 
     // 2. The server is back: the relations are asked again and answered, the run is ok, and
     //    nothing upstream of the relation stage is recomputed.
@@ -167,10 +176,10 @@ fn a_vlm_outage_degrades_the_run_and_the_next_run_recovers_only_what_it_lost() {
     assert!(s2
         .iter()
         .any(|(id, s)| id == "relations" && s == "computed"));
-    let kinds = relation_kinds(&out2);
+    let kinds = vlm_relation_kinds(&out2);
     assert!(
-        kinds.iter().filter(|k| *k != "none").count() * 2 > kinds.len(),
-        "most objects should now have a relation: {kinds:?}"
+        kinds.iter().filter(|k| *k != "none").count() * 2 > rels1.len(),
+        "most objects should now have a relation from the VLM: {kinds:?}"
     );
 
     // 3. The same again: all cached.

@@ -245,7 +245,9 @@ pub struct SceneObject {
     /// The pose before alignment (the asset generator's layout estimate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_pose: Option<Pose>,
-    /// How the final pose was obtained (`visual`, `icp`, `initial`, ...).
+    /// How the final pose was obtained (`visual`, `icp`, `initial`, ...); `+lifted` appended
+    /// when assembly moved the object onto its instance's lifted points (it had been aligned
+    /// onto a look-alike neighbour).
     #[serde(default)]
     pub alignment: String,
     /// Mean mask IoU of every alignment iterate (index 0 = the initial pose).

@@ -40,8 +40,8 @@ use ras_engine::{
 use ras_scene::{Mesh, Sim3};
 
 use super::contact::{
-    convex_hull_2d, horizontal_separation, inside_exit, level_base, shift_over, support_under,
-    Posed, Samples,
+    box_over, convex_hull_2d, horizontal_separation, inside_exit, level_base, shift_over,
+    support_under, Posed, Samples,
 };
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
@@ -52,7 +52,7 @@ impl ApplyRules {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "7", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "8", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -277,7 +277,8 @@ fn against_wall(
 /// its bottom, as [`super::contact::support_under`] casts them, at any depth below it), else
 /// the floor. "No usable support" is: no relation (or `none`), a supporter the VLM named that
 /// no object is and that [`resolve_supporters`] found none for, a supporter that is itself, or
-/// a named supporter with no surface under the object's footprint. Wall mounts (with walls to
+/// a named supporter with no surface under the object's footprint nor under its box (a leaning
+/// object's lowest vertices can hang past the edge of what it stands on; see [`box_over`]). Wall mounts (with walls to
 /// mount on) and supports that are there keep their edge: the VLM saw the image.
 ///
 /// Why: the rules used to leave such an object where alignment put it, and the simulator,
@@ -332,7 +333,9 @@ pub fn infer_supports(
                     ),
                     Some(s) if s == i => "named itself as its supporter".to_string(),
                     Some(s) => {
-                        if support_under(me, &[&posed[s]], reach, f64::INFINITY).is_some() {
+                        if support_under(me, &[&posed[s]], reach, f64::INFINITY).is_some()
+                            || box_over(me, &posed[s], me.lo[2] + reach) > 0
+                        {
                             continue;
                         }
                         format!(
@@ -1009,6 +1012,49 @@ mod tests {
             bottom(4)
         );
         assert!(bottom(5).abs() < 1e-6, "the vase rests at {}", bottom(5));
+    }
+
+    #[test]
+    fn a_leaning_object_over_its_named_supporter_keeps_the_edge() {
+        // A 1 m table (top at z = 1, edge at y = 0.5) and a 40 cm bottle the VLM put on it,
+        // 3 cm from the edge and leaning 23° out over it: its lowest rim is past the edge (no
+        // surface under its footprint), its bottom over the table.
+        let table = object(
+            1,
+            cube(1.0),
+            Sim3::new(1.0, y_up_to_z_up(), Vector3::zeros()),
+        );
+        let lean = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -0.4) * y_up_to_z_up();
+        let bottle = object(
+            2,
+            cuboid([-0.05, 0.0, -0.05], [0.05, 0.4, 0.05]),
+            Sim3::new(1.0, lean, Vector3::new(0.0, 0.47, 1.0)),
+        );
+        let mut objs = vec![table, bottle];
+        let (me, sup) = (
+            Posed::new(&objs[1].mesh, &objs[1].pose),
+            Posed::new(&objs[0].mesh, &objs[0].pose),
+        );
+        let reach = Settings::default().reach * me.height();
+        assert!(
+            support_under(&me, &[&sup], reach, f64::INFINITY).is_none(),
+            "the footprint is past the edge"
+        );
+        let mut relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "table"),
+        ]);
+        infer_supports(&objs, &mut relations, &[], &Settings::default());
+        let edge = relations.0.iter().find(|r| r.object == 2).unwrap().clone();
+        assert_eq!(edge.target_object, Some(1), "{edge:?}");
+        assert!(edge.reason.is_empty(), "the VLM's edge is kept: {edge:?}");
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let (lo, hi) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!((lo[2] - 1.0).abs() < 1e-3, "the bottle rests at {}", lo[2]);
+        assert!(
+            0.5 * (lo[1] + hi[1]) < 0.5,
+            "its centre is over the table: {lo:?} {hi:?}"
+        );
     }
 
     #[test]

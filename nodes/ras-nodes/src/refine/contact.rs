@@ -227,6 +227,20 @@ pub fn support_under(
     best
 }
 
+/// How many points of a 5 x 5 grid over `object`'s xy box find a surface of `support` under
+/// them (rays down from `from`). Why: the footprint is taken from the pose alignment gave, and
+/// a tilted object's lowest vertices can hang over its supporter's edge while most of it is
+/// over the supporter (measured on a hard synthetic scene: a bottle the VLM put on a table,
+/// leaning, its lowest rim 2 cm past the table's edge, was dropped 76 cm to the floor); the
+/// rules set it upright first, so its box, not its lowest vertices, says what it will stand on.
+pub fn box_over(object: &Posed, support: &Posed, from: f64) -> usize {
+    let g =
+        |k: usize, t: usize| object.lo[k] + (object.hi[k] - object.lo[k]) * (t as f64 + 0.5) / 5.0;
+    (0..25)
+        .filter(|i| support.ray_down(g(0, i % 5), g(1, i / 5), from).is_some())
+        .count()
+}
+
 /// Where `object`, its bottom at height `z`, is inside the closed solid of `support` (the
 /// upward ray from more than half of its footprint points leaves `support` through an upward
 /// face), the height of the lowest way out over all those points: the surface it must rest on

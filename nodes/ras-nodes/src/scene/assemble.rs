@@ -7,7 +7,10 @@
 
 use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType};
 
-use crate::data::{input, input_list, Geometry, Object, PortData, Relations, Room, Scene};
+use super::lifted::onto_lifted_points;
+use crate::data::{
+    input, input_list, Geometry, Instance, Object, PortData, Relations, Room, Scene,
+};
 use crate::refine::apply_rules::resolve_supporters;
 
 /// The `scene.assemble` node type: objects and scene graph in the room frame (module docs).
@@ -17,11 +20,12 @@ impl Assemble {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Assemble(
-            NodeManifest::new("scene.assemble", "2", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
+            NodeManifest::new("scene.assemble", "3", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
                 .input("objects", PortType::list_of(PortType::Object), "aligned objects (world frame)")
                 .input("relations", PortType::Relations, "the scene graph")
                 .input("room", PortType::Json, "the room frame")
                 .input("geometry", PortType::Geometry, "cameras (carried into the scene)")
+                .optional_input("instances", PortType::list_of(PortType::Instance), "the instances the objects were aligned to: an object the alignment put plainly away from its instance's lifted points (onto a look-alike neighbour) is moved onto them (scene::lifted)")
                 .output("scene", PortType::Scene, "the scene in the room frame, unrefined"),
         )
     }
@@ -45,6 +49,14 @@ impl Node for Assemble {
         let g: Geometry = input(inputs, "geometry")?;
         for o in &mut objects {
             o.pose = room.world_to_room.compose(&o.pose);
+        }
+        if inputs.get_opt("instances").is_some() {
+            let instances: Vec<Instance> = input_list(inputs, "instances")?;
+            let moved = onto_lifted_points(&mut objects, &instances, &room.world_to_room);
+            tracing::debug!(
+                moved = moved.len(),
+                "objects checked against their lifted points"
+            );
         }
         // The scene graph is completed here, not by the rules: a scene that is not refined
         // still exports its relations.
