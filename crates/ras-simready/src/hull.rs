@@ -387,7 +387,23 @@ fn coacd(
     Ok(parts.iter().filter_map(|p| Hull::of_points(p)).collect())
 }
 
+/// V-HACD's hulls, or `None` where parry3d panicked: its convex hull of a degenerate clipping
+/// part unwraps an internal error ("exiting an unfinished work"; measured on 1 of 10 hard
+/// synthetic scenes, where it failed the whole sim export). A panic there leaves no state
+/// behind (every input is borrowed, the result is dropped), so the caller tries the next
+/// setting or falls back to the single hull.
 fn vhacd(
+    points: &[P3],
+    triangles: &[[u32; 3]],
+    resolution: u32,
+    concavity: f64,
+    max_hulls: u32,
+) -> Option<Vec<Hull>> {
+    let run = || vhacd_unguarded(points, triangles, resolution, concavity, max_hulls);
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).ok()
+}
+
+fn vhacd_unguarded(
     points: &[P3],
     triangles: &[[u32; 3]],
     resolution: u32,
@@ -637,11 +653,21 @@ pub fn decompose(
     let (mut res, mut conc) = (s.resolution, s.concavity);
     let mut best: Option<(Vec<Hull>, f64)> = None;
     let mut attempts = 0;
+    let mut failed: Vec<u32> = Vec::new();
     for _ in 0..=s.refinements {
         attempts += 1;
         // Leave room for the hulls that cover what V-HACD's voxels lost.
         let budget = (s.max_hulls - s.max_hulls / 4).max(1);
-        let mut hulls = vhacd(points, triangles, res, conc, budget);
+        let Some(mut hulls) = vhacd(points, triangles, res, conc, budget) else {
+            tracing::warn!(
+                resolution = res,
+                "V-HACD failed inside parry3d (a panic, caught); trying the next setting"
+            );
+            failed.push(res);
+            res = (res * 2).min(256);
+            conc *= 0.5;
+            continue;
+        };
         // parry's hull limit bounds its recursion, not the result: keep the largest ones and
         // let the covering step below hull whatever they leave out.
         hulls.sort_by(|a, b| b.volume().total_cmp(&a.volume()));
@@ -665,20 +691,22 @@ pub fn decompose(
         res = (res * 2).min(256);
         conc *= 0.5;
     }
+    let failures = (!failed.is_empty())
+        .then(|| format!("V-HACD failed inside parry3d at resolution {failed:?}"));
     match best {
         // V-HACD never beats the single hull on a convex-ish object; take the tighter one.
         Some((h, r)) if r < ratio(sv) => {
-            let rep = report("vhacd", &h, attempts, None);
+            let rep = report("vhacd", &h, attempts, failures);
             Ok((h, rep))
         }
         _ => {
+            let why = "V-HACD gave no tighter hull set than the single hull";
+            let note = match failures {
+                Some(f) => format!("{why} ({f})"),
+                None => why.into(),
+            };
             let h = vec![single];
-            let rep = report(
-                "single",
-                &h,
-                attempts,
-                Some("V-HACD gave no tighter hull set than the single hull".into()),
-            );
+            let rep = report("single", &h, attempts, Some(note));
             Ok((h, rep))
         }
     }

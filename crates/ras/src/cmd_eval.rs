@@ -357,6 +357,10 @@ pub struct BenchArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
+    /// Run again the runs that failed in an earlier `bench run` into the same --out (done
+    /// runs are kept either way; a failed one stays failed without this).
+    #[arg(long)]
+    pub retry_failed: bool,
     #[command(flatten)]
     pub metrics: MetricArgs,
 }
@@ -402,7 +406,14 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
         },
         &cache,
     )?;
-    let summary = cmd_batch::run_items(&layout, &items, a.cache_dir.as_deref(), false, 1, false)?;
+    let summary = cmd_batch::run_items(
+        &layout,
+        &items,
+        a.cache_dir.as_deref(),
+        a.retry_failed,
+        1,
+        false,
+    )?;
     drop(cache);
     anyhow::ensure!(
         summary.failed == 0 && !summary.interrupted,
