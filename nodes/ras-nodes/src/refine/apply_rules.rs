@@ -286,7 +286,7 @@ fn against_wall(
 /// relation and nothing within reach under it left floating 68 cm, which the settle test
 /// threw that far). A supporter is never one that rests, by the edges so far, on the object
 /// itself (no cycles), nor an object of the same concept beside it (two lamps side by side
-/// are not a stack; see [`beside`]). The edge carries a `reason` so `scene.json` says why.
+/// are not a stack; see `beside`). The edge carries a `reason` so `scene.json` says why.
 pub fn infer_supports(
     objects: &[Object],
     relations: &mut Relations,
