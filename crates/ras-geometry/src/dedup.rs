@@ -263,20 +263,22 @@ pub fn deduplicate_linked(
     for l in same_links() {
         reach.union(l.0, l.1);
     }
+    // The overlaps of the pairs at indices `ks` (into `pairs`), in parallel.
+    let evaluate = |ks: &[usize]| -> Vec<(usize, PairOverlap)> {
+        ks.par_iter()
+            .map(|&k| (k, pair_overlap(pairs[k].0, pairs[k].1)))
+            .collect()
+    };
     let mut evaluated: Vec<Option<PairOverlap>> = vec![None; pairs.len()];
-    for (c, chunk) in pairs.chunks(OVERLAP_CHUNK).enumerate() {
-        let todo: Vec<usize> = (0..chunk.len())
-            .filter(|&k| !reach.connected(chunk[k].0, chunk[k].1))
+    for start in (0..pairs.len()).step_by(OVERLAP_CHUNK) {
+        let todo: Vec<usize> = (start..(start + OVERLAP_CHUNK).min(pairs.len()))
+            .filter(|&k| !reach.connected(pairs[k].0, pairs[k].1))
             .collect();
-        let done: Vec<(usize, PairOverlap)> = todo
-            .par_iter()
-            .map(|&k| (k, pair_overlap(chunk[k].0, chunk[k].1)))
-            .collect();
-        for (k, p) in done {
+        for (k, p) in evaluate(&todo) {
             if p.merged {
                 reach.union(p.i, p.j);
             }
-            evaluated[c * OVERLAP_CHUNK + k] = Some(p);
+            evaluated[k] = Some(p);
         }
     }
     let joining = evaluated.iter().filter(|e| e.is_some()).count();
@@ -298,11 +300,7 @@ pub fn deduplicate_linked(
         .filter(|&k| evaluated[k].is_none())
         .filter(|&k| reach.find(pairs[k].0).is_some_and(|r| conflicted[r]))
         .collect();
-    let done: Vec<(usize, PairOverlap)> = rest
-        .par_iter()
-        .map(|&k| (k, pair_overlap(pairs[k].0, pairs[k].1)))
-        .collect();
-    for (k, p) in done {
+    for (k, p) in evaluate(&rest) {
         evaluated[k] = Some(p);
     }
     let stats = DedupStats {

@@ -658,34 +658,35 @@ pub fn decompose(
         attempts += 1;
         // Leave room for the hulls that cover what V-HACD's voxels lost.
         let budget = (s.max_hulls - s.max_hulls / 4).max(1);
-        let Some(mut hulls) = vhacd(points, triangles, res, conc, budget) else {
-            tracing::warn!(
-                resolution = res,
-                "V-HACD failed inside parry3d (a panic, caught); trying the next setting"
-            );
-            failed.push(res);
-            res = (res * 2).min(256);
-            conc *= 0.5;
-            continue;
-        };
-        // parry's hull limit bounds its recursion, not the result: keep the largest ones and
-        // let the covering step below hull whatever they leave out.
-        hulls.sort_by(|a, b| b.volume().total_cmp(&a.volume()));
-        hulls.truncate(budget as usize);
-        cover_uncovered(
-            points,
-            triangles,
-            &mut hulls,
-            s.max_hulls as usize,
-            1e-4 * diag.max(1e-3),
-        );
-        if !hulls.is_empty() {
-            let r: f64 = ratio(hulls.iter().map(Hull::volume).sum());
-            if best.as_ref().is_none_or(|b| r < b.1) {
-                best = Some((hulls, r));
+        match vhacd(points, triangles, res, conc, budget) {
+            None => {
+                tracing::warn!(
+                    resolution = res,
+                    "V-HACD failed inside parry3d (a panic, caught); trying the next setting"
+                );
+                failed.push(res);
             }
-            if r <= s.max_volume_ratio {
-                break;
+            Some(mut hulls) => {
+                // parry's hull limit bounds its recursion, not the result: keep the largest
+                // ones and let the covering step below hull whatever they leave out.
+                hulls.sort_by(|a, b| b.volume().total_cmp(&a.volume()));
+                hulls.truncate(budget as usize);
+                cover_uncovered(
+                    points,
+                    triangles,
+                    &mut hulls,
+                    s.max_hulls as usize,
+                    1e-4 * diag.max(1e-3),
+                );
+                if !hulls.is_empty() {
+                    let r: f64 = ratio(hulls.iter().map(Hull::volume).sum());
+                    if best.as_ref().is_none_or(|b| r < b.1) {
+                        best = Some((hulls, r));
+                    }
+                    if r <= s.max_volume_ratio {
+                        break;
+                    }
+                }
             }
         }
         res = (res * 2).min(256);

@@ -71,28 +71,7 @@ impl Posed {
             return None;
         }
         let mut best: Option<f64> = None;
-        for t in &self.triangles {
-            let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-            if x < a.x.min(b.x).min(c.x)
-                || x > a.x.max(b.x).max(c.x)
-                || y < a.y.min(b.y).min(c.y)
-                || y > a.y.max(b.y).max(c.y)
-            {
-                continue;
-            }
-            // Barycentric coordinates of (x, y) in the triangle's xy projection.
-            let d = (b.y - c.y) * (a.x - c.x) + (c.x - b.x) * (a.y - c.y);
-            if d.abs() < 1e-14 {
-                continue;
-            }
-            let l1 = ((b.y - c.y) * (x - c.x) + (c.x - b.x) * (y - c.y)) / d;
-            let l2 = ((c.y - a.y) * (x - c.x) + (a.x - c.x) * (y - c.y)) / d;
-            let l3 = 1.0 - l1 - l2;
-            let eps = -1e-9;
-            if l1 < eps || l2 < eps || l3 < eps {
-                continue;
-            }
-            let z = l1 * a.z + l2 * b.z + l3 * c.z;
+        for (z, _) in self.vertical_hits(x, y) {
             if z <= from + 1e-9 && best.is_none_or(|bz| z > bz) {
                 best = Some(z);
             }
@@ -109,34 +88,42 @@ impl Posed {
             return None;
         }
         let mut best: Option<(f64, bool)> = None;
-        for t in &self.triangles {
+        for (z, nz) in self.vertical_hits(x, y) {
+            if z > from && best.is_none_or(|(bz, _)| z < bz) {
+                best = Some((z, nz > 0.0));
+            }
+        }
+        best
+    }
+
+    /// Every triangle the vertical line through `(x, y)` crosses: the height where it does and
+    /// the z of the triangle's unnormalised normal `(b - a) x (c - a)`, in triangle order.
+    fn vertical_hits(&self, x: f64, y: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.triangles.iter().filter_map(move |t| {
             let [a, b, c] = t.map(|i| self.vertices[i as usize]);
             if x < a.x.min(b.x).min(c.x)
                 || x > a.x.max(b.x).max(c.x)
                 || y < a.y.min(b.y).min(c.y)
                 || y > a.y.max(b.y).max(c.y)
             {
-                continue;
+                return None;
             }
+            // Barycentric coordinates of (x, y) in the triangle's xy projection.
             let d = (b.y - c.y) * (a.x - c.x) + (c.x - b.x) * (a.y - c.y);
             if d.abs() < 1e-14 {
-                continue;
+                return None;
             }
             let l1 = ((b.y - c.y) * (x - c.x) + (c.x - b.x) * (y - c.y)) / d;
             let l2 = ((c.y - a.y) * (x - c.x) + (a.x - c.x) * (y - c.y)) / d;
             let l3 = 1.0 - l1 - l2;
             let eps = -1e-9;
             if l1 < eps || l2 < eps || l3 < eps {
-                continue;
+                return None;
             }
             let z = l1 * a.z + l2 * b.z + l3 * c.z;
-            // z of the (unnormalised) normal (b - a) x (c - a).
             let nz = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
-            if z > from && best.is_none_or(|(bz, _)| z < bz) {
-                best = Some((z, nz > 0.0));
-            }
-        }
-        best
+            Some((z, nz))
+        })
     }
 
     /// Up to `max` points of the object's bottom (vertices within `band` of its lowest point),
