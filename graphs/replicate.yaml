@@ -48,7 +48,7 @@ nodes:
   room:       { type: refine.room_frame, inputs: { geometry: geometry.geometry } }
   relations:  { type: refine.infer_relations, inputs: { objects: objects.object, instances: labels.instances, frames: frames.frames } }
   # Stage 5: the scene assembled in the room frame, then the relation rules (Scene -> Scene).
-  layout:     { type: scene.assemble, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry, instances: labels.instances } }   # + objects aligned onto a look-alike neighbour moved onto their own lifted points
+  layout:     { type: scene.assemble, inputs: { objects: objects.object, relations: relations.relations, room: room.room, geometry: geometry.geometry, instances: labels.instances } }   # + objects aligned onto a look-alike neighbour moved onto their own lifted points; the worse-aligned copy of an object reconstructed twice dropped
   scene:      { type: refine.apply_rules, inputs: { scene: layout.scene } }
   export:     { type: export.scene, inputs: { scene: scene.scene } }
   sim:        { type: export.sim, inputs: { scene: scene.scene, files: export.files } }   # sim/: MJCF, USD, URDF; adds physics to scene.json

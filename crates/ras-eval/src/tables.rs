@@ -2,7 +2,8 @@
 //! the paper's Table 1 (Rec, F1, PSNR, SSIM, LPIPS, MUSIQ, CD, F, NC) plus the discovery
 //! columns of Table 2 (SRR, DGR), physical plausibility (largest floating gap over all
 //! objects, the largest tip in the settle test, deepest interpenetration, largest settle-test
-//! displacement and the share of objects moving more than 1 cm, in rapier with colliders from
+//! displacement, the share of objects moving more than 1 cm and the 90th percentile of the
+//! per-object displacements, in rapier with colliders from
 //! the posed meshes and in MuJoCo on the `sim/` export; the refinement stage's purpose, which
 //! the paper shows only in figures) and run time. Rec, F1, F and NC are percentages like the
 //! paper; CD is in metres (aligned scene Chamfer); missing values print as `-` (Markdown) or an
@@ -11,7 +12,7 @@
 use crate::report::EvalReport;
 
 /// Columns after the graph name.
-const N: usize = 20;
+const N: usize = 21;
 
 const HEADER: [&str; N + 1] = [
     "Graph",
@@ -32,6 +33,9 @@ const HEADER: [&str; N + 1] = [
     "Pen (mm)",
     "Settle (mm)",
     "Moved (%)",
+    // 90th percentile of the per-object settle displacements (nearest rank): issue 18's goal
+    // is 2 cm on 90% of objects, which the largest displacement alone cannot show.
+    "Settle p90 (mm)",
     // Largest displacement of the `sim/` export in MuJoCo (mujoco.rs), beside rapier's.
     "MuJoCo settle (mm)",
     "MuJoCo moved (%)",
@@ -40,7 +44,9 @@ const HEADER: [&str; N + 1] = [
 ];
 
 /// Decimal places per column (Rec..Time).
-const DECIMALS: [usize; N] = [2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1, 1, 1, 2, 1];
+const DECIMALS: [usize; N] = [
+    2, 2, 2, 3, 3, 2, 3, 2, 2, 2, 3, 1, 2, 1, 1, 1, 1, 1, 1, 2, 1,
+];
 
 /// The numbers of one report's row, in table units (percentages as 0–100).
 fn values(r: &EvalReport) -> [Option<f64>; N] {
@@ -72,6 +78,12 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
             .settle
             .available
             .then_some(100.0 * r.physical.settle.moved_share),
+        r.physical
+            .settle
+            .available
+            .then(|| settle_p90(&r.physical.settle))
+            .flatten()
+            .map(|d| 1000.0 * d),
         r.mujoco
             .prediction
             .as_ref()
@@ -84,6 +96,18 @@ fn values(r: &EvalReport) -> [Option<f64>; N] {
         r.mujoco.prediction.as_ref().map(|m| m.max_tilt_degrees),
         r.timings.as_ref().map(|t| t.total_seconds),
     ]
+}
+
+/// The 90th percentile (nearest rank) of the settle test's per-object displacements; `None`
+/// with no dynamic object.
+fn settle_p90(s: &crate::physical::SettleReport) -> Option<f64> {
+    let mut d: Vec<f64> = s.objects.iter().map(|o| o.displacement).collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    let rank = (0.9 * d.len() as f64).ceil() as usize;
+    Some(d[rank.clamp(1, d.len()) - 1])
 }
 
 /// Column means over several reports (one graph on several scenes). A column is missing in the
@@ -272,6 +296,7 @@ const HIGHER_IS_BETTER: [Option<bool>; N] = [
     Some(false),
     Some(false),
     Some(false),
+    Some(false),
 ];
 
 /// Each graph against the first (the reference row), scene by scene: every cell is the mean
@@ -431,6 +456,28 @@ mod tests {
         let sd = (25.0f64 / 99.0).sqrt(); // sample sd of 50 zeros and 50 ones
         let want = 1.96 * sd / 10.0;
         assert!((ci95_half_width(&x).unwrap() - want).abs() < 1e-3);
+    }
+
+    #[test]
+    fn settle_p90_is_the_nearest_rank_percentile_of_the_objects() {
+        let report = |mm: &[f64]| crate::physical::SettleReport {
+            available: true,
+            objects: mm
+                .iter()
+                .map(|&d| crate::physical::SettledObject {
+                    displacement: d / 1000.0,
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        };
+        // Ten objects, one thrown 300 mm: the largest is 300, 90% of them move at most 9 mm.
+        let ten = report(&[300.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+        assert!((settle_p90(&ten).unwrap() - 0.009).abs() < 1e-12);
+        // Eleven: the 10th of 11 sorted values (rank ceil(9.9) = 10).
+        let eleven = report(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]);
+        assert!((settle_p90(&eleven).unwrap() - 0.010).abs() < 1e-12);
+        assert_eq!(settle_p90(&report(&[])), None);
     }
 
     #[test]

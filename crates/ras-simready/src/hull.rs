@@ -15,7 +15,9 @@
 //! nothing and costs contacts. Decomposition inflates volume (every hull covers some empty
 //! space), so the ratio Σ hull volume / mesh volume is reported; while it exceeds
 //! `max_volume_ratio`, V-HACD is retried finer (double resolution, half concavity, at most
-//! `refinements` times) and the report says whether the bound was met.
+//! `refinements` times) and the report says whether the bound was met. A mesh made of separate
+//! convex parts (the synthetic furniture, many CAD assets) gets one exact hull per part first,
+//! whatever the method.
 
 use std::path::Path;
 
@@ -251,7 +253,9 @@ pub struct HullSettings {
     pub convex_ratio: f64,
     /// Target bound on Σ hull volume / mesh volume.
     pub max_volume_ratio: f64,
-    /// Finer V-HACD retries while the bound is not met.
+    /// Finer V-HACD retries while the bound is not met. A static (`fixed`) object gets none:
+    /// the bound protects mass and inertia, which a static body does not have, and the retries
+    /// were most of the export's time on wall-mounted frames (2.5 s each on a hard scene).
     pub refinements: u32,
     /// Python interpreter for CoACD.
     pub python: String,
@@ -530,30 +534,55 @@ fn cover_uncovered(
     }
 }
 
-/// One hull per connected component, when the mesh is 2..=`max_parts` closed components that
-/// are each convex within `convex_ratio` (hull volume / the component's own volume); `None`
-/// otherwise (one piece, open parts, a concave part), for the general methods to handle.
+/// One hull per part, when the mesh is 2..=`max_parts` parts that are each convex within
+/// `convex_ratio` (hull volume / the part's own volume); `None` otherwise (one piece, a concave
+/// part), for the general methods to handle.
+///
+/// A part is a closed connected component. A component that is not closed is split into its
+/// shells (closed boxes that weld together where they touch along an edge); the closed shells
+/// are parts, and the shells left open (the coplanar faces of boxes that share a face) are
+/// hulled together as one more part. That part's own volume is unknown, so only the caller's
+/// mesh-wide volume ratio bounds it; the flag says whether there is such a part.
 fn part_hulls(
     points: &[P3],
     triangles: &[[u32; 3]],
     s: &HullSettings,
     weld_tol: f64,
-) -> Option<Vec<Hull>> {
-    let parts = crate::volume::weld(points, triangles, weld_tol).components();
-    if parts.len() < 2 || parts.len() > s.max_parts as usize {
+) -> Option<(Vec<Hull>, bool)> {
+    let mut closed = Vec::new();
+    let mut open: Vec<Vec<P3>> = Vec::new();
+    for c in crate::volume::weld(points, triangles, weld_tol).components() {
+        if c.is_closed_oriented() {
+            closed.push(c);
+            continue;
+        }
+        let mut rest = Vec::new();
+        for sh in c.shells() {
+            if sh.is_closed_oriented() {
+                closed.push(sh);
+            } else {
+                rest.extend(sh.positions);
+            }
+        }
+        open.push(rest);
+    }
+    if closed.len() + open.len() < 2 || closed.len() + open.len() > s.max_parts as usize {
         return None;
     }
-    parts
+    let mut hulls: Vec<Hull> = closed
         .iter()
         .map(|c| {
-            if !c.is_closed_oriented() {
-                return None;
-            }
             let v = c.signed_volume().abs();
             let h = Hull::of_points(&c.positions)?;
             (v > 0.0 && h.volume() <= s.convex_ratio * v).then_some(h)
         })
-        .collect()
+        .collect::<Option<_>>()?;
+    let mut unbounded = false;
+    for pts in open.iter().filter(|p| !p.is_empty()) {
+        hulls.push(Hull::of_points(pts)?);
+        unbounded = true;
+    }
+    Some((hulls, unbounded))
 }
 
 /// Decomposes one object's mesh (body-frame points, metres) whose watertight volume is
@@ -618,14 +647,26 @@ pub fn decompose(
     // Meshes built from separate closed convex parts (boards, legs, frame bars: the synthetic
     // furniture, many CAD assets) get one exact hull per part, which no voxel method beats.
     // CoACD does the same split as its first step; doing it here keeps it when CoACD is absent.
-    if let Some(h) = part_hulls(points, triangles, s, 1e-6 * diag.max(1e-3)) {
+    // Closed convex parts are bounded part by part (each hull within `convex_ratio` of its own
+    // exact volume), so the mesh-wide ratio is checked only where an open part was hulled: the
+    // column-winding volume of a thin upright object (a painting's 3 cm frame) can be off by a
+    // factor of 4, and would send exact part hulls to V-HACD for nothing.
+    if let Some((h, unbounded)) = part_hulls(points, triangles, s, 1e-6 * diag.max(1e-3)) {
         let hv: f64 = h.iter().map(Hull::volume).sum();
-        if ratio(hv) <= s.max_volume_ratio {
+        if !unbounded || ratio(hv) <= s.max_volume_ratio {
             let r = report(
                 "parts",
                 &h,
                 1,
-                Some(format!("{} closed convex parts: one hull each", h.len())),
+                Some(if unbounded {
+                    format!(
+                        "{} parts: one hull each ({} closed convex, 1 of the shells left open)",
+                        h.len(),
+                        h.len() - 1
+                    )
+                } else {
+                    format!("{} closed convex parts: one hull each", h.len())
+                }),
             );
             return Ok((h, r));
         }
@@ -772,6 +813,25 @@ mod tests {
             t.push([i, j + 6, i + 6]);
         }
         (p, t)
+    }
+
+    #[test]
+    fn boxes_touching_along_edges_still_get_one_exact_hull_each() {
+        // A shelf: the bottom board meets both side panels along an edge (so they weld into one
+        // component that is not closed), a middle board stands apart.
+        let (p, t) = crate::volume::tests::boxes(&[
+            ([0.0, 0.0, 0.0], [0.025, 0.3, 1.5]),
+            ([0.775, 0.0, 0.0], [0.8, 0.3, 1.5]),
+            ([0.025, 0.0, 0.0], [0.775, 0.3, 0.025]),
+            ([0.025, 0.0, 0.7], [0.775, 0.3, 0.725]),
+        ]);
+        let v = estimate(&p, &t, 128).volume;
+        let want = 2.0 * 0.025 * 0.3 * 1.5 + 2.0 * 0.75 * 0.3 * 0.025;
+        assert!((v - want).abs() / want < 0.03, "{v} vs {want}");
+        let (hulls, rep) =
+            decompose(&p, &t, v, &HullSettings::default(), &std::env::temp_dir()).unwrap();
+        assert_eq!((rep.method.as_str(), hulls.len()), ("parts", 4), "{rep:?}");
+        assert!((rep.volume_ratio - 1.0).abs() < 0.03, "{rep:?}");
     }
 
     #[test]

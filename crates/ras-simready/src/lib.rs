@@ -228,7 +228,15 @@ fn build_object(
     if let Some((_, source)) = o.material {
         spec.source = source;
     }
-    let (hulls, hull_report) = hull::decompose(&pts, tris, volume.volume, &s.hulls, scratch)
+    let hull_settings = if o.fixed {
+        hull::HullSettings {
+            refinements: 0,
+            ..s.hulls.clone()
+        }
+    } else {
+        s.hulls.clone()
+    };
+    let (hulls, hull_report) = hull::decompose(&pts, tris, volume.volume, &hull_settings, scratch)
         .map_err(|e| err(e.to_string()))?;
     let mass_kg = volume.volume * spec.density;
     let mass =

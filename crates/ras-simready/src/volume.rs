@@ -15,7 +15,7 @@
 //!   is never inside is filled from its lowest to its highest crossing: the watertight shell a
 //!   simulator would see.
 //!   The error is the grid's footprint discretisation (`resolution` columns along the longer
-//!   footprint side); heights are exact.
+//!   footprint side, and at least 8 across the shorter one); heights are exact.
 
 use serde::Serialize;
 
@@ -116,9 +116,15 @@ impl Welded {
     /// vertices, in order of their first triangle.
     pub fn components(&self) -> Vec<Welded> {
         let roots = self.component_roots();
+        self.regroup(&roots)
+    }
+
+    /// The triangles grouped by `roots` (one per triangle), each group re-indexed on its own
+    /// vertices, in order of its first triangle.
+    fn regroup(&self, roots: &[u32]) -> Vec<Welded> {
         let mut order: std::collections::HashMap<u32, usize> = Default::default();
         let mut out: Vec<(Welded, std::collections::HashMap<u32, u32>)> = Vec::new();
-        for (t, r) in self.triangles.iter().zip(roots) {
+        for (t, &r) in self.triangles.iter().zip(roots) {
             let k = *order.entry(r).or_insert_with(|| {
                 out.push(Default::default());
                 out.len() - 1
@@ -133,6 +139,45 @@ impl Welded {
             w.triangles.push(t);
         }
         out.into_iter().map(|(w, _)| w).collect()
+    }
+
+    /// The closed, consistently wound shells of the mesh: triangles joined only across edges
+    /// that exactly two of them share with opposite windings, each shell re-indexed on its own
+    /// vertices, in order of their first triangle. Boxes that touch along an edge (a shelf's
+    /// board meeting its side panel) weld into one component that no edge test can call
+    /// closed; split at that shared edge, each box is again a closed shell of its own.
+    pub fn shells(&self) -> Vec<Welded> {
+        use std::collections::HashMap;
+        let mut edges: HashMap<(u32, u32), (u32, usize)> = HashMap::new();
+        for (i, t) in self.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let e = edges.entry((t[k], t[(k + 1) % 3])).or_insert((0, i));
+                e.0 += 1;
+            }
+        }
+        let mut parent: Vec<usize> = (0..self.triangles.len()).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        for (i, t) in self.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if let (Some(&(1, _)), Some(&(1, j))) = (edges.get(&(a, b)), edges.get(&(b, a))) {
+                    let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
+                    if ri != rj {
+                        parent[rj] = ri;
+                    }
+                }
+            }
+        }
+        let roots: Vec<u32> = (0..self.triangles.len())
+            .map(|i| find(&mut parent, i) as u32)
+            .collect();
+        self.regroup(&roots)
     }
 
     /// The component root of each triangle (union-find over shared vertices).
@@ -210,7 +255,14 @@ pub fn column_winding_volume(w: &Welded, resolution: usize) -> f64 {
     if ex <= 0.0 || ey <= 0.0 || hi[2] <= lo[2] {
         return 0.0;
     }
-    let cell = ex.max(ey) / resolution.max(1) as f64;
+    // At least `ACROSS` columns across the footprint's short side: with `resolution` along the
+    // long side only, a painting's 3.5 cm deep frame got three columns and its volume came out
+    // 3 to 6 times too small. The column count stays within `4 resolution²`.
+    const ACROSS: f64 = 8.0;
+    let res = resolution.max(1) as f64;
+    let cell = (ex.max(ey) / res)
+        .min(ex.min(ey) / ACROSS)
+        .max((ex * ey / (4.0 * res * res)).sqrt());
     let nx = ((ex / cell).ceil() as usize).max(1);
     let ny = ((ey / cell).ceil() as usize).max(1);
     let (cx, cy) = (ex / nx as f64, ey / ny as f64);
@@ -238,7 +290,8 @@ pub fn column_winding_volume(w: &Welded, resolution: usize) -> f64 {
     // Globally flipped winding must not read as "everything outside".
     let orient = if w.signed_volume() < 0.0 { -1 } else { 1 };
     let mut total = 0.0;
-    let mut hits: Vec<(f64, i32)> = Vec::new();
+    let mut hits: Vec<(f64, i32, u32)> = Vec::new();
+    let mut run: Vec<u32> = Vec::new();
     for j in 0..ny {
         for i in 0..nx {
             let px = lo[0] + (i as f64 + 0.5) * cx;
@@ -259,13 +312,13 @@ pub fn column_winding_volume(w: &Welded, resolution: usize) -> f64 {
                     continue;
                 }
                 let z = a[2] + u * (b[2] - a[2]) + v * (c[2] - a[2]);
-                hits.push((z, if d > 0.0 { 1 } else { -1 }));
+                hits.push((z, if d > 0.0 { 1 } else { -1 }, ti));
             }
             if hits.is_empty() {
                 continue;
             }
             hits.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
-            hits.dedup_by(|q, p| q.1 == p.1 && (q.0 - p.0).abs() < 1e-9);
+            dedup_shared(&mut hits, &w.triangles, &mut run);
             let balance: i32 = hits.iter().map(|h| h.1).sum();
             // Walk downwards: count = Σ signs of the crossings above (orientation-corrected).
             let mut count = 0;
@@ -287,6 +340,34 @@ pub fn column_winding_volume(w: &Welded, resolution: usize) -> f64 {
         }
     }
     total
+}
+
+/// Drops the repeats of one crossing from sorted `(z, sign, triangle)` hits: a ray through an
+/// edge or a vertex hits every triangle there at the same height with the same sign. Only
+/// triangles that share a vertex are one crossing; two overlapping parts whose faces are
+/// coplanar (a painting's canvas and its frame, both starting at its bottom) cross there twice,
+/// and merging those had left the canvas out of the painting's volume.
+fn dedup_shared(hits: &mut Vec<(f64, i32, u32)>, triangles: &[[u32; 3]], run: &mut Vec<u32>) {
+    let shares = |a: u32, b: u32| {
+        let (ta, tb) = (triangles[a as usize], triangles[b as usize]);
+        ta.iter().any(|v| tb.contains(v))
+    };
+    let mut out = 0;
+    let mut start = 0;
+    for k in 0..hits.len() {
+        let h = hits[k];
+        if k == 0 || h.1 != hits[start].1 || (h.0 - hits[start].0).abs() >= 1e-9 {
+            start = k;
+            run.clear();
+        }
+        if run.iter().any(|&t| shares(t, h.2)) {
+            continue;
+        }
+        run.push(h.2);
+        hits[out] = h;
+        out += 1;
+    }
+    hits.truncate(out);
 }
 
 /// The watertight volume estimate of a mesh (see the module docs).
@@ -399,6 +480,53 @@ pub(crate) mod tests {
             [3, 7, 5], // x+
         ];
         (p, t)
+    }
+
+    /// Meshes `parts` (boxes) into one vertex and triangle list.
+    pub fn boxes(parts: &[(P3, P3)]) -> (Vec<P3>, Vec<[u32; 3]>) {
+        let (mut p, mut t) = (Vec::new(), Vec::new());
+        for &(lo, hi) in parts {
+            let (bp, bt) = box_mesh(lo, hi);
+            let base = p.len() as u32;
+            p.extend(bp);
+            t.extend(bt.iter().map(|x| x.map(|i| i + base)));
+        }
+        (p, t)
+    }
+
+    #[test]
+    fn boxes_touching_along_an_edge_are_two_closed_shells() {
+        // A shelf's side panel and a board meeting it along one edge weld into one component
+        // that is not closed (that edge has four triangles).
+        let (p, t) = boxes(&[
+            ([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]),
+            ([1.0, 1.0, 0.0], [2.0, 2.0, 1.0]),
+        ]);
+        let w = weld(&p, &t, 1e-9);
+        assert_eq!(w.positions.len(), 14, "the shared edge's two vertices weld");
+        let comps = w.components();
+        assert_eq!(comps.len(), 1);
+        assert!(!comps[0].is_closed_oriented());
+        let shells = comps[0].shells();
+        assert_eq!(shells.len(), 2);
+        for s in &shells {
+            assert!(s.is_closed_oriented());
+            assert!((s.signed_volume() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn coplanar_faces_of_overlapping_parts_are_separate_crossings() {
+        // A painting: a canvas as tall as the frame, whose bottom and top bars share its bottom
+        // and top planes. Union: two 0.1 m bars plus the canvas between them, 0.4 m³.
+        let (p, t) = boxes(&[
+            ([0.0, 0.0, 0.0], [1.0, 1.0, 0.1]),
+            ([0.0, 0.0, 0.9], [1.0, 1.0, 1.0]),
+            ([0.25, 0.25, 0.0], [0.75, 0.75, 1.0]),
+        ]);
+        let e = estimate(&p, &t, 64);
+        assert_eq!(e.method, VolumeMethod::ColumnWinding);
+        assert!((e.volume - 0.4).abs() < 1e-9, "{}", e.volume);
     }
 
     #[test]

@@ -377,7 +377,12 @@ pub fn bench(cmd: BenchCmd) -> Result<ExitCode> {
     std::fs::create_dir_all(&a.out)?;
     let mut scenes = Vec::new();
     let seeds = a.first_seed..a.first_seed + a.scenes;
-    let seed_range = format!("seeds {}..{}", seeds.start, seeds.end);
+    // Inclusive, as people write seed lists ("seeds 1000-1009"), not Rust's half-open range.
+    let seed_range = match a.scenes {
+        0 => "no seeds".to_string(),
+        1 => format!("seed {}", seeds.start),
+        _ => format!("seeds {}-{}", seeds.start, seeds.end - 1),
+    };
     for seed in seeds.clone() {
         let scene = a.out.join(format!("scenes/{}-{seed}", a.preset));
         if !scene.join("gt/scene.json").exists() {

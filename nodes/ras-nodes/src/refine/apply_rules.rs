@@ -41,7 +41,7 @@ use ras_scene::{Mesh, Sim3};
 
 use super::contact::{
     box_over, convex_hull_2d, horizontal_separation, inside_exit, level_base, shift_over,
-    support_under, Posed, Samples,
+    support_under, Posed, Samples, TOUCH,
 };
 use crate::data::{input, Object, Plane, PortData, RelationKind, Relations, Scene};
 
@@ -52,7 +52,7 @@ impl ApplyRules {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         ApplyRules(
-            NodeManifest::new("refine.apply_rules", "8", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
+            NodeManifest::new("refine.apply_rules", "9", "Applies relation rules (gravity alignment, contact with the support surface under the footprint, wall snapping) and separates interpenetrating objects (Stage 5).")
                 .input("scene", PortType::Scene, "the assembled scene, in the room frame")
                 .output("scene", PortType::Scene, "the refined scene")
                 .param("separate", ParamKind::Bool, Some(serde_json::json!(true)), "push interpenetrating objects apart (mesh samples; minimal horizontal translation, the smaller, less confident object moving more)")
@@ -445,6 +445,10 @@ impl Default for Settings {
     }
 }
 
+/// An object sunk into its named supporter rests on the supporter's surface within this much
+/// (metres) of the supporter's highest point: its top (see [`rest`]).
+pub const SUNK_TOP: f64 = 0.05;
+
 /// Separation may always move an object this far (metres), whatever its size.
 pub const MIN_SEPARATION_CAP: f64 = 0.03;
 
@@ -686,7 +690,18 @@ fn rest(
             // The named supporter at any depth, and what else lies between it and the object
             // (a tray on the table): the highest surface under the footprint.
             let sup = Posed::new(&objects[s].mesh, &objects[s].pose);
-            let named = support_under(&me, &[&sup], reach, f64::INFINITY).map(|b| (sup, b));
+            // Sunk into the named supporter's top by more than `reach` (alignment put a box's
+            // bottom 15 cm into a desk: measured on a development hard scene), the rays from
+            // `reach` start under that top and meet whatever lies inside the supporter (a
+            // generated desk has no underside, so its feet at the floor); the object rests on
+            // the top it is sunk into instead. Only a surface near the supporter's highest
+            // point counts, so a book on a shelf's middle board is not lifted onto the board
+            // over its head.
+            let sunk = support_under(&me, &[&sup], h + TOUCH, f64::INFINITY)
+                .filter(|b| b.z > me.lo[2] + reach && b.z >= sup.hi[2] - SUNK_TOP);
+            let named = sunk
+                .or_else(|| support_under(&me, &[&sup], reach, f64::INFINITY))
+                .map(|b| (sup, b));
             let best = match (named, under_others()) {
                 (Some(a), Some(b)) => Some(if b.1.z > a.1.z { b } else { a }),
                 (a, b) => a.or(b),
@@ -1054,6 +1069,41 @@ mod tests {
         assert!(
             0.5 * (lo[1] + hi[1]) < 0.5,
             "its centre is over the table: {lo:?} {hi:?}"
+        );
+    }
+
+    #[test]
+    fn an_object_sunk_into_its_named_supporters_top_rests_on_that_top() {
+        // A generated desk: a top 0.70-0.75 m with no underside, and a foot plate on the
+        // floor. A 20 cm box the VLM put on it was aligned 16 cm into the top (bottom at
+        // 0.59 m) and 40% over the desk's edge: rays from `reach` above its bottom start under
+        // the top and meet the plate, and with most of its footprint outside the desk it is
+        // not inside the desk's solid either.
+        let mut desk = cuboid([-0.6, 0.70, -0.4], [0.6, 0.75, 0.4]);
+        desk.indices.drain(4..6); // the top's underside (canonical y-)
+        let plate = cuboid([-0.6, 0.0, -0.4], [0.6, 0.02, 0.4]);
+        let base = desk.positions.len() as u32;
+        desk.positions.extend(plate.positions);
+        desk.indices
+            .extend(plate.indices.iter().map(|t| t.map(|i| i + base)));
+        let mut objs = vec![
+            object(1, desk, Sim3::new(1.0, y_up_to_z_up(), Vector3::zeros())),
+            object(
+                2,
+                cuboid([-0.1, 0.0, -0.1], [0.1, 0.2, 0.1]),
+                Sim3::new(1.0, y_up_to_z_up(), Vector3::new(0.62, 0.0, 0.59)),
+            ),
+        ];
+        let relations = Relations(vec![
+            rel(1, "supported_by", None, "floor"),
+            rel(2, "supported_by", Some(1), "desk"),
+        ]);
+        refine(&mut objs, &relations, &[], &settings(true, true));
+        let (lo, hi) = posed_bounds(&objs[1].mesh, &objs[1].pose);
+        assert!((lo[2] - 0.75).abs() < 1e-3, "the box rests at {}", lo[2]);
+        assert!(
+            0.5 * (lo[0] + hi[0]) < 0.6,
+            "centre over the desk: {lo:?} {hi:?}"
         );
     }
 

@@ -5,8 +5,11 @@
 //! no-refinement ablation is a rewiring: the export reads this node's scene directly. A scene
 //! straight from here reports `refinement: none`.
 
-use ras_engine::{Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, PortType};
+use ras_engine::{
+    Node, NodeContext, NodeError, NodeInputs, NodeManifest, NodeOutputs, ParamKind, PortType,
+};
 
+use super::duplicates::merge_duplicates;
 use super::lifted::onto_lifted_points;
 use crate::data::{
     input, input_list, Geometry, Instance, Object, PortData, Relations, Room, Scene,
@@ -20,12 +23,13 @@ impl Assemble {
     /// The node type with its manifest (ports, params), for the registry.
     pub fn new() -> Self {
         Assemble(
-            NodeManifest::new("scene.assemble", "3", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
+            NodeManifest::new("scene.assemble", "4", "Assembles the aligned objects, the scene graph and the cameras in the room frame (Stage 5).")
                 .input("objects", PortType::list_of(PortType::Object), "aligned objects (world frame)")
                 .input("relations", PortType::Relations, "the scene graph")
                 .input("room", PortType::Json, "the room frame")
                 .input("geometry", PortType::Geometry, "cameras (carried into the scene)")
                 .optional_input("instances", PortType::list_of(PortType::Instance), "the instances the objects were aligned to: an object the alignment put plainly away from its instance's lifted points (onto a look-alike neighbour) is moved onto them (scene::lifted)")
+                .param("merge_duplicates", ParamKind::Bool, Some(serde_json::json!(true)), "drop the worse-aligned copy of an object reconstructed twice: two objects of one concept whose boxes share at least 30% of the smaller box (scene::duplicates); off in the no-dedup ablation, which removes deduplication whole")
                 .output("scene", PortType::Scene, "the scene in the room frame, unrefined"),
         )
     }
@@ -57,6 +61,10 @@ impl Node for Assemble {
                 moved = moved.len(),
                 "objects checked against their lifted points"
             );
+        }
+        if ctx.params.bool("merge_duplicates")? {
+            let merged = merge_duplicates(&mut objects, &mut relations.0);
+            tracing::debug!(merged = merged.len(), "objects reconstructed twice");
         }
         // The scene graph is completed here, not by the rules: a scene that is not refined
         // still exports its relations.
