@@ -446,7 +446,7 @@ impl Default for Settings {
 }
 
 /// An object sunk into its named supporter rests on the supporter's surface within this much
-/// (metres) of the supporter's highest point: its top (see [`rest`]).
+/// (metres) of the supporter's highest point: its top (see `rest`).
 pub const SUNK_TOP: f64 = 0.05;
 
 /// Separation may always move an object this far (metres), whatever its size.
