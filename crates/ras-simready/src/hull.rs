@@ -653,7 +653,13 @@ pub fn decompose(
     // factor of 4, and would send exact part hulls to V-HACD for nothing.
     if let Some((h, unbounded)) = part_hulls(points, triangles, s, 1e-6 * diag.max(1e-3)) {
         let hv: f64 = h.iter().map(Hull::volume).sum();
-        if !unbounded || ratio(hv) <= s.max_volume_ratio {
+        // The open shells' hull must also hold the surface it stands for (a lamp's open
+        // shade beside its pole: measured 74% of the surface inside on the demo scene).
+        let holds = || {
+            let samples = crate::volume::surface_samples(points, triangles, 2000);
+            containment(&h, &samples, 1e-4 * diag.max(1e-3)) >= 0.99
+        };
+        if !unbounded || (ratio(hv) <= s.max_volume_ratio && holds()) {
             let r = report(
                 "parts",
                 &h,

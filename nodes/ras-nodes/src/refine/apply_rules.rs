@@ -7,7 +7,8 @@
 //!   height above it, onto the named supporter's mesh; where that supporter has no surface
 //!   under the footprint, the highest surface of any other object under it within the object's
 //!   height (or 15 cm), else the floor when that close, else the supporter's highest point.
-//!   Floor objects rest at z = 0.
+//!   An object sunk into its named supporter's top deeper than that reach (rays from `reach`
+//!   would start under the top) rests on the top. Floor objects rest at z = 0.
 //! - no usable support (no relation, a supporter that is no object, or a named supporter with no
 //!   surface under the footprint), and not on a wall: the edge is inferred from geometry first
 //!   ([`infer_supports`]): `supported_by` the highest object surface under the footprint at any
