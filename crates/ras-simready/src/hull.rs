@@ -541,14 +541,14 @@ fn cover_uncovered(
 /// A part is a closed connected component. A component that is not closed is split into its
 /// shells (closed boxes that weld together where they touch along an edge); the closed shells
 /// are parts, and the shells left open (the coplanar faces of boxes that share a face) are
-/// hulled together as one more part. That part's own volume is unknown, so only the caller's
-/// mesh-wide volume ratio bounds it; the flag says whether there is such a part.
+/// hulled together as one more part per component. Such a part's own volume is unknown, so only
+/// the caller's mesh-wide volume ratio bounds it; the count says how many there are.
 fn part_hulls(
     points: &[P3],
     triangles: &[[u32; 3]],
     s: &HullSettings,
     weld_tol: f64,
-) -> Option<(Vec<Hull>, bool)> {
+) -> Option<(Vec<Hull>, usize)> {
     let mut closed = Vec::new();
     let mut open: Vec<Vec<P3>> = Vec::new();
     for c in crate::volume::weld(points, triangles, weld_tol).components() {
@@ -564,7 +564,9 @@ fn part_hulls(
                 rest.extend(sh.positions);
             }
         }
-        open.push(rest);
+        if !rest.is_empty() {
+            open.push(rest);
+        }
     }
     if closed.len() + open.len() < 2 || closed.len() + open.len() > s.max_parts as usize {
         return None;
@@ -577,12 +579,10 @@ fn part_hulls(
             (v > 0.0 && h.volume() <= s.convex_ratio * v).then_some(h)
         })
         .collect::<Option<_>>()?;
-    let mut unbounded = false;
-    for pts in open.iter().filter(|p| !p.is_empty()) {
+    for pts in &open {
         hulls.push(Hull::of_points(pts)?);
-        unbounded = true;
     }
-    Some((hulls, unbounded))
+    Some((hulls, open.len()))
 }
 
 /// Decomposes one object's mesh (body-frame points, metres) whose watertight volume is
@@ -651,7 +651,7 @@ pub fn decompose(
     // exact volume), so the mesh-wide ratio is checked only where an open part was hulled: the
     // column-winding volume of a thin upright object (a painting's 3 cm frame) can be off by a
     // factor of 4, and would send exact part hulls to V-HACD for nothing.
-    if let Some((h, unbounded)) = part_hulls(points, triangles, s, 1e-6 * diag.max(1e-3)) {
+    if let Some((h, open)) = part_hulls(points, triangles, s, 1e-6 * diag.max(1e-3)) {
         let hv: f64 = h.iter().map(Hull::volume).sum();
         // The open shells' hull must also hold the surface it stands for (a lamp's open
         // shade beside its pole: measured 74% of the surface inside on the demo scene).
@@ -659,16 +659,16 @@ pub fn decompose(
             let samples = crate::volume::surface_samples(points, triangles, 2000);
             containment(&h, &samples, 1e-4 * diag.max(1e-3)) >= 0.99
         };
-        if !unbounded || (ratio(hv) <= s.max_volume_ratio && holds()) {
+        if open == 0 || (ratio(hv) <= s.max_volume_ratio && holds()) {
             let r = report(
                 "parts",
                 &h,
                 1,
-                Some(if unbounded {
+                Some(if open > 0 {
                     format!(
-                        "{} parts: one hull each ({} closed convex, 1 of the shells left open)",
+                        "{} parts: one hull each ({} closed convex, {open} of the shells left open)",
                         h.len(),
-                        h.len() - 1
+                        h.len() - open
                     )
                 } else {
                     format!("{} closed convex parts: one hull each", h.len())
